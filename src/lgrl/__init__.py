@@ -1,0 +1,1 @@
+"""lgrl: LLM-guided RL for robot manipulation."""

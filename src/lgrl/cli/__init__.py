@@ -1,0 +1,1 @@
+"""Command-line interface: ``lgrl <command>``; one module per command with a ``register`` function."""

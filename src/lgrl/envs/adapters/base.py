@@ -1,0 +1,108 @@
+"""Task adapters: the one place that knows a ManiSkill task's internals.
+
+An adapter names the task for planners (instruction + :class:`SceneDescription`), reads its
+privileged state from the unwrapped ManiSkill env (batched, so one code path serves 1 CPU env and
+thousands of GPU envs), and turns that state into object frames with keypoints and axes.
+"""
+
+from __future__ import annotations
+
+from abc import ABC, abstractmethod
+from typing import Any, ClassVar
+
+import torch
+
+from lgrl.envs.scene import ObjectFrame, ObjectFrames, SceneDescription
+from lgrl.envs.state import StateLayout, TaskState
+
+
+class TaskAdapter(ABC):
+    """Base class; subclasses set the class attributes and implement the three abstract methods."""
+
+    task_id: ClassVar[str]
+    maniskill_id: ClassVar[str]
+    instruction: ClassVar[str]
+    #: ManiSkill's own episode length and the LGRL reference's shorter one (SPEC §2).
+    default_episode_steps: ClassVar[int]
+    reference_episode_steps: ClassVar[int]
+    #: Object names as planners see them -> attribute of the ManiSkill env holding the actor.
+    object_attributes: ClassVar[dict[str, str]]
+    #: Objects the robot may grasp -> key of ManiSkill's evaluate() info that already holds their
+    #: grasp flag (None: compute it). Reusing that flag halves the cost of reading the state.
+    graspable: ClassVar[dict[str, str | None]]
+    #: Extra make() kwargs that the task needs for speed or determinism.
+    make_kwargs: ClassVar[dict[str, Any]] = {}
+
+    @abstractmethod
+    def scene(self) -> SceneDescription:
+        """Objects, keypoints and axes the planners may reference."""
+
+    @abstractmethod
+    def extra_fields(self) -> tuple[tuple[str, tuple[int, ...]], ...]:
+        """Task-specific state entries (sizes, goal positions) beyond poses and grasp flags."""
+
+    @abstractmethod
+    def read_extra(self, env: Any) -> dict[str, torch.Tensor]:
+        """Read :meth:`extra_fields` from the unwrapped ManiSkill env, each (N, *shape)."""
+
+    @abstractmethod
+    def frames(self, state: TaskState) -> ObjectFrames:
+        """Batched object frames with local keypoints and axes, from a state."""
+
+    def layout(self) -> StateLayout:
+        fields: list[tuple[str, tuple[int, ...]]] = [
+            ("tcp_pose", (7,)),
+            ("gripper_opening", (1,)),
+            ("success", (1,)),
+        ]
+        fields += [(f"pose/{name}", (7,)) for name in self.object_attributes]
+        fields += [(f"grasped/{name}", (1,)) for name in self.graspable]
+        return StateLayout(tuple(fields) + self.extra_fields())
+
+    def read_state(self, env: Any, info: dict | None = None) -> TaskState:
+        """Batched task state of the unwrapped ManiSkill env ``env``.
+
+        ``info`` is the step's info dict when available: its ``success`` saves a second
+        ``evaluate()`` call.
+        """
+        info = info if info and "success" in info else env.evaluate()
+        qpos = env.agent.robot.get_qpos()
+        n = qpos.shape[0]
+
+        def column(x: Any) -> torch.Tensor:
+            # CPUGymWrapper un-batches info, so flags may arrive as numpy scalars.
+            return torch.as_tensor(x, device=qpos.device).reshape(n, -1).to(torch.float32)
+
+        values: dict[str, torch.Tensor] = {
+            "tcp_pose": env.agent.tcp.pose.raw_pose.to(torch.float32),
+            "gripper_opening": column(qpos[:, -2:].sum(-1)),
+            "success": column(info["success"]),
+        }
+        for name, attr in self.object_attributes.items():
+            values[f"pose/{name}"] = getattr(env, attr).pose.raw_pose.to(torch.float32)
+        for name, key in self.graspable.items():
+            flag = info.get(key) if key else None
+            if flag is None:
+                flag = env.agent.is_grasping(getattr(env, self.object_attributes[name]))
+            values[f"grasped/{name}"] = column(flag)
+        values.update({k: column(v) for k, v in self.read_extra(env).items()})
+        return TaskState(values)
+
+    def object_frame(
+        self,
+        pose: torch.Tensor,
+        keypoints: dict[str, torch.Tensor | tuple[float, float, float]],
+        axes: dict[str, tuple[float, float, float]],
+    ) -> ObjectFrame:
+        """Build a frame, broadcasting constant local offsets/axes over the env dimension."""
+        n = pose.shape[0]
+
+        def batched(v: torch.Tensor | tuple[float, float, float]) -> torch.Tensor:
+            t = torch.as_tensor(v, dtype=pose.dtype, device=pose.device)
+            return t.expand(n, 3) if t.dim() == 1 else t
+
+        return ObjectFrame(
+            pose=pose,
+            keypoints={k: batched(v) for k, v in keypoints.items()},
+            axes={k: batched(v) for k, v in axes.items()},
+        )

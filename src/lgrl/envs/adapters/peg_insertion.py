@@ -1,0 +1,92 @@
+"""Adapter for ManiSkill's PegInsertionSide-v1: a peg (head = its +x end) and a box with a hole."""
+
+from __future__ import annotations
+
+from typing import Any
+
+import torch
+
+from lgrl.envs.adapters.base import TaskAdapter
+from lgrl.envs.scene import ObjectFrames, SceneDescription, SceneObject
+from lgrl.envs.state import TaskState
+
+
+class PegInsertionSideAdapter(TaskAdapter):
+    task_id = "PegInsertionSide-v1"
+    maniskill_id = "PegInsertionSide-v1"
+    instruction = "Pick up the peg and insert its head into the hole in the box from the side."
+    default_episode_steps = 100
+    reference_episode_steps = 75
+    object_attributes = {"Peg": "peg", "Hole": "box"}
+    graspable = {"Peg": None}
+    # Peg and box sizes are drawn once at reconfiguration; re-drawing them each reset costs 140 ms.
+    make_kwargs = {"reconfiguration_freq": 0}
+
+    def scene(self) -> SceneDescription:
+        return SceneDescription(
+            self.task_id,
+            self.instruction,
+            (
+                SceneObject(
+                    "Peg",
+                    "a long square peg lying on the table; its head is the end that must enter the hole",
+                    {
+                        "centroid": "centre of the peg",
+                        "head": "centre of the head end face",
+                        "end": "centre of the tail end face, opposite the head",
+                    },
+                    {
+                        "major_axis": "along the peg's length, pointing from end to head",
+                        "minor_axis": "across the peg, horizontal when it lies on the table",
+                        "z_axis": "across the peg, vertical when it lies on the table",
+                    },
+                ),
+                SceneObject(
+                    "Hole",
+                    "a square hole through a box fixed on the table, opening sideways",
+                    {
+                        "centroid": "centre of the hole, halfway through the box",
+                        "entrance": "centre of the hole's opening on the peg's side of the box",
+                    },
+                    {
+                        "insertion_axis": "the direction a peg travels when pushed into the hole",
+                        "z_axis": "vertical axis of the box",
+                    },
+                ),
+            ),
+        )
+
+    def extra_fields(self) -> tuple[tuple[str, tuple[int, ...]], ...]:
+        return (("peg_half_size", (3,)), ("hole_pose", (7,)), ("hole_radius", (1,)))
+
+    def read_extra(self, env: Any) -> dict[str, torch.Tensor]:
+        return {
+            "peg_half_size": env.peg_half_sizes,
+            "hole_pose": env.box_hole_pose.raw_pose,
+            "hole_radius": env.box_hole_radii,
+        }
+
+    def frames(self, state: TaskState) -> ObjectFrames:
+        half = state["peg_half_size"]
+        along = torch.zeros_like(half)
+        along[:, 0] = half[:, 0]
+        # The box is as deep (half extent along its x) as the peg is long (ManiSkill builds it so).
+        depth = torch.zeros_like(half)
+        depth[:, 0] = -half[:, 0]
+        axes = {
+            "major_axis": (1.0, 0.0, 0.0),
+            "minor_axis": (0.0, 1.0, 0.0),
+            "z_axis": (0.0, 0.0, 1.0),
+        }
+        return {
+            "Peg": self.object_frame(
+                state.object_pose("Peg"),
+                {"centroid": (0.0, 0.0, 0.0), "head": along, "end": -along},
+                axes,
+            ),
+            "Hole": self.object_frame(
+                state["hole_pose"],
+                {"centroid": (0.0, 0.0, 0.0), "entrance": depth},
+                {"insertion_axis": (1.0, 0.0, 0.0), "z_axis": (0.0, 0.0, 1.0)},
+            ),
+        }

@@ -1,0 +1,296 @@
+"""Batched environments: one interface over ManiSkill's CPU and GPU backends.
+
+``make_env(task_id, num_envs)`` returns a :class:`BatchedEnv` whose ``reset``/``step`` take and return
+torch tensors shaped ``(num_envs, ...)`` together with the privileged :class:`TaskState` the planner,
+parser and rewards need.
+
+Auto-reset semantics (the same on both backends): when an env's episode ends in ``step`` (terminated
+or truncated), it is reset within that same call. ``StepResult.obs``/``state`` then hold the first
+observation/state of its new episode, while ``final_obs``/``final_state`` hold the ones that ended the
+old episode. For envs that did not finish, ``final_obs`` equals ``obs``. Use ``final_obs`` as the
+``next_obs`` of a transition and ``obs`` to act next.
+
+CPU backend: ManiSkill allows one env per process on the CPU, so ``num_envs`` > 1 runs one env per
+worker process (``gymnasium.vector.AsyncVectorEnv`` around ManiSkill's ``CPUGymWrapper``); each worker
+packs its task state into ``info`` so no extra round trip is needed.
+GPU backend: ManiSkill's native batching in one process with partial resets by ``env_idx``. It is
+written against ManiSkill's documented GPU API and cannot be exercised on a machine without CUDA.
+"""
+
+from __future__ import annotations
+
+import functools
+from abc import ABC, abstractmethod
+from dataclasses import dataclass
+from typing import Any, Literal
+
+import gymnasium as gym
+import numpy as np
+import torch
+
+from lgrl.envs.adapters import TaskAdapter
+from lgrl.envs.registry import get_adapter
+from lgrl.envs.state import TaskState
+from lgrl.errors import InvalidOptionError
+
+Backend = Literal["cpu", "gpu"]
+STATE_INFO_KEY = "lgrl_state"
+
+
+@dataclass(frozen=True)
+class EnvSpec:
+    """Everything needed to build one task env, identically in every worker."""
+
+    task_id: str
+    obs_mode: str = "state"
+    control_mode: str = "pd_ee_delta_pose"
+    reward_mode: str = "sparse"
+    max_episode_steps: int | None = None
+    ignore_terminations: bool = False
+    render_mode: str | None = None
+
+    def gym_kwargs(self, adapter: TaskAdapter) -> dict[str, Any]:
+        kwargs: dict[str, Any] = dict(
+            obs_mode=self.obs_mode,
+            control_mode=self.control_mode,
+            reward_mode=self.reward_mode,
+            max_episode_steps=self.max_episode_steps or adapter.default_episode_steps,
+            **adapter.make_kwargs,
+        )
+        if self.render_mode:
+            kwargs["render_mode"] = self.render_mode
+        return kwargs
+
+
+@dataclass
+class StepResult:
+    """Outputs of one batched step; see the module docstring for the auto-reset semantics."""
+
+    obs: torch.Tensor
+    reward: torch.Tensor
+    terminated: torch.Tensor
+    truncated: torch.Tensor
+    state: TaskState
+    final_obs: torch.Tensor
+    final_state: TaskState
+
+    @property
+    def done(self) -> torch.Tensor:
+        return self.terminated | self.truncated
+
+
+class BatchedEnv(ABC):
+    """A batch of ``num_envs`` copies of one task, stepped together."""
+
+    def __init__(self, spec: EnvSpec, num_envs: int, device: torch.device):
+        self.spec = spec
+        self.adapter = get_adapter(spec.task_id)
+        self.num_envs = num_envs
+        self.device = device
+        self.max_episode_steps = spec.max_episode_steps or self.adapter.default_episode_steps
+        self.action_dim = 7
+        #: Seconds of simulated time per control step (ManiSkill's 1 / control_freq).
+        self.control_dt: float = 0.05
+        self.obs_dim: int = 0
+
+    @abstractmethod
+    def reset(self, seed: int | None = None) -> tuple[torch.Tensor, TaskState]:
+        """Reset every env; env i is seeded with ``seed + i`` when a seed is given."""
+
+    @abstractmethod
+    def step(self, action: torch.Tensor) -> StepResult:
+        """Apply (num_envs, 7) actions in [-1, 1]; auto-resets finished envs."""
+
+    @abstractmethod
+    def render(self) -> np.ndarray:
+        """RGB frames (num_envs, H, W, 3) uint8; needs ``render_mode='rgb_array'``."""
+
+    @abstractmethod
+    def close(self) -> None: ...
+
+    def __enter__(self) -> BatchedEnv:
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self.close()
+
+
+class _StateInInfo(gym.Wrapper):
+    """Worker-side wrapper: adds the packed task state to every ``info`` (reset and step)."""
+
+    def __init__(self, env: gym.Env, adapter: TaskAdapter):
+        super().__init__(env)
+        self.adapter = adapter
+        self.layout = adapter.layout()
+        self.control_dt = 1.0 / float(env.unwrapped.control_freq)
+
+    def _with_state(self, info: dict) -> dict:
+        state = self.adapter.read_state(self.env.unwrapped, info)
+        info[STATE_INFO_KEY] = self.layout.pack(state)[0].numpy()
+        return info
+
+    def reset(self, **kwargs: Any):
+        obs, info = self.env.reset(**kwargs)
+        return obs, self._with_state(info)
+
+    def step(self, action: Any):
+        obs, reward, terminated, truncated, info = self.env.step(action)
+        return obs, reward, terminated, truncated, self._with_state(info)
+
+
+def _make_cpu_worker(spec: EnvSpec) -> gym.Env:
+    import mani_skill.envs  # noqa: F401  (registers the ManiSkill tasks in this process)
+    from mani_skill.utils.wrappers.gymnasium import CPUGymWrapper
+
+    # One simulator per process on a few cores: intra-op threads would only fight each other.
+    torch.set_num_threads(1)
+    adapter = get_adapter(spec.task_id)
+    env = gym.make(adapter.maniskill_id, num_envs=1, sim_backend="cpu", **spec.gym_kwargs(adapter))
+    env = CPUGymWrapper(env, ignore_terminations=spec.ignore_terminations)
+    return _StateInInfo(env, adapter)
+
+
+class CpuBatchedEnv(BatchedEnv):
+    """``num_envs`` CPU simulators: in-process for one env, one worker process each otherwise."""
+
+    def __init__(self, spec: EnvSpec, num_envs: int, vectorization: str = "auto"):
+        super().__init__(spec, num_envs, torch.device("cpu"))
+        fns = [functools.partial(_make_cpu_worker, spec) for _ in range(num_envs)]
+        use_async = vectorization == "async" or (vectorization == "auto" and num_envs > 1)
+        self._vec = (
+            gym.vector.AsyncVectorEnv(fns, context="forkserver")
+            if use_async
+            else gym.vector.SyncVectorEnv(fns)
+        )
+        self._layout = self.adapter.layout()
+        self.obs_dim = int(np.prod(self._vec.single_observation_space.shape))
+        self.control_dt = float(self._vec.get_attr("control_dt")[0])
+
+    def _states(self, infos: Any) -> TaskState:
+        return self._layout.unpack(torch.as_tensor(np.stack(list(infos)), dtype=torch.float32))
+
+    def reset(self, seed: int | None = None) -> tuple[torch.Tensor, TaskState]:
+        seeds = None if seed is None else [seed + i for i in range(self.num_envs)]
+        obs, info = self._vec.reset(seed=seeds)
+        return torch.as_tensor(obs, dtype=torch.float32), self._states(info[STATE_INFO_KEY])
+
+    def step(self, action: torch.Tensor) -> StepResult:
+        obs, reward, terminated, truncated, info = self._vec.step(action.detach().cpu().numpy())
+        obs_t = torch.as_tensor(obs, dtype=torch.float32)
+        state = self._states(info[STATE_INFO_KEY])
+        final_obs, final_state = obs_t, state
+        done = np.logical_or(terminated, truncated)
+        if done.any():
+            final_obs = obs_t.clone()
+            final_flat = self._layout.pack(state).clone()
+            for i in np.flatnonzero(done):
+                final_obs[i] = torch.as_tensor(info["final_observation"][i], dtype=torch.float32)
+                final_flat[i] = torch.as_tensor(info["final_info"][i][STATE_INFO_KEY])
+            final_state = self._layout.unpack(final_flat)
+        return StepResult(
+            obs=obs_t,
+            reward=torch.as_tensor(reward, dtype=torch.float32),
+            terminated=torch.as_tensor(terminated, dtype=torch.bool),
+            truncated=torch.as_tensor(truncated, dtype=torch.bool),
+            state=state,
+            final_obs=final_obs,
+            final_state=final_state,
+        )
+
+    def render(self) -> np.ndarray:
+        return np.stack(self._vec.call("render"))
+
+    def close(self) -> None:
+        self._vec.close()
+
+
+class GpuBatchedEnv(BatchedEnv):
+    """All envs in one ManiSkill GPU simulation (``sim_backend='gpu'``), partial resets by index."""
+
+    def __init__(self, spec: EnvSpec, num_envs: int):
+        import mani_skill.envs  # noqa: F401
+
+        super().__init__(spec, num_envs, torch.device("cuda"))
+        self._env = gym.make(
+            self.adapter.maniskill_id,
+            num_envs=num_envs,
+            sim_backend="gpu",
+            **spec.gym_kwargs(self.adapter),
+        )
+        self._base = self._env.unwrapped
+        self.obs_dim = int(np.prod(self._base.single_observation_space.shape))
+        self.control_dt = 1.0 / float(self._base.control_freq)
+
+    def reset(self, seed: int | None = None) -> tuple[torch.Tensor, TaskState]:
+        obs, info = self._env.reset(seed=seed)
+        return obs.float(), self.adapter.read_state(self._base, info)
+
+    def step(self, action: torch.Tensor) -> StepResult:
+        obs, reward, terminated, truncated, info = self._env.step(action.to(self.device))
+        terminated = torch.as_tensor(terminated, device=self.device).bool().reshape(-1)
+        if self.spec.ignore_terminations:
+            terminated = torch.zeros_like(terminated)
+        truncated = torch.as_tensor(truncated, device=self.device).bool().reshape(-1)
+        truncated = truncated.expand_as(terminated)
+        obs = obs.float()
+        state = self.adapter.read_state(self._base, info)
+        final_obs, final_state = obs, state
+        done = terminated | truncated
+        if done.any():
+            final_obs, final_state = obs.clone(), state
+            obs, _ = self._env.reset(options={"env_idx": done.nonzero().reshape(-1)})
+            obs = obs.float()
+            state = self.adapter.read_state(self._base)
+        return StepResult(obs, reward.float(), terminated, truncated, state, final_obs, final_state)
+
+    def render(self) -> np.ndarray:
+        return self._env.render().cpu().numpy()
+
+    def close(self) -> None:
+        self._env.close()
+
+
+def make_env(
+    task_id: str,
+    num_envs: int,
+    backend: Backend = "cpu",
+    *,
+    obs_mode: str = "state",
+    control_mode: str = "pd_ee_delta_pose",
+    reward_mode: str = "sparse",
+    max_episode_steps: int | None = None,
+    ignore_terminations: bool = False,
+    render_mode: str | None = None,
+    vectorization: str = "auto",
+) -> BatchedEnv:
+    """Build a batched env of ``num_envs`` copies of ``task_id``.
+
+    ``max_episode_steps`` defaults to ManiSkill's length for the task. ``vectorization`` (CPU only):
+    ``auto`` = in-process for 1 env and a worker process per env otherwise, or force ``sync`` /
+    ``async``. Raises a one-line :class:`~lgrl.errors.LgrlError` for unknown tasks or bad options.
+    """
+    get_adapter(task_id)  # validate before spawning anything
+    if num_envs < 1:
+        raise InvalidOptionError(f"num_envs must be >= 1, got {num_envs}")
+    if vectorization not in ("auto", "sync", "async"):
+        raise InvalidOptionError(
+            f"vectorization must be auto, sync or async, got {vectorization!r}"
+        )
+    spec = EnvSpec(
+        task_id,
+        obs_mode,
+        control_mode,
+        reward_mode,
+        max_episode_steps,
+        ignore_terminations,
+        render_mode,
+    )
+    if backend == "cpu":
+        return CpuBatchedEnv(spec, num_envs, vectorization)
+    if backend == "gpu":
+        if not torch.cuda.is_available():
+            raise InvalidOptionError(
+                "backend 'gpu' needs a CUDA build of torch and an NVIDIA GPU; use backend 'cpu' here"
+            )
+        return GpuBatchedEnv(spec, num_envs)
+    raise InvalidOptionError(f"backend must be 'cpu' or 'gpu', got {backend!r}")

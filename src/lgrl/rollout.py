@@ -1,0 +1,102 @@
+"""Run whole episodes of a batched env under a policy and collect per-episode outcomes.
+
+Shared by ``lgrl rollout`` and evaluation: a policy is any callable mapping (obs, state) to
+(num_envs, 7) actions. Episodes are counted as they finish in any env, so with N envs the last batch
+may overshoot; exactly ``episodes`` outcomes are returned.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from dataclasses import dataclass, field
+
+import numpy as np
+import torch
+
+from lgrl.envs.batched import BatchedEnv
+from lgrl.envs.state import TaskState
+
+Policy = Callable[[torch.Tensor, TaskState], torch.Tensor]
+
+
+@dataclass
+class RolloutResult:
+    """Outcomes of finished episodes, in the order they ended."""
+
+    successes: list[bool] = field(default_factory=list)
+    returns: list[float] = field(default_factory=list)
+    lengths: list[int] = field(default_factory=list)
+    frames: list[np.ndarray] = field(default_factory=list)
+
+    @property
+    def episodes(self) -> int:
+        return len(self.successes)
+
+    @property
+    def success_rate(self) -> float:
+        return float(np.mean(self.successes)) if self.successes else 0.0
+
+    def to_dict(self) -> dict:
+        return {
+            "episodes": self.episodes,
+            "success_rate": self.success_rate,
+            "mean_return": float(np.mean(self.returns)) if self.returns else 0.0,
+            "mean_length": float(np.mean(self.lengths)) if self.lengths else 0.0,
+        }
+
+
+def zero_policy(obs: torch.Tensor, state: TaskState) -> torch.Tensor:
+    """Hold still with the gripper open."""
+    action = torch.zeros(obs.shape[0], 7, device=obs.device)
+    action[:, 6] = 1.0
+    return action
+
+
+def random_policy(seed: int = 0) -> Policy:
+    generator = torch.Generator().manual_seed(seed)
+
+    def act(obs: torch.Tensor, state: TaskState) -> torch.Tensor:
+        return (torch.rand(obs.shape[0], 7, generator=generator) * 2 - 1).to(obs.device)
+
+    return act
+
+
+def run_episodes(
+    env: BatchedEnv,
+    policy: Policy,
+    episodes: int,
+    seed: int | None = None,
+    record_frames: bool = False,
+    on_episode: Callable[[RolloutResult], None] | None = None,
+) -> RolloutResult:
+    """Step ``env`` under ``policy`` until ``episodes`` episodes have ended.
+
+    An episode succeeds if the task reported success at any step of it (ManiSkill's
+    ``success_once``), which is what the LGRL paper and ManiSkill's evaluations count.
+    ``record_frames`` keeps env 0's rendered frames (needs ``render_mode='rgb_array'``).
+    """
+    result = RolloutResult()
+    obs, state = env.reset(seed=seed)
+    ever_success = state.success.clone()
+    returns = torch.zeros(env.num_envs)
+    lengths = torch.zeros(env.num_envs, dtype=torch.long)
+    while result.episodes < episodes:
+        if record_frames:
+            result.frames.append(env.render()[0])
+        step = env.step(policy(obs, state))
+        returns += step.reward.cpu()
+        lengths += 1
+        ever_success |= step.final_state.success.cpu()
+        for i in torch.nonzero(step.done.cpu()).reshape(-1).tolist():
+            if result.episodes >= episodes:
+                break
+            result.successes.append(bool(ever_success[i]))
+            result.returns.append(float(returns[i]))
+            result.lengths.append(int(lengths[i]))
+            if on_episode:
+                on_episode(result)
+        done = step.done.cpu()
+        returns[done], lengths[done] = 0.0, 0
+        ever_success = torch.where(done, step.state.success.cpu(), ever_success)
+        obs, state = step.obs, step.state
+    return result

@@ -1,0 +1,68 @@
+"""The batched env layer: shapes, auto-reset semantics, workers, and option errors."""
+
+from __future__ import annotations
+
+import pytest
+import torch
+
+from lgrl.envs.batched import make_env
+from lgrl.errors import InvalidOptionError, UnknownTaskError
+
+pytestmark = pytest.mark.sim
+
+
+def test_unknown_task_names_known_tasks() -> None:
+    with pytest.raises(UnknownTaskError) as err:
+        make_env("NoSuchTask-v1", 1)
+    message = str(err.value)
+    assert "\n" not in message
+    assert "PickCube-v1" in message and "PegInsertionSide-v1" in message
+
+
+@pytest.mark.parametrize(
+    "kwargs, fragment",
+    [
+        ({"num_envs": 0}, "num_envs"),
+        ({"num_envs": 1, "backend": "tpu"}, "backend"),
+        ({"num_envs": 1, "backend": "gpu"}, "cpu"),
+    ],
+)
+def test_bad_options_fail_with_one_line(kwargs: dict, fragment: str) -> None:
+    if kwargs.get("backend") == "gpu" and torch.cuda.is_available():
+        pytest.skip("a GPU is present")
+    with pytest.raises(InvalidOptionError, match=fragment):
+        make_env("PickCube-v1", **kwargs)
+
+
+def test_two_workers_auto_reset_semantics() -> None:
+    steps = 5
+    # ignore_terminations: PickCube sometimes spawns its goal on the cube (instant success).
+    with make_env("PickCube-v1", 2, max_episode_steps=steps, ignore_terminations=True) as env:
+        obs, state = env.reset(seed=7)
+        assert obs.shape == (2, env.obs_dim) and obs.dtype == torch.float32
+        assert state.tcp_pose.shape == (2, 7)
+        assert not torch.equal(state.object_pose("Cube")[0], state.object_pose("Cube")[1])
+        hold = torch.zeros(2, 7)
+        hold[:, 6] = 1.0
+        for t in range(1, steps + 1):
+            out = env.step(hold)
+            assert out.reward.shape == (2,) and out.done.shape == (2,)
+            if t < steps:
+                assert not out.done.any()
+                assert torch.equal(out.final_obs, out.obs)
+        # Time limit reached in both envs: they were reset within the step.
+        assert out.truncated.all()
+        assert not torch.allclose(out.final_obs, out.obs)
+        cube_before = out.final_state.object_pose("Cube")[:, :3]
+        cube_after = out.state.object_pose("Cube")[:, :3]
+        assert (cube_before - cube_after).norm(
+            dim=-1
+        ).min() > 1e-4, "new episode, new cube position"
+
+
+def test_seeded_reset_is_reproducible(pick_cube_env) -> None:
+    first, _ = pick_cube_env.reset(seed=11)
+    again, _ = pick_cube_env.reset(seed=11)
+    other, _ = pick_cube_env.reset(seed=12)
+    assert torch.equal(first, again)
+    assert not torch.equal(first, other)
