@@ -13,7 +13,7 @@ import sys
 
 from lgrl.errors import LgrlError
 
-COMMAND_MODULES = ("doctor", "tasks", "rollout")
+COMMAND_MODULES = ("doctor", "tasks", "rollout", "plan")
 
 
 def build_parser() -> argparse.ArgumentParser:

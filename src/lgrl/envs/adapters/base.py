@@ -53,6 +53,7 @@ class TaskAdapter(ABC):
         fields: list[tuple[str, tuple[int, ...]]] = [
             ("tcp_pose", (7,)),
             ("gripper_opening", (1,)),
+            ("arm_qvel", (7,)),
             ("success", (1,)),
         ]
         fields += [(f"pose/{name}", (7,)) for name in self.object_attributes]
@@ -76,6 +77,7 @@ class TaskAdapter(ABC):
         values: dict[str, torch.Tensor] = {
             "tcp_pose": env.agent.tcp.pose.raw_pose.to(torch.float32),
             "gripper_opening": column(qpos[:, -2:].sum(-1)),
+            "arm_qvel": column(env.agent.robot.get_qvel()[:, :7]),
             "success": column(info["success"]),
         }
         for name, attr in self.object_attributes.items():

@@ -1,0 +1,143 @@
+"""Disk cache of LLM calls, so planning is reproducible and re-runs cost nothing.
+
+Each entry is one JSON file named by the sha256 of the canonical request (model, messages,
+parameters, prompt version) — never a pickle, so a cache directory is safe to share and to read.
+The server URL and the API key are not part of a request: a cached answer is reusable across
+servers that serve the same model name, and no secret is ever written.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import json
+import logging
+import os
+from dataclasses import dataclass, field
+from datetime import UTC, datetime
+from enum import Enum
+from pathlib import Path
+
+from lgrl.fileio import atomic_write_text
+from lgrl.llm.client import ChatBackend, ChatRequest
+from lgrl.llm.errors import LLMCacheMissError, LLMConfigError
+
+log = logging.getLogger(__name__)
+
+CACHE_FORMAT = 1
+
+
+class CacheMode(str, Enum):
+    """How :class:`CachedChat` uses the cache."""
+
+    USE = "use"  # serve hits, ask the server on a miss and store the answer
+    REFRESH = "refresh"  # always ask the server, overwrite the entry
+    OFF = "off"  # neither read nor write
+    REPLAY = "replay"  # offline: serve hits only, a miss is an error
+
+
+def default_cache_dir() -> Path:
+    """``$LGRL_CACHE_DIR``, else ``$XDG_CACHE_HOME/lgrl/llm``, else ``~/.cache/lgrl/llm``."""
+    if env := os.environ.get("LGRL_CACHE_DIR"):
+        return Path(env)
+    base = os.environ.get("XDG_CACHE_HOME") or Path.home() / ".cache"
+    return Path(base) / "lgrl" / "llm"
+
+
+def request_key(request: ChatRequest) -> str:
+    """sha256 hex digest of the request's canonical JSON."""
+    canonical = json.dumps(
+        request.to_dict(), sort_keys=True, ensure_ascii=False, separators=(",", ":")
+    )
+    return hashlib.sha256(canonical.encode("utf-8")).hexdigest()
+
+
+@dataclass(frozen=True)
+class DiskCache:
+    """Entries at ``directory/<key[:2]>/<key>.json``, each holding the request and the reply."""
+
+    directory: Path
+
+    def path(self, key: str) -> Path:
+        return Path(self.directory) / key[:2] / f"{key}.json"
+
+    def get(self, key: str) -> str | None:
+        """The cached reply text, or None; an unreadable entry counts as a miss (and is logged)."""
+        path = self.path(key)
+        try:
+            record = json.loads(path.read_text(encoding="utf-8"))
+        except FileNotFoundError:
+            return None
+        except (OSError, ValueError) as err:
+            log.warning("ignoring unreadable LLM cache entry %s (%s)", path, err)
+            return None
+        reply = record.get("response") if isinstance(record, dict) else None
+        if not isinstance(reply, str) or record.get("key") != key:
+            log.warning("ignoring malformed LLM cache entry %s", path)
+            return None
+        return reply
+
+    def put(self, key: str, request: ChatRequest, reply: str) -> Path:
+        record = {
+            "format": CACHE_FORMAT,
+            "key": key,
+            "created": datetime.now(UTC).isoformat(timespec="seconds"),
+            "request": request.to_dict(),
+            "response": reply,
+        }
+        return atomic_write_text(
+            self.path(key), json.dumps(record, indent=2, ensure_ascii=False) + "\n"
+        )
+
+
+@dataclass
+class CallStats:
+    """``calls`` asked of the LLM; ``hits`` of them were served by the cache."""
+
+    calls: int = 0
+    hits: int = 0
+
+    @property
+    def sent(self) -> int:
+        return self.calls - self.hits
+
+
+@dataclass
+class CachedChat:
+    """A :class:`ChatBackend` that puts a :class:`DiskCache` in front of another backend.
+
+    ``backend`` may be None only in replay mode (nothing is ever sent).
+    """
+
+    backend: ChatBackend | None
+    cache: DiskCache | None
+    mode: CacheMode = CacheMode.USE
+    stats: CallStats = field(default_factory=CallStats)
+
+    def __post_init__(self) -> None:
+        self.mode = CacheMode(self.mode)
+        if self.mode is not CacheMode.OFF and self.cache is None:
+            raise LLMConfigError(f"cache mode {self.mode.value!r} needs a cache directory")
+        if self.backend is None and self.mode is not CacheMode.REPLAY:
+            raise LLMConfigError(f"cache mode {self.mode.value!r} needs an LLM server to ask")
+
+    def complete(self, request: ChatRequest) -> str:
+        self.stats.calls += 1
+        key = request_key(request)
+        if self.mode in (CacheMode.USE, CacheMode.REPLAY):
+            assert self.cache is not None
+            reply = self.cache.get(key)
+            if reply is not None:
+                self.stats.hits += 1
+                return reply
+            if self.mode is CacheMode.REPLAY:
+                raise LLMCacheMissError(
+                    f"replay mode: no cached answer for a {request.prompt_version or 'chat'} request "
+                    f"to {request.model} in {self.cache.directory} (key {key[:12]}); run once with a "
+                    "server to fill the cache"
+                )
+        assert self.backend is not None
+        reply = self.backend.complete(request)
+        if self.mode is not CacheMode.OFF:
+            assert self.cache is not None
+            self.cache.put(key, request, reply)
+        return reply

@@ -1,0 +1,208 @@
+"""Chat completions from any OpenAI-compatible server (OpenAI, vLLM, Ollama, llama.cpp) via ``openai``.
+
+The SDK's own retries are switched off (``max_retries=0``) and done here instead, so that every
+attempt is counted, the budget is explicit and each retry is logged. Transient failures (429, 408,
+409, 5xx, timeouts, connection errors) are retried with capped exponential backoff; anything else
+fails at once with a message naming the server. The API key lives only inside the SDK client: it is
+not part of a request, so it can reach neither the cache nor a log line, and error texts are scrubbed
+of it in case a server echoes it back.
+"""
+
+from __future__ import annotations
+
+import logging
+import os
+import time
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass, field
+from typing import Any, Protocol
+
+import openai
+
+from lgrl.llm.errors import (
+    LLMConfigError,
+    LLMRequestError,
+    LLMResponseError,
+    LLMRetriesExhaustedError,
+)
+
+log = logging.getLogger(__name__)
+
+#: Environment variables read for the API key, first match wins.
+API_KEY_ENV_VARS: tuple[str, ...] = ("LGRL_LLM_API_KEY", "OPENAI_API_KEY")
+_TRANSIENT_STATUS = frozenset({408, 409, 429})
+
+
+@dataclass(frozen=True)
+class ChatRequest:
+    """Everything that determines an answer; its canonical dict is the cache key's input."""
+
+    model: str
+    messages: tuple[tuple[str, str], ...]
+    temperature: float = 0.0
+    max_tokens: int | None = None
+    #: Identifies the prompt template (name and content hash) that produced ``messages``.
+    prompt_version: str = ""
+
+    @classmethod
+    def build(cls, model: str, messages: Sequence[dict[str, str]], **params: Any) -> ChatRequest:
+        return cls(model, tuple((m["role"], m["content"]) for m in messages), **params)
+
+    def message_dicts(self) -> list[dict[str, str]]:
+        return [{"role": role, "content": content} for role, content in self.messages]
+
+    def to_dict(self) -> dict[str, Any]:
+        return {
+            "model": self.model,
+            "messages": self.message_dicts(),
+            "temperature": self.temperature,
+            "max_tokens": self.max_tokens,
+            "prompt_version": self.prompt_version,
+        }
+
+
+class ChatBackend(Protocol):
+    """Anything that turns a request into the assistant's reply text."""
+
+    def complete(self, request: ChatRequest) -> str: ...
+
+
+@dataclass(frozen=True)
+class RetryPolicy:
+    """Bounded retries: ``max_retries`` after the first attempt, delays doubling up to a cap."""
+
+    max_retries: int = 3
+    backoff_s: float = 0.5
+    max_backoff_s: float = 8.0
+
+    def delay(self, retry_index: int, retry_after_s: float | None = None) -> float:
+        """Seconds to wait before retry ``retry_index`` (0-based); honours Retry-After up to the cap."""
+        wait = self.backoff_s * (2.0**retry_index)
+        if retry_after_s is not None:
+            wait = max(wait, retry_after_s)
+        return min(wait, self.max_backoff_s)
+
+
+def api_key_from_env(names: Sequence[str] = API_KEY_ENV_VARS) -> str:
+    """The first non-empty variable of ``names``; a one-line error naming them all otherwise."""
+    for name in names:
+        value = os.environ.get(name, "").strip()
+        if value:
+            return value
+    raise LLMConfigError(
+        f"no API key: set {' or '.join(names)} (a local server accepts any non-empty value)"
+    )
+
+
+@dataclass
+class _Transient(Exception):
+    reason: str
+    retry_after_s: float | None = None
+
+
+@dataclass
+class OpenAIChatBackend:
+    """A :class:`ChatBackend` talking to one server; ``requests`` counts HTTP attempts made."""
+
+    api_key: str = field(repr=False)
+    base_url: str | None = None
+    timeout_s: float = 120.0
+    retry: RetryPolicy = field(default_factory=RetryPolicy)
+    sleep: Callable[[float], None] = field(default=time.sleep, repr=False)
+    requests: int = field(default=0, init=False)
+
+    def __post_init__(self) -> None:
+        if not self.api_key:
+            raise LLMConfigError(f"empty API key; set {' or '.join(API_KEY_ENV_VARS)}")
+        self._client = openai.OpenAI(
+            api_key=self.api_key, base_url=self.base_url, timeout=self.timeout_s, max_retries=0
+        )
+        self.server = str(self._client.base_url).rstrip("/")
+
+    def complete(self, request: ChatRequest) -> str:
+        attempts = self.retry.max_retries + 1
+        last: _Transient | None = None
+        for attempt in range(attempts):
+            self.requests += 1
+            try:
+                return self._attempt(request)
+            except _Transient as failure:
+                last = failure
+                if attempt + 1 == attempts:
+                    break
+                wait = self.retry.delay(attempt, failure.retry_after_s)
+                log.warning(
+                    "LLM request to %s failed (%s); retry %d/%d in %.2g s",
+                    self.server,
+                    failure.reason,
+                    attempt + 1,
+                    self.retry.max_retries,
+                    wait,
+                )
+                self.sleep(wait)
+        assert last is not None
+        raise LLMRetriesExhaustedError(
+            f"LLM server {self.server} failed {attempts} attempt(s) in a row, last: {last.reason}"
+        )
+
+    def _attempt(self, request: ChatRequest) -> str:
+        """One HTTP request; raises :class:`_Transient` for failures worth retrying."""
+        params: dict[str, Any] = {"temperature": request.temperature}
+        if request.max_tokens is not None:
+            params["max_tokens"] = request.max_tokens
+        try:
+            response = self._client.chat.completions.create(
+                model=request.model, messages=request.message_dicts(), **params
+            )
+        except openai.APITimeoutError:
+            raise _Transient(f"no answer within {self.timeout_s:g} s") from None
+        except openai.APIConnectionError as err:
+            raise _Transient(f"connection error: {self._scrub(_root_cause(err))}") from None
+        except openai.APIStatusError as err:
+            reason = f"HTTP {err.status_code}: {self._scrub(_one_line(err.message))}"
+            if err.status_code in _TRANSIENT_STATUS or err.status_code >= 500:
+                raise _Transient(reason, _retry_after(err)) from None
+            raise LLMRequestError(
+                f"LLM server {self.server} refused the request ({reason})"
+            ) from None
+        except (openai.APIResponseValidationError, ValueError) as err:
+            raise self._not_a_completion(f"unreadable response ({_one_line(str(err))})") from None
+        return self._reply_text(response)
+
+    def _reply_text(self, response: Any) -> str:
+        if isinstance(response, str):
+            raise self._not_a_completion(f"a non-JSON body: {_one_line(response)[:80]!r}")
+        choices = getattr(response, "choices", None)
+        if not isinstance(choices, list) or not choices:
+            raise self._not_a_completion("JSON without 'choices'")
+        content = getattr(getattr(choices[0], "message", None), "content", None)
+        if not isinstance(content, str):
+            raise self._not_a_completion("a choice without message text")
+        return content
+
+    def _not_a_completion(self, what: str) -> LLMResponseError:
+        return LLMResponseError(
+            f"LLM server {self.server} answered {self._scrub(what)} instead of a chat completion; "
+            "is the base URL an OpenAI-compatible endpoint (usually ending in /v1)?"
+        )
+
+    def _scrub(self, text: str) -> str:
+        return text.replace(self.api_key, "***")
+
+
+def _one_line(text: str) -> str:
+    return " ".join(str(text).split())
+
+
+def _root_cause(err: BaseException) -> str:
+    """The innermost cause's text: 'Connection refused' says more than 'Connection error.'."""
+    while err.__cause__ is not None:
+        err = err.__cause__
+    return _one_line(f"{type(err).__name__}: {err}")
+
+
+def _retry_after(err: openai.APIStatusError) -> float | None:
+    try:
+        return float(err.response.headers.get("retry-after", ""))
+    except (TypeError, ValueError):
+        return None

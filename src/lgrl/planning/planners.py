@@ -1,0 +1,211 @@
+"""The three LLM planners of LGRL (Algorithm 1): task planner T, modality identifier M, affordance
+planner Ψ (one prompt for pick poses, one for transport goals).
+
+``T(instruction, scene)`` gives n primitives; ``M`` gives m_j alternatives in words for each; ``Ψ``
+gives a symbolic pose spec for each alternative — 1 + n + Σm calls when every answer is valid.
+Every answer is untrusted text: it is parsed as JSON data, validated against its schema and the
+scene, and on failure re-asked with the problem appended (``max_attempts`` in all), then a
+:class:`PlanningError` names the planner and what was wrong.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass
+from datetime import UTC, datetime
+from typing import Any, TypeVar
+
+from pydantic import ValidationError
+
+from lgrl.envs.scene import SceneDescription
+from lgrl.errors import LgrlError
+from lgrl.llm.client import ChatBackend, ChatRequest
+from lgrl.llm.jsonparse import NoJSONError, extract_json
+from lgrl.planning.scene_check import (
+    pick_spec_problems,
+    task_plan_problems,
+    transport_spec_problems,
+)
+from lgrl.planning.schemas import (
+    ModalityAnswer,
+    PickCall,
+    PickSpec,
+    PickStep,
+    Plan,
+    Provenance,
+    TaskPlanAnswer,
+    TransportCall,
+    TransportSpec,
+    TransportStep,
+    describe_validation_error,
+)
+from lgrl.planning.templates import PromptTemplate, load_prompt
+from lgrl.planning.text import render_calls, render_scene
+
+T = TypeVar("T")
+Call = PickCall | TransportCall
+
+#: Prompt file of each planner, in the order Algorithm 1 calls them.
+PROMPTS = {
+    "task": "task_planner",
+    "modality": "modality_identifier",
+    "pick": "pick_affordance",
+    "transport": "transport_affordance",
+}
+_TITLES = {
+    "task": "task planner",
+    "modality": "affordance modality identifier",
+    "pick": "pick affordance planner",
+    "transport": "transport affordance planner",
+}
+_REASK = "reask"
+#: Free-text key the prompts allow before the answer; dropped before validation.
+_REASONING_KEY = "reasoning"
+
+
+class PlanningError(LgrlError, RuntimeError):
+    """A planner gave no valid answer within its attempts."""
+
+
+class AnswerProblem(ValueError):
+    """An answer that parsed but does not fit the scene; the message is sent back to the LLM."""
+
+
+@dataclass
+class LLMPlanner:
+    """Runs Algorithm 1 against one chat backend (a server, a cache in front of one, or a fake)."""
+
+    chat: ChatBackend
+    model: str
+    temperature: float = 0.0
+    max_tokens: int | None = 1024
+    max_attempts: int = 3
+
+    def plan(self, scene: SceneDescription, instruction: str | None = None) -> Plan:
+        """The full plan: primitives, their alternatives and a pose spec for each."""
+        instruction = instruction or scene.instruction
+        context = _Context(render_scene(scene), instruction)
+        calls = self.task_plan(scene, context)
+        context.plan = render_calls(calls)
+        steps: list[PickStep | TransportStep] = []
+        for index, call in enumerate(calls):
+            descriptions = self.modalities(context, call, index, len(calls))
+            alternatives = [
+                {"description": d, "spec": self.affordance(scene, context, call, d)}
+                for d in descriptions
+            ]
+            step_type = PickStep if isinstance(call, PickCall) else TransportStep
+            steps.append(step_type(**call.model_dump(), alternatives=alternatives))
+        return Plan(
+            task=scene.task_id,
+            instruction=instruction,
+            provenance=self.provenance(),
+            primitives=steps,
+        )
+
+    def provenance(self) -> Provenance:
+        return Provenance(
+            source="llm",
+            model=self.model,
+            date=datetime.now(UTC).date().isoformat(),
+            temperature=self.temperature,
+            prompts={name: load_prompt(file).version for name, file in PROMPTS.items()},
+        )
+
+    def task_plan(self, scene: SceneDescription, context: _Context) -> list[Call]:
+        """T: the ordered primitive calls."""
+
+        def check(data: Any) -> list[Call]:
+            calls = TaskPlanAnswer.model_validate(data).primitives
+            _raise_problems(task_plan_problems(scene, calls))
+            return calls
+
+        return self._ask("task", "", check, scene=context.scene, instruction=context.instruction)
+
+    def modalities(self, context: _Context, call: Call, index: int, count: int) -> list[str]:
+        """M: the alternatives of one primitive, in words."""
+        return self._ask(
+            "modality",
+            f" for {call.signature()}",
+            lambda data: ModalityAnswer.model_validate(data).alternatives,
+            **context.values(),
+            primitive=f"step {index + 1} of {count}: {call.signature()}",
+        )
+
+    def affordance(
+        self, scene: SceneDescription, context: _Context, call: Call, alternative: str
+    ) -> PickSpec | TransportSpec:
+        """Ψ: the symbolic pose spec of one alternative (pick pose or transport goal)."""
+        if isinstance(call, PickCall):
+            planner, spec_type, problems = "pick", PickSpec, pick_spec_problems
+        else:
+            planner, spec_type, problems = "transport", TransportSpec, transport_spec_problems
+
+        def check(data: Any) -> PickSpec | TransportSpec:
+            spec = spec_type.model_validate(data)
+            _raise_problems(problems(scene, call, spec))
+            return spec
+
+        return self._ask(
+            planner,
+            f" for {call.signature()} {alternative!r}",
+            check,
+            **context.values(),
+            primitive=call.signature(),
+            alternative=alternative,
+        )
+
+    def _ask(self, planner: str, subject: str, check: Callable[[Any], T], **values: str) -> T:
+        """One planner query with bounded re-asks; ``check`` turns parsed JSON into the answer.
+
+        ``subject`` (e.g. `` for pick(Peg)``) only serves the error message.
+        """
+        template = load_prompt(PROMPTS[planner])
+        messages = template.render(**values)
+        problem = ""
+        for _ in range(self.max_attempts):
+            reply = self.chat.complete(self._request(template, messages))
+            try:
+                return check(_without_reasoning(extract_json(reply)))
+            except ValidationError as err:
+                problem = f"the JSON does not match the required format ({describe_validation_error(err)})"
+            except (NoJSONError, AnswerProblem) as err:
+                problem = str(err)
+            reask = load_prompt(_REASK).render(problem=problem)
+            messages = [*messages, {"role": "assistant", "content": reply}, *reask]
+        raise PlanningError(
+            f"the {_TITLES[planner]}{subject} gave no valid answer in {self.max_attempts} attempt(s); "
+            f"last problem: {problem}"
+        )
+
+    def _request(self, template: PromptTemplate, messages: Sequence[dict[str, str]]) -> ChatRequest:
+        return ChatRequest.build(
+            self.model,
+            messages,
+            temperature=self.temperature,
+            max_tokens=self.max_tokens,
+            prompt_version=template.version,
+        )
+
+
+@dataclass
+class _Context:
+    """Text every downstream prompt repeats: the scene, the instruction and the task plan."""
+
+    scene: str
+    instruction: str
+    plan: str = ""
+
+    def values(self) -> dict[str, str]:
+        return {"scene": self.scene, "instruction": self.instruction, "plan": self.plan}
+
+
+def _without_reasoning(data: Any) -> Any:
+    if isinstance(data, dict):
+        return {k: v for k, v in data.items() if k != _REASONING_KEY}
+    return data
+
+
+def _raise_problems(problems: list[str]) -> None:
+    if problems:
+        raise AnswerProblem("; ".join(problems))

@@ -1,0 +1,100 @@
+"""Stored plans: the shipped reference plans, and loading/saving plan files with full validation.
+
+Training reads a plan from here and makes no LLM call. A file is trusted no more than an LLM answer:
+it is checked against the schema and against the task's scene, and any problem is one line.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+from importlib.resources import files
+from pathlib import Path
+
+from pydantic import ValidationError
+
+from lgrl.envs.scene import SceneDescription
+from lgrl.errors import LgrlError
+from lgrl.fileio import atomic_write_text
+from lgrl.planning.scene_check import plan_problems
+from lgrl.planning.schemas import Plan, describe_validation_error
+
+
+class PlanFileError(LgrlError, ValueError):
+    """A plan file that is missing, not JSON, not a plan, or names what the scene lacks."""
+
+
+def shipped_plans_dir() -> Path:
+    return Path(str(files("lgrl.planning") / "plans"))
+
+
+def shipped_plan_path(task_id: str) -> Path:
+    return shipped_plans_dir() / f"{task_id}.json"
+
+
+def plan_to_json(plan: Plan) -> str:
+    """The file format: the plan's dict, indented, with a trailing newline."""
+    return json.dumps(plan.to_json_dict(), indent=2, ensure_ascii=False) + "\n"
+
+
+def save_plan(plan: Plan, path: str | os.PathLike[str]) -> Path:
+    """Write ``plan`` atomically (a reader never sees half a file)."""
+    try:
+        return atomic_write_text(path, plan_to_json(plan))
+    except OSError as err:
+        raise PlanFileError(f"cannot write plan file {path}: {err.strerror or err}") from None
+
+
+def scene_for_task(task_id: str) -> SceneDescription:
+    """The scene of a registered task; :class:`UnknownTaskError` otherwise."""
+    from lgrl.envs.registry import get_adapter  # the registry pulls in every adapter: import late
+
+    return get_adapter(task_id).scene()
+
+
+def validate_plan(data: object, source: str, scene: SceneDescription | None = None) -> Plan:
+    """Plan from parsed JSON, checked against ``scene`` (default: the scene of the plan's task)."""
+    try:
+        plan = Plan.model_validate(data)
+    except ValidationError as err:
+        raise PlanFileError(
+            f"{source} is not a valid plan: {describe_validation_error(err)}"
+        ) from None
+    scene = scene or scene_for_task(plan.task)
+    if problems := plan_problems(scene, plan):
+        raise PlanFileError(
+            f"{source} does not fit the {scene.task_id} scene: {'; '.join(problems)}"
+        )
+    return plan
+
+
+def load_plan(task_or_path: str | os.PathLike[str], scene: SceneDescription | None = None) -> Plan:
+    """A validated plan from a file path, or the shipped plan of a task id."""
+    path, task_id = _locate(task_or_path)
+    try:
+        text = path.read_text(encoding="utf-8")
+    except FileNotFoundError:
+        if task_id is not None:
+            raise PlanFileError(
+                f"no shipped plan for {task_id}; make one with: lgrl plan {task_id} --llm openai --out FILE"
+            ) from None
+        raise PlanFileError(f"plan file {path} does not exist") from None
+    except (OSError, UnicodeDecodeError) as err:
+        raise PlanFileError(f"cannot read plan file {path}: {err}") from None
+    try:
+        data = json.loads(text)
+    except json.JSONDecodeError as err:
+        raise PlanFileError(f"plan file {path} is not JSON: {err}") from None
+    plan = validate_plan(data, f"plan file {path}", scene)
+    if task_id is not None and plan.task != task_id:
+        raise PlanFileError(f"plan file {path} is for task {plan.task!r}, not {task_id!r}")
+    return plan
+
+
+def _locate(task_or_path: str | os.PathLike[str]) -> tuple[Path, str | None]:
+    """(file, task id if it was given as one). Anything path-like (``.json``, a separator) is a file."""
+    text = os.fspath(task_or_path)
+    if isinstance(task_or_path, os.PathLike) or text.endswith(".json") or os.sep in text:
+        return Path(text), None
+    scene_for_task(text)  # unknown task ids fail here, naming the known ones
+    return shipped_plan_path(text), text

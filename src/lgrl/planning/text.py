@@ -1,0 +1,70 @@
+"""Plain-text renderings: the scene block every planner prompt starts from, and plans for people."""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+
+from lgrl.envs.scene import DEFAULT_AXIS, WORLD_AXES, SceneDescription
+from lgrl.planning.schemas import PickCall, PickSpec, Plan, TransportCall, TransportSpec
+
+_WORLD_AXIS_WORDS = {
+    "ABSOLUTE_VERTICAL": "world up",
+    "ABSOLUTE_DOWN": "world down, towards the table",
+    "WORLD_X": "horizontal, away from the robot base",
+    "WORLD_Y": "horizontal, to the robot's left",
+}
+
+
+def render_scene(scene: SceneDescription) -> str:
+    """Objects with their keypoints and axes (as the exact references a plan must use)."""
+    lines = [f"Task id: {scene.task_id}", "", "Objects:"]
+    for obj in scene.objects:
+        lines.append(f"- {obj.name}: {obj.description}")
+        lines.append("  keypoints:")
+        lines += [f"    {obj.name}.{name}: {words}" for name, words in obj.keypoints.items()]
+        if obj.axes:
+            lines.append("  axes (unit vectors attached to the object):")
+            lines += [f"    {obj.name}.{name}: {words}" for name, words in obj.axes.items()]
+        else:
+            lines.append("  axes: none")
+    lines += ["", "World axes (fixed):"]
+    for name, vec in WORLD_AXES.items():
+        words = _WORLD_AXIS_WORDS.get(name)
+        lines.append(f"    {name}: {vec}" + (f", {words}" if words else ""))
+    lines.append(f"    {DEFAULT_AXIS}: leave the choice of this axis to the controller")
+    if scene.notes:
+        lines += ["", "Notes:"] + [f"- {note}" for note in scene.notes]
+    return "\n".join(lines)
+
+
+def render_calls(calls: Sequence[PickCall | TransportCall]) -> str:
+    """Numbered primitive calls, e.g. ``1. pick(Peg)``."""
+    return "\n".join(f"{i + 1}. {call.signature()}" for i, call in enumerate(calls))
+
+
+def describe_spec(spec: PickSpec | TransportSpec) -> str:
+    """One line per pose spec, e.g. ``grasp at Peg.end, gripper z: ABSOLUTE_VERTICAL, x: Peg.major_axis``."""
+    if isinstance(spec, PickSpec):
+        return f"grasp at {spec.position}, gripper z: {spec.z_axis}, x: {spec.x_axis}"
+    aligned = ", ".join(f"{a} -> {b}" for a, b in spec.aligned_axes) or "keep orientation"
+    offset = f" + {spec.offset:g} m" if spec.offset else ""
+    return (
+        f"{spec.object_keypoint} -> {spec.target_keypoint}{offset}; align: {aligned}; "
+        f"approach along {spec.approach_axis}"
+    )
+
+
+def render_plan(plan: Plan) -> str:
+    """The plan for reading: provenance, then each primitive with its alternatives."""
+    prov = plan.provenance
+    who = ", ".join(
+        f"{k}: {v}" for k, v in prov.model_dump(exclude_none=True).items() if isinstance(v, str)
+    )
+    lines = [f"Plan for {plan.task} ({who})", f"Instruction: {plan.instruction}"]
+    for i, step in enumerate(plan.primitives):
+        count = len(step.alternatives)
+        lines.append(f"{i + 1}. {step.signature()}: {count} alternative{'s' if count != 1 else ''}")
+        for j, alt in enumerate(step.alternatives):
+            lines.append(f"   {chr(ord('a') + j)}) {alt.description}")
+            lines.append(f"      {describe_spec(alt.spec)}")
+    return "\n".join(lines)

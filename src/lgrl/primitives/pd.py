@@ -1,0 +1,55 @@
+"""The PD base controller: move the TCP linearly towards a target pose with gain and speed limits."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import torch
+
+from lgrl.control import EEDeltaPoseMapping
+from lgrl.geometry import quat_conjugate, quat_multiply, quat_to_axis_angle
+
+
+@dataclass(frozen=True)
+class PDGains:
+    """Proportional gains (1/s) and speed limits of the base controller.
+
+    The damping ("D") term is the joint-level PD inside ManiSkill's controller; this layer adds the
+    proportional pull and the velocity limits, which keeps the motion a straight line at capped speed.
+    """
+
+    kp_position: float = 10.0
+    kp_rotation: float = 8.0
+    #: Free-space and fine (contact / insertion) speed limits, m/s.
+    max_speed: float = 0.6
+    fine_speed: float = 0.12
+    max_angular_speed: float = 0.75
+
+
+def pose_error(
+    tcp_pose: torch.Tensor, target_pose: torch.Tensor
+) -> tuple[torch.Tensor, torch.Tensor]:
+    """World-frame position error (N, 3) and rotation-vector error (N, 3) from TCP to target."""
+    rot = quat_to_axis_angle(quat_multiply(target_pose[:, 3:7], quat_conjugate(tcp_pose[:, 3:7])))
+    return target_pose[:, :3] - tcp_pose[:, :3], rot
+
+
+def _limit_norm(v: torch.Tensor, limit: torch.Tensor | float) -> torch.Tensor:
+    norm = v.norm(dim=-1, keepdim=True).clamp_min(1e-9)
+    limit = torch.as_tensor(limit, dtype=v.dtype, device=v.device).reshape(-1, 1)
+    return v * (limit / norm).clamp(max=1.0)
+
+
+def pd_action(
+    mapping: EEDeltaPoseMapping,
+    gains: PDGains,
+    tcp_pose: torch.Tensor,
+    target_pose: torch.Tensor,
+    gripper: torch.Tensor,
+    speed_limit: torch.Tensor | float,
+) -> torch.Tensor:
+    """(N, 7) action driving the TCP towards ``target_pose``; direction is kept when saturating."""
+    pos_err, rot_err = pose_error(tcp_pose, target_pose)
+    linear = _limit_norm(gains.kp_position * pos_err, speed_limit)
+    angular = _limit_norm(gains.kp_rotation * rot_err, gains.max_angular_speed)
+    return mapping.velocity_to_action(linear, angular, gripper)

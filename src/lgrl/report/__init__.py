@@ -1,0 +1,1 @@
+"""Plots of learning curves and affordance selection, and evaluation videos."""

@@ -1,0 +1,71 @@
+"""Learning-curve plots from a run's metrics rows (matplotlib, headless)."""
+
+from __future__ import annotations
+
+import re
+from pathlib import Path
+
+import matplotlib
+
+matplotlib.use("Agg")
+import matplotlib.pyplot as plt  # noqa: E402
+
+_SELECTOR_KEY = re.compile(r"^selector/([pvc])(\d+)_(\d+)$")
+
+
+def plot_success(
+    rows: list[dict[str, float]], llm_only: float | None, path: Path, title: str
+) -> Path:
+    """Evaluation success vs env steps, with the LLM-only success as a dashed line."""
+    fig, ax = plt.subplots(figsize=(6, 4))
+    steps = [r["step"] for r in rows if "success_rate" in r]
+    ax.plot(
+        steps, [r["success_rate"] for r in rows if "success_rate" in r], marker="o", label="LGRL"
+    )
+    if llm_only is not None:
+        ax.axhline(llm_only, linestyle="--", color="gray", label=f"LLM-only ({llm_only:.2f})")
+    ax.set(
+        xlabel="environment steps",
+        ylabel="evaluation success rate",
+        ylim=(-0.02, 1.02),
+        title=title,
+    )
+    ax.grid(alpha=0.3)
+    ax.legend(loc="lower right")
+    return _save(fig, path)
+
+
+def plot_selector(rows: list[dict[str, float]], path: Path, title: str) -> Path | None:
+    """Per-alternative selection probability p, value V and uncertainty c over training (Fig. 5).
+
+    Only primitives with more than one alternative are drawn; returns None when there are none.
+    """
+    series: dict[tuple[int, str], dict[int, list[tuple[float, float]]]] = {}
+    for row in rows:
+        for key, value in row.items():
+            match = _SELECTOR_KEY.match(key)
+            if match:
+                kind, j, i = match.group(1), int(match.group(2)), int(match.group(3))
+                series.setdefault((j, kind), {}).setdefault(i, []).append((row["step"], value))
+    primitives = sorted({j for (j, _), alts in series.items() if len(alts) > 1})
+    if not primitives:
+        return None
+    fig, axes = plt.subplots(len(primitives), 3, figsize=(12, 3.2 * len(primitives)), squeeze=False)
+    labels = {"p": "selection probability p", "v": "value V (centred)", "c": "uncertainty c"}
+    for row_axes, j in zip(axes, primitives, strict=True):
+        for ax, kind in zip(row_axes, "pvc", strict=True):
+            for i, points in sorted(series.get((j, kind), {}).items()):
+                ax.plot([s for s, _ in points], [v for _, v in points], label=f"alternative {i}")
+            ax.set(xlabel="environment steps", ylabel=labels[kind], title=f"primitive {j}")
+            ax.grid(alpha=0.3)
+            ax.legend()
+    fig.suptitle(title)
+    return _save(fig, path)
+
+
+def _save(fig: plt.Figure, path: Path) -> Path:
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+    return path

@@ -1,0 +1,300 @@
+"""Plan schemas, scene validation, robust JSON extraction, and the shipped plan files."""
+
+from __future__ import annotations
+
+import json
+
+import pytest
+from pydantic import ValidationError
+
+from lgrl.envs.registry import TASK_IDS
+from lgrl.errors import UnknownTaskError
+from lgrl.llm.jsonparse import NoJSONError, extract_json
+from lgrl.planning import PlanFileError, load_plan, plan_to_json
+from lgrl.planning.scene_check import (
+    pick_spec_problems,
+    plan_problems,
+    task_plan_problems,
+    transport_spec_problems,
+)
+from lgrl.planning.schemas import (
+    ModalityAnswer,
+    PickCall,
+    PickSpec,
+    TaskPlanAnswer,
+    TransportCall,
+    TransportMode,
+    TransportSpec,
+    describe_validation_error,
+)
+from lgrl.planning.store import scene_for_task, shipped_plan_path
+
+PEG = scene_for_task("PegInsertionSide-v1")
+PICK_PEG = PickCall(name="pick", object="Peg")
+INSERT = TransportCall(name="transport", object="Peg", target="Hole", mode="INSERT")
+
+
+# --- JSON in LLM replies -------------------------------------------------------------------------
+
+
+@pytest.mark.parametrize(
+    "text",
+    [
+        '{"a": [1, 2]}',
+        '  \n{"a": [1, 2]}\n',
+        'Here you go:\n```json\n{"a": [1, 2]}\n```\nHope it helps.',
+        '```\n{"a": [1, 2]}\n```',
+        'I think {"a": [1, 2]} is right.',
+        'Reasoning: use {braces} carefully. Answer: {"a": [1, 2]}',
+    ],
+    ids=["plain", "padded", "json-fence", "bare-fence", "prose", "prose-with-braces"],
+)
+def test_json_is_found_plain_fenced_or_in_prose(text):
+    assert extract_json(text) == {"a": [1, 2]}
+
+
+def test_json_fence_is_preferred_over_other_fences():
+    text = '```python\nprint({"x": 0})\n```\n```json\n{"a": 1}\n```'
+    assert extract_json(text) == {"a": 1}
+
+
+@pytest.mark.parametrize(
+    ("text", "words"),
+    [
+        ("", "empty"),
+        ("no data here", "no JSON"),
+        ('{"a": 1,, }', "invalid JSON"),
+        ("__import__('os').system('true')", "no JSON"),
+    ],
+)
+def test_replies_without_json_are_rejected_as_data(text, words):
+    with pytest.raises(NoJSONError, match=words):
+        extract_json(text)
+
+
+# --- schemas -------------------------------------------------------------------------------------
+
+
+def test_task_plan_answer_parses_calls():
+    answer = TaskPlanAnswer.model_validate(
+        {
+            "primitives": [
+                {"name": "pick", "object": "Peg"},
+                {"name": "transport", "object": "Peg", "target": "Hole", "mode": "INSERT"},
+            ]
+        }
+    )
+    assert [c.signature() for c in answer.primitives] == [
+        "pick(Peg)",
+        "transport(Peg, Hole, mode=INSERT)",
+    ]
+    assert answer.primitives[1].mode is TransportMode.INSERT
+
+
+@pytest.mark.parametrize(
+    "call",
+    [
+        {"name": "transport", "object": "Peg", "mode": "INSERT"},  # no target
+        {"name": "transport", "object": "Peg", "target": "Hole", "mode": "THROW"},
+        {"name": "pick", "object": "Peg", "target": "Hole"},  # pick takes no target
+        {"name": "push", "object": "Peg"},
+        {"name": "pick", "object": ""},
+    ],
+)
+def test_bad_calls_are_schema_errors(call):
+    with pytest.raises(ValidationError):
+        TaskPlanAnswer.model_validate({"primitives": [call]})
+
+
+def test_schema_errors_read_as_one_line():
+    with pytest.raises(ValidationError) as info:
+        PickSpec.model_validate({"z_axis": "ABSOLUTE_VERTICAL", "colour": "red"})
+    text = describe_validation_error(info.value)
+    assert "position: Field required" in text and "colour" in text and "\n" not in text
+
+
+def test_modality_alternatives_are_bounded_and_distinct():
+    assert ModalityAnswer.model_validate({"alternatives": ["from the head", "from the end"]})
+    for bad in ([], ["a", "A"], ["a", "b", "c", "d", "e"], [""]):
+        with pytest.raises(ValidationError):
+            ModalityAnswer.model_validate({"alternatives": bad})
+
+
+def test_transport_spec_defaults_and_bounds():
+    spec = TransportSpec.model_validate(
+        {
+            "object_keypoint": "Peg.head",
+            "target_keypoint": "Hole.centroid",
+            "approach_axis": "Hole.insertion_axis",
+        }
+    )
+    assert spec.aligned_axes == [] and spec.offset == 0.0
+    pair = ["Peg.major_axis", "Hole.insertion_axis"]
+    with pytest.raises(ValidationError):
+        TransportSpec.model_validate({**spec.model_dump(), "aligned_axes": [pair, pair]})
+    with pytest.raises(ValidationError):
+        TransportSpec.model_validate({**spec.model_dump(), "aligned_axes": [pair] * 3})
+    with pytest.raises(ValidationError):
+        TransportSpec.model_validate({**spec.model_dump(), "offset": 3.0})
+
+
+# --- scene validation ----------------------------------------------------------------------------
+
+
+def test_valid_specs_have_no_problems():
+    assert task_plan_problems(PEG, [PICK_PEG, INSERT]) == []
+    assert (
+        pick_spec_problems(
+            PEG,
+            PICK_PEG,
+            PickSpec(position="Peg.end", z_axis="ABSOLUTE_VERTICAL", x_axis="Peg.major_axis"),
+        )
+        == []
+    )
+    spec = TransportSpec(
+        object_keypoint="Peg.head",
+        target_keypoint="Hole.centroid",
+        aligned_axes=[("Peg.major_axis", "Hole.insertion_axis")],
+        approach_axis="Hole.insertion_axis",
+    )
+    assert transport_spec_problems(PEG, INSERT, spec) == []
+
+
+@pytest.mark.parametrize(
+    ("spec", "words"),
+    [
+        ({"position": "Drawer.handle"}, "unknown object 'Drawer'"),
+        ({"position": "Peg.tip"}, "no keypoint 'tip'; its keypoints are centroid, head, end"),
+        ({"position": "Hole.centroid"}, "must be a keypoint of Peg"),
+        ({"position": "centroid"}, "not of the form Object.keypoint"),
+        ({"position": "Peg.head", "z_axis": "Peg.up"}, "Peg has no axis 'up'"),
+        ({"position": "Peg.head", "x_axis": "SIDEWAYS"}, "neither a world axis"),
+    ],
+)
+def test_pick_spec_scene_errors(spec, words):
+    problems = pick_spec_problems(PEG, PICK_PEG, PickSpec.model_validate(spec))
+    assert len(problems) == 1 and words in problems[0]
+
+
+@pytest.mark.parametrize(
+    ("change", "words"),
+    [
+        ({"target_keypoint": "Peg.end"}, "must be a keypoint of Hole"),
+        (
+            {"aligned_axes": [["ABSOLUTE_VERTICAL", "Hole.z_axis"]]},
+            "is a world axis; name an axis of Peg",
+        ),
+        ({"aligned_axes": [["Hole.z_axis", "Hole.z_axis"]]}, "must be an axis of Peg"),
+        (
+            {"aligned_axes": [["Peg.major_axis", "Peg.z_axis"]]},
+            "must be an axis of Hole or a world axis",
+        ),
+        ({"approach_axis": "Peg.major_axis"}, "must be an axis of Hole or a world axis"),
+        ({"approach_axis": "DEFAULT"}, "DEFAULT is not allowed"),
+    ],
+)
+def test_transport_spec_scene_errors(change, words):
+    base = {
+        "object_keypoint": "Peg.head",
+        "target_keypoint": "Hole.centroid",
+        "approach_axis": "Hole.insertion_axis",
+    }
+    problems = transport_spec_problems(
+        PEG, INSERT, TransportSpec.model_validate({**base, **change})
+    )
+    assert len(problems) == 1 and words in problems[0], problems
+
+
+def test_task_plan_order_is_checked():
+    stack = scene_for_task("StackCube-v1")
+    pick_a, pick_b = PickCall(name="pick", object="CubeA"), PickCall(name="pick", object="CubeB")
+    move_a = TransportCall(name="transport", object="CubeA", target="CubeB", mode="DEFAULT")
+    place_a = TransportCall(name="transport", object="CubeA", target="CubeB", mode="PLACE")
+    assert "not held" in " ".join(task_plan_problems(stack, [move_a]))
+    assert "still holds CubeA" in " ".join(task_plan_problems(stack, [pick_a, move_a, pick_b]))
+    assert task_plan_problems(stack, [pick_a, place_a, pick_b]) == []
+    onto_itself = TransportCall(name="transport", object="CubeA", target="CubeA")
+    assert "onto itself" in " ".join(task_plan_problems(stack, [pick_a, onto_itself]))
+    assert "unknown object 'Drawer'" in " ".join(
+        task_plan_problems(stack, [PickCall(name="pick", object="Drawer")])
+    )
+
+
+# --- shipped plans -------------------------------------------------------------------------------
+
+
+@pytest.mark.parametrize("task_id", TASK_IDS)
+def test_shipped_plans_validate_and_round_trip(task_id):
+    plan = load_plan(task_id)
+    assert plan.task == task_id
+    assert plan.provenance.source == "reference" and plan.provenance.author == "lgrl developers"
+    assert plan_problems(scene_for_task(task_id), plan) == []
+    assert (
+        plan_to_json(plan) == shipped_plan_path(task_id).read_text()
+    )  # the planners' exact format
+
+
+def test_shipped_plan_contents():
+    peg = load_plan("PegInsertionSide-v1")
+    pick, insert = peg.primitives
+    assert [a.spec.position for a in pick.alternatives] == ["Peg.head", "Peg.end"]
+    assert insert.mode is TransportMode.INSERT
+    spec = insert.alternatives[0].spec
+    assert (spec.object_keypoint, spec.target_keypoint) == ("Peg.head", "Hole.centroid")
+    assert spec.aligned_axes[0] == ("Peg.major_axis", "Hole.insertion_axis")
+    assert spec.approach_axis == "Hole.insertion_axis"
+
+    stack = load_plan("StackCube-v1").primitives[1]
+    assert stack.mode is TransportMode.PLACE
+    assert (
+        stack.alternatives[0].spec.object_keypoint,
+        stack.alternatives[0].spec.target_keypoint,
+    ) == ("CubeA.bottom", "CubeB.top")
+    assert stack.alternatives[0].spec.approach_axis == "ABSOLUTE_VERTICAL"
+
+    cube_pick, cube_move = load_plan("PickCube-v1").primitives
+    assert cube_pick.alternatives[0].spec.x_axis == "DEFAULT"
+    assert cube_move.mode is TransportMode.DEFAULT
+    assert cube_move.alternatives[0].spec.target_keypoint == "Goal.centroid"
+
+
+def _shipped(task_id: str) -> dict:
+    return json.loads(shipped_plan_path(task_id).read_text())
+
+
+@pytest.mark.parametrize(
+    ("content", "words"),
+    [
+        ("{not json", "is not JSON"),
+        ("[]", "is not a valid plan"),
+        (
+            json.dumps({**_shipped("PickCube-v1"), "primitives": []}),
+            "is not a valid plan: primitives",
+        ),
+        (
+            json.dumps(_shipped("PickCube-v1")).replace("Cube.centroid", "Cube.corner", 1),
+            "no keypoint 'corner'",
+        ),
+        (json.dumps({**_shipped("PickCube-v1"), "task": "Nope-v1"}), "unknown task 'Nope-v1'"),
+    ],
+)
+def test_malformed_plan_files_fail_with_one_line(tmp_path, content, words):
+    path = tmp_path / "plan.json"
+    path.write_text(content)
+    with pytest.raises((PlanFileError, UnknownTaskError)) as info:
+        load_plan(path)
+    assert words in str(info.value) and "\n" not in str(info.value)
+
+
+def test_plan_for_another_scene_is_rejected(tmp_path):
+    path = tmp_path / "plan.json"
+    path.write_text(shipped_plan_path("PickCube-v1").read_text())
+    with pytest.raises(PlanFileError, match="the plan is for task 'PickCube-v1'"):
+        load_plan(path, scene=PEG)
+
+
+def test_missing_plan_file_and_unknown_task():
+    with pytest.raises(PlanFileError, match="does not exist"):
+        load_plan("/nonexistent/plan.json")
+    with pytest.raises(UnknownTaskError, match="known tasks"):
+        load_plan("NoSuchTask-v1")

@@ -1,0 +1,56 @@
+"""Intrinsic rewards (eq. 9, 10) and the success bonus against hand-computed values."""
+
+from __future__ import annotations
+
+import math
+
+import pytest
+import torch
+
+from lgrl.geometry import axis_angle_to_quat
+from lgrl.residual.rewards import (
+    RewardConfig,
+    pick_reward,
+    pose_errors,
+    success_bonus,
+    transport_reward,
+    velocity_penalty,
+)
+
+CFG = RewardConfig()
+
+
+def _pose(xyz: tuple[float, float, float], rotvec: tuple[float, float, float]) -> torch.Tensor:
+    as_float = torch.tensor([xyz, rotvec], dtype=torch.float32)
+    return torch.cat([as_float[:1], axis_angle_to_quat(as_float[1:])], dim=-1)
+
+
+def test_pose_errors() -> None:
+    e_pos, e_rot = pose_errors(_pose((0.03, 0.04, 0.0), (0, 0, 0.5)), _pose((0, 0, 0), (0, 0, 0)))
+    assert e_pos.item() == pytest.approx(0.05)
+    assert e_rot.item() == pytest.approx(math.sin(0.25), abs=1e-6)
+
+
+def test_pick_and_transport_rewards_by_hand() -> None:
+    e_pos, e_rot = torch.tensor([0.05, 0.0]), torch.tensor([math.sin(0.25), 0.0])
+    inner = 10 * 0.05 + math.sin(0.25)  # 0.7474
+    assert pick_reward(e_pos, e_rot, CFG).tolist() == pytest.approx(
+        [-math.tanh(inner), 0.0], abs=1e-6
+    )
+    assert transport_reward(e_pos, e_rot, CFG).tolist() == pytest.approx(
+        [2 - 2 * math.tanh(inner), 2.0], abs=1e-6
+    )
+    # Any transport reward beats any pick reward: finishing a pick is progress.
+    assert transport_reward(torch.tensor([10.0]), torch.tensor([1.0]), CFG) >= pick_reward(
+        torch.zeros(1), torch.zeros(1), CFG
+    )
+
+
+def test_velocity_penalty_and_bonus() -> None:
+    qvel = torch.tensor([[0.3, 0.4, 0, 0, 0, 0, 0]])
+    assert velocity_penalty(qvel, CFG).item() == pytest.approx(-0.1 * math.tanh(1.5))
+    success = torch.tensor([True, False])
+    remaining = torch.tensor([10, 10])
+    assert success_bonus(success, remaining, CFG).tolist() == [100.0, 0.0]
+    on_policy = RewardConfig(success_bonus=10.0, bonus_per_remaining_step=3.0)
+    assert success_bonus(success, remaining, on_policy).tolist() == [40.0, 0.0]
