@@ -13,7 +13,7 @@ import sys
 
 from lgrl.errors import LgrlError
 
-COMMAND_MODULES = ("doctor", "tasks", "rollout", "plan")
+COMMAND_MODULES = ("doctor", "tasks", "rollout", "plan", "train", "eval")
 
 
 def build_parser() -> argparse.ArgumentParser:

@@ -57,7 +57,10 @@ class ExecutorConfig:
     reach_tolerance: float = 0.012
     fine_tolerance: float = 0.006
     rotation_tolerance: float = 0.2
-    grip_steps: int = 3
+    #: Leaving the pre-contact pose needs only this; the rotation finishes during the approach.
+    #: Rotating is the slowest motion (pd_ee_delta_pose turns at most ~0.8 rad/s).
+    pre_rotation_tolerance: float = 0.4
+    grip_steps: int = 2
     release_steps: int = 2
     #: Object displacement per step below which it counts as static.
     static_tolerance: float = 0.003
@@ -270,6 +273,7 @@ class PlanExecutor:
         pos_err, rot_err = pose_error(tcp, self.target)
         dist, angle = pos_err.norm(dim=-1), rot_err.norm(dim=-1)
         reached = (dist < cfg.reach_tolerance) & (angle < cfg.rotation_tolerance)
+        reached_pre = (dist < cfg.reach_tolerance) & (angle < cfg.pre_rotation_tolerance)
         reached_fine = (dist < cfg.fine_tolerance) & (angle < cfg.rotation_tolerance)
         objects = self._object_positions(state)
         static = (objects - self.previous_object).norm(dim=-1) < cfg.static_tolerance
@@ -284,7 +288,7 @@ class PlanExecutor:
             pre, approach = here & (self.phase == Phase.PRE), here & (self.phase == Phase.APPROACH)
             grip, lift = here & (self.phase == Phase.GRIP), here & (self.phase == Phase.LIFT)
             if isinstance(step, PickStep):
-                new_phase[pre & reached] = Phase.APPROACH
+                new_phase[pre & reached_pre] = Phase.APPROACH
                 new_phase[approach & reached_fine] = Phase.GRIP
                 new_phase[grip & (steps >= cfg.grip_steps)] = Phase.LIFT
                 lifted = ((objects - self.object_start) * -self.approach).sum(
@@ -295,10 +299,12 @@ class PlanExecutor:
             elif step.mode == TransportMode.DEFAULT:
                 done |= (pre | approach) & reached & static
             else:
-                new_phase[pre & reached] = Phase.APPROACH
                 if step.mode == TransportMode.INSERT:
+                    # Insertion needs the axes aligned before entering: no early start here.
+                    new_phase[pre & reached] = Phase.APPROACH
                     done |= approach & reached_fine
                 else:
+                    new_phase[pre & reached_pre] = Phase.APPROACH
                     new_phase[approach & reached_fine] = Phase.GRIP
                     new_phase[grip & (steps >= cfg.release_steps)] = Phase.LIFT
                     done |= lift & reached

@@ -20,9 +20,10 @@ class PDGains:
 
     kp_position: float = 10.0
     kp_rotation: float = 8.0
-    #: Free-space and fine (contact / insertion) speed limits, m/s.
+    #: Speed limits, m/s: free space, fine approach (grasp, place), insertion.
     max_speed: float = 0.6
-    fine_speed: float = 0.12
+    fine_speed: float = 0.2
+    insert_speed: float = 0.1
     max_angular_speed: float = 0.75
 
 

@@ -1,0 +1,112 @@
+"""``lgrl eval``: evaluate the LLM-only base policy or a trained run."""
+
+from __future__ import annotations
+
+import argparse
+import json
+from pathlib import Path
+
+
+def register(sub: argparse._SubParsersAction) -> None:
+    p = sub.add_parser(
+        "eval",
+        help="evaluate the LLM-only policy ('base') or a trained run directory",
+        description="Deterministic evaluation. --policy base runs the plan's base policy with zero "
+        "residual (the LLM-only baseline); --policy RUN_DIR loads a run's last checkpoint.",
+    )
+    p.add_argument("task", help="task id (see 'lgrl tasks')")
+    p.add_argument("--policy", required=True, help="'base' or a run directory from 'lgrl train'")
+    p.add_argument("--episodes", type=int, default=50)
+    p.add_argument("--seed", type=int, default=0)
+    p.add_argument(
+        "--episode-steps", type=int, default=None, help="default: the run's, else the reference's"
+    )
+    p.add_argument(
+        "--plan", default=None, help="plan JSON for --policy base (default: shipped plan)"
+    )
+    p.add_argument(
+        "--video", default=None, metavar="DIR", help="also write an mp4 of the first episode"
+    )
+    p.add_argument("--json", action="store_true", help="print one JSON object")
+    p.set_defaults(func=run)
+
+
+def run(args: argparse.Namespace) -> int:
+    from lgrl.envs.registry import get_adapter
+    from lgrl.errors import InvalidOptionError
+    from lgrl.planning.store import load_plan
+    from lgrl.report.video import write_mp4
+    from lgrl.residual.env import ResidualConfig
+    from lgrl.train.evaluate import attach_agent, evaluate, make_eval_env
+
+    adapter = get_adapter(args.task)
+    if args.episodes < 1:
+        raise InvalidOptionError(f"--episodes must be >= 1, got {args.episodes}")
+    agent, residual, steps, plan_source = (
+        None,
+        ResidualConfig(),
+        args.episode_steps,
+        args.plan or args.task,
+    )
+    if args.policy != "base":
+        agent, config, plan_source = _load_run(Path(args.policy), args.task)
+        residual, steps = config.residual, steps or config.episode_steps
+    steps = steps or adapter.reference_episode_steps
+    plan = load_plan(plan_source)
+    with make_eval_env(args.task, plan, steps, residual, None, seed=args.seed) as env:
+        if agent is not None:
+            agent = agent(env.obs_dim)
+            attach_agent(env, agent)
+        result = evaluate(env, agent, args.episodes, seed=args.seed)
+    summary = {"task": args.task, "policy": args.policy, "episode_steps": steps, **result.to_dict()}
+    if args.video:
+        with make_eval_env(
+            args.task, plan, steps, residual, agent, render=True, seed=args.seed
+        ) as env:
+            frames = evaluate(env, agent, 1, seed=args.seed, record_frames=True).frames
+        summary["video"] = str(write_mp4(frames, Path(args.video) / f"{args.task}-eval.mp4"))
+    if args.json:
+        print(json.dumps(summary))
+    else:
+        print(
+            f"{args.task} ({args.policy}): success {result.success_rate:.2f} over {result.episodes} episodes"
+        )
+    return 0
+
+
+def _load_run(root: Path, task: str):
+    """(agent factory taking obs_dim, config, plan path) of a run directory; one-line errors."""
+    import torch
+
+    from lgrl.errors import InvalidOptionError
+    from lgrl.train.config import config_from_dict
+    from lgrl.train.rundir import RunDir, RunDirError
+    from lgrl.train.trainer import build_agent
+
+    run_dir = RunDir(root)
+    if not root.is_dir():
+        raise RunDirError(
+            f"--policy {root}: no such run directory (use 'base' or a directory from 'lgrl train')"
+        )
+    try:
+        config = config_from_dict(run_dir.read_json(run_dir.config))
+    except RunDirError:
+        raise
+    except Exception as err:
+        raise RunDirError(
+            f"{run_dir.config} is not a valid run config ({type(err).__name__}: {err})".splitlines()[
+                0
+            ]
+        ) from None
+    if config.task != task:
+        raise InvalidOptionError(f"run {root} was trained on {config.task}, not {task}")
+    checkpoint = run_dir.load_checkpoint()
+    if not run_dir.plan.exists():
+        raise RunDirError(f"{root} is not a run directory: plan.json is missing")
+
+    def factory(obs_dim: int):
+        agent = build_agent(config, obs_dim, 7, torch.device("cpu"))
+        agent.load_state_dict(checkpoint["agent"])
+        return agent
+
+    return factory, config, str(run_dir.plan)

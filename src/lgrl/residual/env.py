@@ -1,0 +1,186 @@
+"""The residual environment: the agent acts on top of the plan-driven base policy.
+
+Action: a = clip(a_p + λ · a_re, -1, 1) with a_p from :class:`PlanExecutor` and the agent's residual
+a_re ∈ [-1, 1]^7 (λ = ``residual_scale``). Observation: the task's state observation, the current
+primitive's goal g (7), one-hot primitive index (P + 1, the last meaning "plan finished"), one-hot
+phase (4) and the gripper goal (1). Reward: the intrinsic reward of the current primitive plus the
+success bonus (see :mod:`lgrl.residual.rewards`).
+
+The wrapper has the :class:`BatchedEnv` interface (``reset`` / ``step`` returning a
+:class:`StepResult`, same auto-reset semantics) so evaluation code serves both. When a primitive
+starts in some envs, the affordance chooser scores each alternative with ``value_fn`` on the
+observation that alternative's goal would give (eq. 6/7) and asks the selector to pick.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from dataclasses import dataclass, field
+
+import numpy as np
+import torch
+
+from lgrl.control import EEDeltaPoseMapping
+from lgrl.envs.batched import BatchedEnv, StepResult
+from lgrl.envs.state import TaskState
+from lgrl.planning.schemas import PickStep, Plan
+from lgrl.primitives.executor import ExecutorConfig, Phase, PlanExecutor
+from lgrl.residual.rewards import (
+    RewardConfig,
+    pick_reward,
+    pose_errors,
+    success_bonus,
+    transport_reward,
+    velocity_penalty,
+)
+from lgrl.selector import AffordanceSelector
+
+ValueFn = Callable[[torch.Tensor], torch.Tensor]
+NUM_PHASES = len(Phase)
+
+
+@dataclass(frozen=True)
+class ResidualConfig:
+    residual_scale: float = 0.5
+    reward: RewardConfig = field(default_factory=RewardConfig)
+    executor: ExecutorConfig = field(default_factory=ExecutorConfig)
+
+
+class ResidualEnv(BatchedEnv):
+    """LGRL's MDP over a batched task env; see the module docstring."""
+
+    def __init__(
+        self,
+        env: BatchedEnv,
+        plan: Plan,
+        config: ResidualConfig | None = None,
+        selector: AffordanceSelector | None = None,
+        value_fn: ValueFn | None = None,
+        training: bool = True,
+        fallback_seed: int = 0,
+    ):
+        self.inner = env
+        self.spec = env.spec
+        self.adapter = env.adapter
+        self.num_envs = env.num_envs
+        self.device = env.device
+        self.max_episode_steps = env.max_episode_steps
+        self.control_dt = env.control_dt
+        self.action_dim = env.action_dim
+        self.plan = plan
+        self.config = config or ResidualConfig()
+        self.selector = selector or AffordanceSelector(
+            [len(p.alternatives) for p in plan.primitives], seed=fallback_seed
+        )
+        #: Critic used to score alternatives; None (e.g. the LLM-only policy) means all score 0.
+        self.value_fn = value_fn
+        self.training = training
+        self.executor = PlanExecutor(
+            plan,
+            env.adapter,
+            EEDeltaPoseMapping(control_dt=env.control_dt),
+            env.num_envs,
+            self.config.executor,
+            chooser=self._choose,
+            device=env.device,
+        )
+        self.num_primitives = len(plan.primitives)
+        self.obs_dim = env.obs_dim + 7 + (self.num_primitives + 1) + NUM_PHASES + 1
+        self._raw_obs = torch.zeros(env.num_envs, env.obs_dim, device=env.device)
+        self._base_action = torch.zeros(env.num_envs, 7, device=env.device)
+        self._elapsed = torch.zeros(env.num_envs, dtype=torch.long, device=env.device)
+
+    # ----------------------------------------------------------------- observation
+    def _features(
+        self,
+        goal: torch.Tensor,
+        primitive: torch.Tensor,
+        phase: torch.Tensor,
+        gripper: torch.Tensor,
+    ) -> torch.Tensor:
+        prim = torch.nn.functional.one_hot(primitive, self.num_primitives + 1).to(goal.dtype)
+        ph = torch.nn.functional.one_hot(phase.clamp(max=NUM_PHASES - 1), NUM_PHASES).to(goal.dtype)
+        return torch.cat([goal, prim, ph, gripper.reshape(-1, 1).to(goal.dtype)], dim=-1)
+
+    def _current_features(self) -> torch.Tensor:
+        ex = self.executor
+        return self._features(ex.goal, ex.primitive, ex.phase, ex.gripper_goal)
+
+    def _choose(self, primitive: int, env_idx: torch.Tensor, goals: torch.Tensor) -> torch.Tensor:
+        """Score each alternative goal with the critic and let the selector pick (eq. 6–8)."""
+        batch, m = goals.shape[0], goals.shape[1]
+        values = torch.zeros(batch, m, device=goals.device)
+        if m > 1 and self.value_fn is not None:
+            raw = self._raw_obs[env_idx].repeat_interleave(m, dim=0)
+            prim = torch.full((batch * m,), primitive, dtype=torch.long, device=goals.device)
+            phase = torch.full_like(prim, int(Phase.PRE))
+            gripper = torch.full(
+                (batch * m,), 1.0 if isinstance(self.plan.primitives[primitive], PickStep) else -1.0
+            )
+            feats = self._features(
+                goals.reshape(batch * m, 7), prim, phase, gripper.to(goals.device)
+            )
+            with torch.no_grad():
+                values = self.value_fn(torch.cat([raw, feats], dim=-1)).reshape(batch, m)
+        return self.selector.select(primitive, values, training=self.training)
+
+    # ----------------------------------------------------------------- env API
+    def reset(self, seed: int | None = None) -> tuple[torch.Tensor, TaskState]:
+        obs, state = self.inner.reset(seed=seed)
+        self._raw_obs = obs
+        self._elapsed.zero_()
+        self.executor.reset(state)
+        self._base_action = self.executor.act(state)
+        return torch.cat([obs, self._current_features()], dim=-1), state
+
+    def step(self, action: torch.Tensor) -> StepResult:
+        residual = action.to(self.device).clamp(-1.0, 1.0)
+        applied = (self._base_action + self.config.residual_scale * residual).clamp(-1.0, 1.0)
+        features_before = self._current_features()
+        out = self.inner.step(applied)
+        self._elapsed += 1
+        reward = self._reward(out)
+        done = out.done
+        self._raw_obs = out.obs
+        if done.any():
+            self.executor.reset(out.state, done)
+            self.selector.episodes_finished(int(done.sum()))
+        self._elapsed[done] = 0
+        self._base_action = self.executor.act(out.state)
+        obs = torch.cat([out.obs, self._current_features()], dim=-1)
+        final_obs = obs
+        if done.any():
+            final_obs = obs.clone()
+            final_obs[done] = torch.cat([out.final_obs[done], features_before[done]], dim=-1)
+        return StepResult(
+            obs, reward, out.terminated, out.truncated, out.state, final_obs, out.final_state
+        )
+
+    def _reward(self, out: StepResult) -> torch.Tensor:
+        """Intrinsic reward of the primitive that was acting, on the state the step reached."""
+        cfg = self.config.reward
+        ex = self.executor
+        state = out.final_state
+        current = ex.primitive.clamp(max=self.num_primitives - 1)
+        reward = torch.zeros(self.num_envs, device=self.device)
+        for j, step in enumerate(self.plan.primitives):
+            mask = current == j
+            if not mask.any():
+                continue
+            if isinstance(step, PickStep):
+                e_pos, e_rot = pose_errors(state.tcp_pose[mask], ex.goal[mask])
+                reward[mask] = pick_reward(e_pos, e_rot, cfg)
+            else:
+                e_pos, e_rot = pose_errors(
+                    state.object_pose(step.object)[mask], ex.object_goal[mask]
+                )
+                reward[mask] = transport_reward(e_pos, e_rot, cfg)
+        reward += velocity_penalty(state["arm_qvel"], cfg)
+        remaining = self.max_episode_steps - self._elapsed
+        return reward + success_bonus(state.success, remaining, cfg)
+
+    def render(self) -> np.ndarray:
+        return self.inner.render()
+
+    def close(self) -> None:
+        self.inner.close()

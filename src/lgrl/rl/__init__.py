@@ -1,0 +1,37 @@
+"""Learning algorithms for the residual policy: TD3 and PPO behind one :class:`Agent` interface."""
+
+from __future__ import annotations
+
+from typing import Any
+
+import torch
+
+from lgrl.rl.base import Agent
+from lgrl.rl.ppo import PPOAgent, PPOConfig
+from lgrl.rl.td3 import TD3Agent, TD3Config
+
+#: Algorithm name -> (agent class, config class), for the CLI and trainer.
+AGENTS: dict[str, tuple[type[Agent], type[Any]]] = {
+    "td3": (TD3Agent, TD3Config),
+    "ppo": (PPOAgent, PPOConfig),
+}
+
+
+def make_agent(
+    algo: str,
+    obs_dim: int,
+    act_dim: int,
+    config: Any | None = None,
+    device: torch.device | str = "cpu",
+) -> Agent:
+    """Build the agent named ``algo`` ("td3" or "ppo") with ``config`` (its defaults if None)."""
+    if algo not in AGENTS:
+        raise ValueError(f"unknown algorithm {algo!r}; choose from {sorted(AGENTS)}")
+    agent_cls, config_cls = AGENTS[algo]
+    config = config if config is not None else config_cls()
+    if not isinstance(config, config_cls):
+        raise TypeError(f"{algo} needs a {config_cls.__name__}, got {type(config).__name__}")
+    return agent_cls(obs_dim, act_dim, config, device)  # type: ignore[call-arg]
+
+
+__all__ = ["AGENTS", "Agent", "PPOAgent", "PPOConfig", "TD3Agent", "TD3Config", "make_agent"]

@@ -1,0 +1,328 @@
+"""TD3 (Fujimoto et al., 2018) for the residual action: twin critics, target policy smoothing,
+delayed actor and target updates.
+
+LGRL specifics: the actor's output layer is zero-initialised (a_re = 0 exactly at init) and
+exploration noise is added to the residual, so before learning starts the agent *is* the LLM base
+policy plus small noise, never uniform random actions (SPEC §2, "Residual"). Defaults follow the
+reference's ManiSkill TD3 *(ref)*: discount 0.95, exploration noise 0.2, 10k learning starts,
+500k buffer, batch 256.
+
+Gradient-step accounting: ``observe`` adds ``utd_ratio`` update credits per transition once the
+buffer holds ``learning_starts`` transitions; ``update`` performs ``floor(credit)`` critic updates
+(at least 1) and keeps the fractional rest for the next call. With N envs and ``utd_ratio`` 1 that is
+N critic updates per env step; ``utd_ratio = 1 / N`` gives one per env step. The actor and the target
+networks are updated every ``policy_delay``-th critic update, counted across calls.
+"""
+
+from __future__ import annotations
+
+import copy
+import math
+from dataclasses import dataclass
+from typing import Any
+
+import torch
+import torch.nn.functional as F
+from torch import Tensor
+
+from lgrl.rl.base import Agent, check_dims, config_to_dict
+from lgrl.rl.buffers import ReplayBuffer
+from lgrl.rl.networks import DeterministicActor, RunningNorm, TwinQ, freeze_, soft_update_
+from lgrl.rl.seeding import (
+    derive_seed,
+    generator_state,
+    make_generator,
+    seeded_torch,
+    set_generator_state,
+)
+
+_EPS = 1e-9  # keeps 0.1 * 10 transitions = 0.9999999 from losing an update to float rounding
+
+
+@dataclass
+class TD3Config:
+    """Hyper-parameters of :class:`TD3Agent`."""
+
+    gamma: float = 0.95
+    """discount factor *(ref)*"""
+    tau: float = 0.005
+    """Polyak coefficient of the target networks"""
+    actor_lr: float = 3e-4
+    """Adam learning rate of the actor"""
+    critic_lr: float = 3e-4
+    """Adam learning rate of the twin critics"""
+    batch_size: int = 256
+    """transitions per gradient step *(ref)*"""
+    buffer_size: int = 500_000
+    """replay buffer capacity in transitions *(ref)*"""
+    learning_starts: int = 10_000
+    """transitions stored before the first update *(ref)*; meanwhile actions are the actor's
+    (zero residual at init) plus exploration noise, not uniform random actions"""
+    exploration_noise: float = 0.2
+    """std of the Gaussian noise added to the residual a_re when acting *(ref)*; the env scales the
+    residual by lambda, so the noise on the final action is lambda times this"""
+    policy_noise: float = 0.2
+    """std of the target policy smoothing noise"""
+    noise_clip: float = 0.5
+    """the target policy smoothing noise is clipped to [-noise_clip, noise_clip]"""
+    policy_delay: int = 2
+    """critic updates per actor (and target network) update"""
+    utd_ratio: float = 1.0
+    """critic updates per stored transition (update-to-data ratio); see the module docstring"""
+    actor_warmup_updates: int = 2_000
+    """critic updates before the actor's first update: an untrained critic's gradients would push
+    the residual away from the base policy before Q knows what the base policy is worth (the
+    reference's collapse to 0 success from 10k to 20k steps)"""
+    residual_penalty: float = 0.1
+    """weight of mean(a_re^2) in the actor loss: keeps the residual a correction of the base policy
+    unless the critic finds a clear gain"""
+    hidden_sizes: tuple[int, ...] = (256, 256)
+    """hidden layer widths of the actor and of each critic"""
+    activation: str = "relu"
+    """hidden activation (a key of ``lgrl.rl.networks.ACTIVATIONS``)"""
+    normalize_obs: bool = False
+    """normalise observations by running mean/std (updated in ``observe``; the buffer keeps raw
+    observations and batches are normalised with the current statistics)"""
+    buffer_device: str | None = None
+    """where the replay buffer lives; None = the agent's device ("cpu" keeps a big buffer in host
+    memory on a GPU run)"""
+    seed: int = 0
+    """seed of the agent's own RNG streams: network init, exploration noise, smoothing noise,
+    buffer sampling"""
+
+    def __post_init__(self) -> None:
+        if self.policy_delay < 1 or self.batch_size < 1 or self.buffer_size < 1:
+            raise ValueError("policy_delay, batch_size and buffer_size must be >= 1")
+        if self.learning_starts > self.buffer_size:
+            raise ValueError("learning_starts cannot exceed buffer_size (it would never start)")
+        if self.utd_ratio <= 0:
+            raise ValueError(f"utd_ratio must be > 0, got {self.utd_ratio}")
+        if not 0.0 < self.tau <= 1.0:
+            raise ValueError(f"tau must be in (0, 1], got {self.tau}")
+
+
+class TD3Agent(Agent):
+    """TD3 on a residual action; see the module docstring for how updates are counted."""
+
+    algo = "td3"
+
+    def __init__(
+        self,
+        obs_dim: int,
+        act_dim: int,
+        config: TD3Config | None = None,
+        device: torch.device | str = "cpu",
+    ):
+        self.config = c = config or TD3Config()
+        self.obs_dim, self.act_dim = obs_dim, act_dim
+        self.device = torch.device(device)
+        # Built on the CPU under a private seed: the same seed gives the same weights on any device.
+        with seeded_torch(derive_seed(c.seed, "td3/init")):
+            actor = DeterministicActor(obs_dim, act_dim, c.hidden_sizes, c.activation)
+            critic = TwinQ(obs_dim, act_dim, c.hidden_sizes, c.activation)
+        self.actor = actor.to(self.device)
+        self.critic = critic.to(self.device)
+        self.actor_target = freeze_(copy.deepcopy(self.actor))
+        self.critic_target = freeze_(copy.deepcopy(self.critic))
+        self.obs_norm = RunningNorm(obs_dim).to(self.device) if c.normalize_obs else None
+        self.actor_optimizer = torch.optim.Adam(self.actor.parameters(), lr=c.actor_lr)
+        self.critic_optimizer = torch.optim.Adam(self.critic.parameters(), lr=c.critic_lr)
+        buffer_device = torch.device(c.buffer_device) if c.buffer_device else self.device
+        self.buffer = ReplayBuffer(
+            c.buffer_size, obs_dim, act_dim, buffer_device, derive_seed(c.seed, "td3/buffer")
+        )
+        self._act_generator = make_generator(derive_seed(c.seed, "td3/act"), self.device)
+        self._update_generator = make_generator(derive_seed(c.seed, "td3/update"), self.device)
+        self.num_transitions = 0
+        self.num_critic_updates = 0
+        self.num_actor_updates = 0
+        self._update_credit = 0.0
+        self._last_actor_loss = math.nan
+
+    # Acting ---------------------------------------------------------------------------------------
+
+    def _normalize(self, obs: Tensor) -> Tensor:
+        return self.obs_norm(obs) if self.obs_norm is not None else obs
+
+    @torch.no_grad()
+    def act(self, obs: Tensor, deterministic: bool = False) -> Tensor:
+        """Actor output, plus N(0, exploration_noise) unless ``deterministic``; clipped to [-1, 1]."""
+        action = self.actor(self._normalize(self._obs(obs)))
+        if deterministic:
+            return action
+        noise = torch.randn(action.shape, generator=self._act_generator, device=self.device).mul_(
+            self.config.exploration_noise
+        )
+        return (action + noise).clamp_(-1.0, 1.0)
+
+    @torch.no_grad()
+    def value(self, obs: Tensor) -> Tensor:
+        """Q1(s, pi(s)) with the deterministic actor (eq. 7)."""
+        x = self._normalize(self._obs(obs))
+        return self.critic.q1_value(x, self.actor(x))
+
+    # Learning -------------------------------------------------------------------------------------
+
+    def observe(
+        self,
+        obs: Tensor,
+        action: Tensor,
+        reward: Tensor,
+        next_obs: Tensor,
+        terminated: Tensor,
+        truncated: Tensor,
+    ) -> None:
+        """Store N transitions; only ``terminated`` cuts the bootstrap (a time limit does not)."""
+        obs, action, reward, next_obs, terminated, _ = self._transition(
+            obs, action, reward, next_obs, terminated, truncated
+        )
+        self.buffer.add(obs, action, reward, next_obs, terminated)
+        if self.obs_norm is not None:
+            self.obs_norm.update(obs)
+        n = obs.shape[0]
+        self.num_transitions += n
+        if len(self.buffer) >= self.config.learning_starts:
+            self._update_credit += self.config.utd_ratio * n
+
+    def ready_to_update(self) -> bool:
+        """True once ``learning_starts`` transitions are stored and a whole update is due."""
+        warm = len(self.buffer) >= max(1, self.config.learning_starts)
+        return warm and self._update_credit + _EPS >= 1.0
+
+    def update(self) -> dict[str, float]:
+        """``max(1, floor(credit))`` critic updates (the actor every ``policy_delay``-th)."""
+        if len(self.buffer) == 0:
+            raise RuntimeError("TD3.update() needs at least one observed transition")
+        steps = max(1, math.floor(self._update_credit + _EPS))
+        self._update_credit = max(0.0, self._update_credit - steps)
+        critic_losses, q1s, q2s, targets, actor_losses = [], [], [], [], []
+        for _ in range(steps):
+            critic_loss, q1, q2, target, actor_loss = self._gradient_step()
+            critic_losses.append(critic_loss)
+            q1s.append(q1)
+            q2s.append(q2)
+            targets.append(target)
+            if actor_loss is not None:
+                actor_losses.append(actor_loss)
+        if actor_losses:
+            self._last_actor_loss = actor_losses[-1].item()
+
+        def mean(xs: list[Tensor]) -> float:
+            return torch.stack(xs).mean().item()
+
+        return {
+            "losses/critic_loss": mean(critic_losses),
+            "losses/actor_loss": self._last_actor_loss,
+            "losses/q1": mean(q1s),
+            "losses/q2": mean(q2s),
+            "losses/target_q": mean(targets),
+            "train/grad_steps": float(steps),
+            "train/critic_updates": float(self.num_critic_updates),
+            "train/actor_updates": float(self.num_actor_updates),
+        }
+
+    def _gradient_step(self) -> tuple[Tensor, Tensor, Tensor, Tensor, Tensor | None]:
+        c = self.config
+        batch = self.buffer.sample(c.batch_size, self.device)
+        obs, next_obs = self._normalize(batch.obs), self._normalize(batch.next_obs)
+        with torch.no_grad():
+            noise = torch.randn(
+                batch.action.shape, generator=self._update_generator, device=self.device
+            )
+            noise = (noise * c.policy_noise).clamp(-c.noise_clip, c.noise_clip)
+            next_action = (self.actor_target(next_obs) + noise).clamp(-1.0, 1.0)
+            target_q1, target_q2 = self.critic_target(next_obs, next_action)
+            bootstrap = (1.0 - batch.terminated) * c.gamma * torch.minimum(target_q1, target_q2)
+            target = batch.reward + bootstrap
+        q1, q2 = self.critic(obs, batch.action)
+        critic_loss = F.mse_loss(q1, target) + F.mse_loss(q2, target)
+        self.critic_optimizer.zero_grad(set_to_none=True)
+        critic_loss.backward()
+        self.critic_optimizer.step()
+        self.num_critic_updates += 1
+
+        actor_loss = None
+        if self.num_critic_updates % c.policy_delay == 0:
+            if self.num_critic_updates > c.actor_warmup_updates:
+                actor_loss = self._actor_step(obs)
+            soft_update_(self.actor_target, self.actor, c.tau)
+            soft_update_(self.critic_target, self.critic, c.tau)
+        return (
+            critic_loss.detach(),
+            q1.mean().detach(),
+            q2.mean().detach(),
+            target.mean(),
+            actor_loss,
+        )
+
+    def _actor_step(self, obs: Tensor) -> Tensor:
+        """Deterministic policy gradient on Q1, scale-free, with a pull towards zero residual.
+
+        Q is divided by its mean magnitude when that exceeds 1 (as in TD3+BC), so
+        ``residual_penalty`` means the same whatever the reward scale (success bonuses make Q
+        reach ~100); small Q is left as is rather than amplified.
+        """
+        c = self.config
+        residual = self.actor(obs)
+        q = self.critic.q1_value(obs, residual)
+        loss = -q.mean() / q.abs().mean().detach().clamp_min(1.0)
+        loss = loss + c.residual_penalty * residual.pow(2).sum(-1).mean()
+        self.actor_optimizer.zero_grad(set_to_none=True)
+        loss.backward()
+        self.actor_optimizer.step()
+        self.num_actor_updates += 1
+        return loss.detach()
+
+    # Checkpoints ----------------------------------------------------------------------------------
+
+    def state_dict(self, include_buffer: bool = False) -> dict[str, Any]:
+        state: dict[str, Any] = {
+            "algo": self.algo,
+            "obs_dim": self.obs_dim,
+            "act_dim": self.act_dim,
+            "config": config_to_dict(self.config),
+            "actor": self.actor.state_dict(),
+            "critic": self.critic.state_dict(),
+            "actor_target": self.actor_target.state_dict(),
+            "critic_target": self.critic_target.state_dict(),
+            "actor_optimizer": self.actor_optimizer.state_dict(),
+            "critic_optimizer": self.critic_optimizer.state_dict(),
+            "counters": {
+                "num_transitions": self.num_transitions,
+                "num_critic_updates": self.num_critic_updates,
+                "num_actor_updates": self.num_actor_updates,
+                "update_credit": self._update_credit,
+                "last_actor_loss": self._last_actor_loss,
+            },
+            "rng": {
+                "act": generator_state(self._act_generator),
+                "update": generator_state(self._update_generator),
+            },
+        }
+        if self.obs_norm is not None:
+            state["obs_norm"] = self.obs_norm.state_dict()
+        if include_buffer:
+            state["buffer"] = self.buffer.state_dict()
+        return state
+
+    def load_state_dict(self, state: dict[str, Any]) -> None:
+        """Restore everything; the replay buffer only if the checkpoint has one (else kept as is)."""
+        check_dims(state, self.algo, self.obs_dim, self.act_dim)
+        if ("obs_norm" in state) != (self.obs_norm is not None):
+            raise ValueError("checkpoint and agent disagree on normalize_obs")
+        for name in ("actor", "critic", "actor_target", "critic_target"):
+            getattr(self, name).load_state_dict(state[name])
+        self.actor_optimizer.load_state_dict(state["actor_optimizer"])
+        self.critic_optimizer.load_state_dict(state["critic_optimizer"])
+        if self.obs_norm is not None:
+            self.obs_norm.load_state_dict(state["obs_norm"])
+        counters = state["counters"]
+        self.num_transitions = int(counters["num_transitions"])
+        self.num_critic_updates = int(counters["num_critic_updates"])
+        self.num_actor_updates = int(counters["num_actor_updates"])
+        self._update_credit = float(counters["update_credit"])
+        self._last_actor_loss = float(counters["last_actor_loss"])
+        set_generator_state(self._act_generator, state["rng"]["act"])
+        set_generator_state(self._update_generator, state["rng"]["update"])
+        if "buffer" in state:
+            self.buffer.load_state_dict(state["buffer"])

@@ -1,0 +1,207 @@
+"""Affordance selection: which of the LLM's alternative goals a primitive pursues (LGRL eq. 6-8).
+
+When primitive j starts in a batch of envs, the caller scores each of its m_j alternatives with the
+critic (PPO: V(s, g); TD3: Q1(s, g, pi(s, g))) and asks this selector to choose. In training,
+
+    p(g_j^i) ∝ exp(beta * clip(V_i - mean_valid(V), -value_clip, value_clip)) * c_j^i,
+
+an alternative is sampled from p and its uncertainty score decays, c <- max(c - alpha * c, c_min)
+(eq. 8), once per selection. For the first ``warmup_episodes`` episodes the critic is untrained, so
+p ∝ c only. In evaluation the highest-valued alternative is taken and nothing changes.
+
+Centring per row makes p invariant to the critic's overall scale drift; clipping bounds how sharply
+an early, over-confident critic can rule an alternative out *(ref)*.
+
+Alternatives may be marked unavailable per env (``valid`` mask, or a non-finite value, e.g. a goal
+the parser could not build): they get p = 0 and take no part in the centring. A row with no valid
+alternative falls back to choosing by c alone among all of them.
+
+All work is batched over envs; a primitive with a single alternative costs nothing (always 0).
+"""
+
+from __future__ import annotations
+
+from dataclasses import asdict, dataclass
+from typing import Any
+
+import torch
+from torch import Tensor
+
+from lgrl.rl.seeding import derive_seed, generator_state, make_generator, set_generator_state
+
+
+@dataclass
+class SelectorConfig:
+    """Hyper-parameters of :class:`AffordanceSelector`, defaults *(ref)*."""
+
+    beta: float = 1.25
+    """temperature of eq. 6/7: how sharply higher-valued alternatives are preferred"""
+    alpha: float = 0.0002
+    """decay rate of an alternative's uncertainty score per selection (eq. 8)"""
+    c_min: float = 0.2
+    """lower bound of the uncertainty score, so no alternative is ever abandoned entirely"""
+    c_init: float = 1.0
+    """initial uncertainty score of every alternative"""
+    warmup_episodes: int = 100
+    """finished episodes during which choices follow c only (the critic is still meaningless)"""
+    value_clip: float = 1.0
+    """centred values are clipped to [-value_clip, value_clip] before exp(beta * .)"""
+
+    def __post_init__(self) -> None:
+        if self.beta < 0 or not 0.0 <= self.alpha < 1.0:
+            raise ValueError("need beta >= 0 and 0 <= alpha < 1")
+        if not 0.0 < self.c_min <= self.c_init:
+            raise ValueError("need 0 < c_min <= c_init")
+        if self.warmup_episodes < 0 or self.value_clip <= 0:
+            raise ValueError("need warmup_episodes >= 0 and value_clip > 0")
+
+
+class AffordanceSelector:
+    """Uncertainty scores and selection among the alternatives of each primitive j (m_j each)."""
+
+    def __init__(
+        self, num_alternatives: list[int], config: SelectorConfig | None = None, seed: int = 0
+    ):
+        if any(m < 1 for m in num_alternatives):
+            raise ValueError(f"every primitive needs >= 1 alternative, got {num_alternatives}")
+        self.num_alternatives = list(num_alternatives)
+        self.config = config or SelectorConfig()
+        self.c = [
+            torch.full((m,), self.config.c_init, dtype=torch.float64) for m in num_alternatives
+        ]
+        self.episodes = 0
+        self._generator = make_generator(derive_seed(seed, "selector"), "cpu")
+        count = len(num_alternatives)
+        self._last_p: list[Tensor | None] = [None] * count
+        self._last_v: list[Tensor | None] = [None] * count
+
+    @property
+    def warming_up(self) -> bool:
+        return self.episodes < self.config.warmup_episodes
+
+    def episodes_finished(self, count: int) -> None:
+        """Advance the warm-up counter by ``count`` finished (training) episodes."""
+        if count < 0:
+            raise ValueError(f"count must be >= 0, got {count}")
+        self.episodes += int(count)
+
+    # Scoring ---------------------------------------------------------------------------------------
+
+    def _check(self, primitive: int, values: Tensor) -> int:
+        if not 0 <= primitive < len(self.num_alternatives):
+            raise IndexError(
+                f"primitive {primitive} out of range 0..{len(self.num_alternatives) - 1}"
+            )
+        m = self.num_alternatives[primitive]
+        if values.ndim != 2 or values.shape[1] != m:
+            raise ValueError(
+                f"values for primitive {primitive} must be (B, {m}), got {tuple(values.shape)}"
+            )
+        return m
+
+    def _valid(self, values: Tensor, valid: Tensor | None) -> Tensor:
+        ok = torch.isfinite(values)
+        if valid is not None:
+            ok = ok & valid.to(device=values.device, dtype=torch.bool)
+        return ok | ~ok.any(dim=-1, keepdim=True)  # no valid alternative: all of them
+
+    def _probabilities(self, primitive: int, values: Tensor, ok: Tensor) -> Tensor:
+        """Float64 p (B, m) for the valid mask ``ok``; values already float64."""
+        cfg = self.config
+        logits = self.c[primitive].to(values.device).log().expand_as(values)
+        if not self.warming_up:
+            v = torch.where(ok, values, torch.zeros_like(values)).nan_to_num(0.0, 0.0, 0.0)
+            mean = v.sum(-1, keepdim=True) / ok.sum(-1, keepdim=True)
+            centred = (v - mean).clamp(-cfg.value_clip, cfg.value_clip)
+            logits = logits + cfg.beta * centred
+        return torch.softmax(logits.masked_fill(~ok, -torch.inf), dim=-1)
+
+    def probabilities(self, primitive: int, values: Tensor, valid: Tensor | None = None) -> Tensor:
+        """p (B, m_j) of eq. 6/7 for critic values (B, m_j); p ∝ c during warm-up."""
+        m = self._check(primitive, values)
+        if m == 1:
+            return torch.ones_like(values)
+        v = values.detach().to(torch.float64)
+        return self._probabilities(primitive, v, self._valid(v, valid)).to(values.dtype)
+
+    # Choosing --------------------------------------------------------------------------------------
+
+    def select(
+        self,
+        primitive: int,
+        values: Tensor,
+        training: bool = True,
+        valid: Tensor | None = None,
+    ) -> Tensor:
+        """Chosen alternative per env, (B,) long on the values' device.
+
+        Training: sample from :meth:`probabilities`, then decay each chosen alternative's c once per
+        env that chose it, c <- max(c * (1 - alpha)^k, c_min) (the same as k sequential eq.-8 steps).
+        Evaluation: argmax of the value among valid alternatives (ties: lowest index); no state
+        changes. With m_j == 1 the values are not looked at.
+        """
+        m = self._check(primitive, values)
+        batch = values.shape[0]
+        if m == 1:
+            return torch.zeros(batch, dtype=torch.long, device=values.device)
+        v = values.detach().to(torch.float64)
+        ok = self._valid(v, valid)
+        if not training:
+            return v.nan_to_num(0.0, 0.0, 0.0).masked_fill(~ok, -torch.inf).argmax(dim=-1)
+
+        p = self._probabilities(primitive, v, ok)
+        u = torch.rand(batch, generator=self._generator, dtype=torch.float64).to(p.device)
+        cdf = p.cumsum(-1)
+        choice = (cdf <= (u * cdf[:, -1]).unsqueeze(-1)).sum(-1).clamp_(max=m - 1)
+        # Float round-off can land on a p = 0 alternative; fall back to the most likely one.
+        impossible = p.gather(1, choice.unsqueeze(-1)).squeeze(-1) <= 0
+        choice = torch.where(impossible, p.argmax(-1), choice)
+
+        counts = torch.bincount(choice, minlength=m).cpu()
+        c = self.c[primitive]
+        decayed = (c * (1.0 - self.config.alpha) ** counts.to(torch.float64)).clamp_min(
+            self.config.c_min
+        )
+        self.c[primitive] = torch.where(counts > 0, decayed, c)
+        self._last_p[primitive] = p.mean(0)
+        masked = torch.where(ok, v, torch.full_like(v, torch.nan))
+        self._last_v[primitive] = masked.nanmean(0)
+        return choice
+
+    # Logging and checkpoints -----------------------------------------------------------------------
+
+    def stats(self) -> dict[str, float]:
+        """Per multi-alternative primitive j and alternative i: the last training selection's mean p
+        and mean V over its batch (NaN before the first), and c. Keys "selector/p{j}_{i}", ...;
+        primitives with one alternative are left out (nothing to choose)."""
+        out: dict[str, float] = {"selector/warmup": float(self.warming_up)}
+        for j, m in enumerate(self.num_alternatives):
+            if m == 1:
+                continue
+            p, v = self._last_p[j], self._last_v[j]
+            p_list = p.tolist() if p is not None else [float("nan")] * m
+            v_list = v.tolist() if v is not None else [float("nan")] * m
+            for i in range(m):
+                out[f"selector/p{j}_{i}"] = float(p_list[i])
+                out[f"selector/v{j}_{i}"] = float(v_list[i])
+                out[f"selector/c{j}_{i}"] = float(self.c[j][i])
+        return out
+
+    def state_dict(self) -> dict[str, Any]:
+        return {
+            "num_alternatives": list(self.num_alternatives),
+            "config": asdict(self.config),
+            "c": [c.clone() for c in self.c],
+            "episodes": self.episodes,
+            "generator": generator_state(self._generator),
+        }
+
+    def load_state_dict(self, state: dict[str, Any]) -> None:
+        if list(state["num_alternatives"]) != self.num_alternatives:
+            raise ValueError(
+                f"checkpoint selector has alternatives {state['num_alternatives']}, this one "
+                f"{self.num_alternatives}"
+            )
+        self.c = [c.detach().to("cpu", torch.float64).clone() for c in state["c"]]
+        self.episodes = int(state["episodes"])
+        set_generator_state(self._generator, state["generator"])

@@ -1,0 +1,1 @@
+"""Training and evaluation of LGRL agents: configs, run directories, the loop, evaluation."""

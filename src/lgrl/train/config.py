@@ -1,0 +1,64 @@
+"""``TrainConfig``: one dataclass for ``lgrl train``; saved as ``config.json`` in every run."""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+from dataclasses import dataclass, field
+from typing import Any, Literal
+
+from lgrl.residual.env import ResidualConfig
+from lgrl.rl.ppo import PPOConfig
+from lgrl.rl.td3 import TD3Config
+from lgrl.selector import SelectorConfig
+
+
+@dataclass
+class TrainConfig:
+    task: str = "PickCube-v1"
+    """Task id (see ``lgrl tasks``)."""
+    algo: Literal["td3", "ppo"] = "td3"
+    """Residual learner."""
+    total_steps: int = 15_000
+    """Environment steps to train for, summed over envs."""
+    num_envs: int = 2
+    """Parallel envs (CPU: one worker process each)."""
+    backend: Literal["cpu", "gpu"] = "cpu"
+    """Simulator backend."""
+    seed: int = 0
+    """Seed of everything: envs, networks, exploration, selector."""
+    episode_steps: int | None = None
+    """Control steps per episode; default = the LGRL reference's length for the task."""
+    plan: str | None = None
+    """Plan file; default = the shipped plan of the task."""
+    eval_every: int = 2_500
+    """Evaluate every this many env steps (and at step 0, and at the end)."""
+    eval_episodes: int = 20
+    """Episodes per periodic evaluation (the final one uses ``final_eval_episodes``)."""
+    final_eval_episodes: int = 50
+    """Episodes of the final evaluation."""
+    checkpoint_every: int = 2_500
+    """Write ``checkpoints/last.pt`` every this many env steps."""
+    save_buffer: bool = False
+    """Also checkpoint the replay buffer (large; makes ``--resume`` exact for TD3)."""
+    video_episodes: int = 1
+    """Episodes recorded to ``videos/final.mp4`` after training (0 = none)."""
+    torch_threads: int = 1
+    """Intra-op threads for the learner; the simulator workers use the other cores."""
+    td3: TD3Config = field(default_factory=TD3Config)
+    ppo: PPOConfig = field(default_factory=PPOConfig)
+    residual: ResidualConfig = field(default_factory=ResidualConfig)
+    selector: SelectorConfig = field(default_factory=SelectorConfig)
+
+    def to_dict(self) -> dict[str, Any]:
+        return dataclasses.asdict(self)
+
+    def to_json(self) -> str:
+        return json.dumps(self.to_dict(), indent=2, default=str)
+
+
+def config_from_dict(data: dict[str, Any]) -> TrainConfig:
+    """Rebuild a saved config (JSON lists become tuples where the dataclass says so)."""
+    import dacite
+
+    return dacite.from_dict(TrainConfig, data, config=dacite.Config(cast=[tuple], strict=True))

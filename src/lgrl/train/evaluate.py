@@ -1,0 +1,58 @@
+"""Deterministic evaluation of an LGRL agent, or of the LLM-only base policy (zero residual)."""
+
+from __future__ import annotations
+
+import torch
+
+from lgrl.envs.batched import make_env
+from lgrl.planning.schemas import Plan
+from lgrl.residual.env import ResidualConfig, ResidualEnv
+from lgrl.rl.base import Agent
+from lgrl.rollout import RolloutResult, run_episodes
+from lgrl.selector import AffordanceSelector, SelectorConfig
+
+
+def make_eval_env(
+    task: str,
+    plan: Plan,
+    episode_steps: int,
+    residual: ResidualConfig,
+    agent: Agent | None,
+    num_envs: int = 1,
+    render: bool = False,
+    seed: int = 0,
+) -> ResidualEnv:
+    """An env for evaluating ``agent``: its critic picks alternatives by argmax (eq. 6/7 at test
+    time). With ``agent=None`` (LLM-only) alternatives are drawn uniformly: the LLM states no
+    preference between them and nothing has been learned. ``attach_agent`` sets the agent later."""
+    base = make_env(
+        task, num_envs, max_episode_steps=episode_steps, render_mode="rgb_array" if render else None
+    )
+    num_alternatives = [len(p.alternatives) for p in plan.primitives]
+    # warmup_episodes huge: the LLM-only selector stays uniform (p ∝ c) for ever.
+    selector_config = SelectorConfig() if agent else SelectorConfig(warmup_episodes=2**62)
+    selector = AffordanceSelector(num_alternatives, selector_config, seed=seed)
+    env = ResidualEnv(base, plan, residual, selector=selector, training=True)
+    if agent is not None:
+        attach_agent(env, agent)
+    return env
+
+
+def attach_agent(env: ResidualEnv, agent: Agent) -> None:
+    """Let ``agent``'s critic choose alternatives by argmax from now on."""
+    env.value_fn = agent.value
+    env.training = False
+
+
+def evaluate(
+    env: ResidualEnv, agent: Agent | None, episodes: int, seed: int, record_frames: bool = False
+) -> RolloutResult:
+    """Run ``episodes`` deterministic episodes; zero residual when ``agent`` is None."""
+
+    def policy(obs: torch.Tensor, state: object) -> torch.Tensor:
+        if agent is None:
+            return torch.zeros(obs.shape[0], env.action_dim, device=obs.device)
+        with torch.no_grad():
+            return agent.act(obs, deterministic=True)
+
+    return run_episodes(env, policy, episodes, seed=seed, record_frames=record_frames)

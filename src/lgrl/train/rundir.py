@@ -1,0 +1,86 @@
+"""The layout of a run directory and safe reads/writes of its files.
+
+```
+RUN/config.json         the TrainConfig used          RUN/plan.json       the plan used
+RUN/metrics.csv         one row per evaluation         RUN/tb/             TensorBoard events
+RUN/checkpoints/last.pt latest checkpoint (atomic)     RUN/result.json     final figures
+RUN/plots/*.png         learning curves                RUN/videos/*.mp4    evaluation episodes
+```
+"""
+
+from __future__ import annotations
+
+import csv
+import json
+from pathlib import Path
+from typing import Any
+
+import torch
+
+from lgrl.errors import LgrlError
+from lgrl.fileio import atomic_write_text
+
+
+class RunDirError(LgrlError, ValueError):
+    """A run directory that is missing, incomplete or corrupt."""
+
+
+class RunDir:
+    def __init__(self, root: str | Path):
+        self.root = Path(root)
+
+    config = property(lambda self: self.root / "config.json")
+    plan = property(lambda self: self.root / "plan.json")
+    metrics = property(lambda self: self.root / "metrics.csv")
+    result = property(lambda self: self.root / "result.json")
+    checkpoint = property(lambda self: self.root / "checkpoints" / "last.pt")
+    tensorboard = property(lambda self: self.root / "tb")
+    plots = property(lambda self: self.root / "plots")
+    videos = property(lambda self: self.root / "videos")
+
+    def write_json(self, path: Path, data: Any) -> None:
+        atomic_write_text(path, json.dumps(data, indent=2, default=str) + "\n")
+
+    def read_json(self, path: Path) -> Any:
+        try:
+            return json.loads(path.read_text(encoding="utf-8"))
+        except FileNotFoundError:
+            raise RunDirError(
+                f"{self.root} is not a run directory: {path.name} is missing"
+            ) from None
+        except json.JSONDecodeError as err:
+            raise RunDirError(
+                f"{path} is corrupt ({err.msg} at line {err.lineno}); re-run training"
+            ) from None
+
+    def load_checkpoint(self) -> dict[str, Any]:
+        if not self.checkpoint.exists():
+            raise RunDirError(
+                f"{self.root} has no checkpoint ({self.checkpoint} is missing); train first"
+            )
+        try:
+            return torch.load(self.checkpoint, map_location="cpu", weights_only=True)
+        except Exception as err:
+            raise RunDirError(
+                f"checkpoint {self.checkpoint} is corrupt ({type(err).__name__}); delete it to start over"
+            ) from None
+
+    def write_metrics(self, rows: list[dict[str, Any]]) -> None:
+        """Rewrite metrics.csv from all rows (atomic; the set of columns may grow over a run)."""
+        columns: list[str] = []
+        for row in rows:
+            columns += [k for k in row if k not in columns]
+        lines = [",".join(columns)]
+        for row in rows:
+            lines.append(",".join(_csv_cell(row.get(k, "")) for k in columns))
+        atomic_write_text(self.metrics, "\n".join(lines) + "\n")
+
+    def read_metrics(self) -> list[dict[str, float]]:
+        if not self.metrics.exists():
+            return []
+        with self.metrics.open(newline="") as f:
+            return [{k: float(v) for k, v in row.items() if v != ""} for row in csv.DictReader(f)]
+
+
+def _csv_cell(value: Any) -> str:
+    return f"{value:.6g}" if isinstance(value, float) else str(value)

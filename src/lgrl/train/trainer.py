@@ -1,0 +1,272 @@
+"""The LGRL training loop (Algorithm 2 of the paper) with evaluation, checkpoints and reports.
+
+One loop serves TD3 and PPO: act -> step the residual env -> observe -> update when the agent is
+ready. The affordance selector runs inside the residual env whenever a primitive starts. Every
+``eval_every`` env steps the policy is evaluated deterministically; every ``checkpoint_every`` the
+whole learner state is written atomically, so a killed run resumes from its last checkpoint with
+``--resume`` (episodes in flight at the kill are restarted).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import sys
+import time
+from collections import deque
+from dataclasses import dataclass
+from typing import Any
+
+import torch
+from torch.utils.tensorboard import SummaryWriter
+from tqdm import tqdm
+
+from lgrl.envs.batched import make_env
+from lgrl.envs.registry import get_adapter
+from lgrl.errors import InvalidOptionError
+from lgrl.fileio import atomic_torch_save, atomic_write_text
+from lgrl.planning.store import load_plan, plan_to_json
+from lgrl.report.plots import plot_selector, plot_success
+from lgrl.report.video import write_mp4
+from lgrl.residual.env import ResidualEnv
+from lgrl.rl.base import Agent
+from lgrl.rl.ppo import PPOAgent
+from lgrl.rl.seeding import capture_rng_state, restore_rng_state, seed_everything
+from lgrl.rl.td3 import TD3Agent
+from lgrl.selector import AffordanceSelector
+from lgrl.train.config import TrainConfig
+from lgrl.train.evaluate import evaluate, make_eval_env
+from lgrl.train.rundir import RunDir, RunDirError
+
+
+def validate(config: TrainConfig) -> None:
+    get_adapter(config.task)
+    if config.algo not in ("td3", "ppo"):
+        raise InvalidOptionError(f"--algo must be td3 or ppo, got {config.algo!r}")
+    for name in ("total_steps", "num_envs", "eval_every", "eval_episodes", "checkpoint_every"):
+        if getattr(config, name) < 1:
+            raise InvalidOptionError(
+                f"{name.replace('_', '-')} must be >= 1, got {getattr(config, name)}"
+            )
+
+
+def build_agent(config: TrainConfig, obs_dim: int, act_dim: int, device: torch.device) -> Agent:
+    """The configured learner, seeded by the run's seed."""
+    if config.algo == "td3":
+        return TD3Agent(obs_dim, act_dim, dataclasses.replace(config.td3, seed=config.seed), device)
+    return PPOAgent(obs_dim, act_dim, dataclasses.replace(config.ppo, seed=config.seed), device)
+
+
+@dataclass
+class TrainResult:
+    run_dir: str
+    success_rate: float
+    llm_only_success: float
+    steps: int
+    episodes: int
+    wall_s: float
+    plot: str
+
+    def to_dict(self) -> dict[str, Any]:
+        return self.__dict__.copy()
+
+
+class Trainer:
+    def __init__(self, config: TrainConfig, run_dir: RunDir, resume: bool = False):
+        validate(config)
+        self.config = config
+        self.run_dir = run_dir
+        self.resume = resume
+        self.adapter = get_adapter(config.task)
+        self.episode_steps = config.episode_steps or self.adapter.reference_episode_steps
+
+    # ------------------------------------------------------------------ setup
+    def _prepare_run_dir(self) -> None:
+        rd = self.run_dir
+        if self.resume:
+            if not rd.checkpoint.exists():
+                raise RunDirError(f"nothing to resume in {rd.root}: {rd.checkpoint} is missing")
+            return
+        if rd.checkpoint.exists() or rd.result.exists():
+            raise RunDirError(
+                f"{rd.root} already holds a run; pass --resume or choose another --out"
+            )
+        rd.root.mkdir(parents=True, exist_ok=True)
+        rd.write_json(rd.config, self.config.to_dict())
+
+    def run(self) -> TrainResult:
+        cfg = self.config
+        self._prepare_run_dir()
+        torch.set_num_threads(cfg.torch_threads)
+        seed_everything(cfg.seed)
+        plan = load_plan(cfg.plan or cfg.task)
+        if not self.resume:
+            atomic_write_text(self.run_dir.plan, plan_to_json(plan))
+        base = make_env(cfg.task, cfg.num_envs, cfg.backend, max_episode_steps=self.episode_steps)
+        selector = AffordanceSelector(
+            [len(p.alternatives) for p in plan.primitives], cfg.selector, seed=cfg.seed
+        )
+        env = ResidualEnv(base, plan, cfg.residual, selector=selector, training=True)
+        agent = build_agent(cfg, env.obs_dim, env.action_dim, env.device)
+        env.value_fn = agent.value
+        eval_env = make_eval_env(
+            cfg.task, plan, self.episode_steps, cfg.residual, agent, seed=cfg.seed
+        )
+        try:
+            return self._loop(env, eval_env, agent, selector, plan)
+        finally:
+            env.close()
+            eval_env.close()
+
+    # ------------------------------------------------------------------ loop
+    def _loop(
+        self,
+        env: ResidualEnv,
+        eval_env: ResidualEnv,
+        agent: Agent,
+        selector: AffordanceSelector,
+        plan,
+    ) -> TrainResult:
+        cfg, rd = self.config, self.run_dir
+        step, episodes, rows, llm_only = 0, 0, [], None
+        if self.resume:
+            ckpt = rd.load_checkpoint()
+            agent.load_state_dict(ckpt["agent"])
+            selector.load_state_dict(ckpt["selector"])
+            restore_rng_state(ckpt["rng"])
+            step, episodes, rows, llm_only = (
+                ckpt["step"],
+                ckpt["episodes"],
+                ckpt["rows"],
+                ckpt["llm_only"],
+            )
+            tqdm.write(f"resuming {rd.root} from its checkpoint at step {step}", file=sys.stderr)
+        if llm_only is None:
+            with make_eval_env(
+                cfg.task, plan, self.episode_steps, cfg.residual, None, seed=cfg.seed
+            ) as base_env:
+                llm_only = evaluate(
+                    base_env, None, cfg.eval_episodes, seed=10_000 + cfg.seed
+                ).success_rate
+        writer = SummaryWriter(str(rd.tensorboard))
+        start_wall, start_step = time.perf_counter(), step
+        recent = deque(maxlen=50)
+        obs, _ = env.reset(seed=cfg.seed + step)
+        ever = torch.zeros(env.num_envs, dtype=torch.bool)
+        next_eval = step if step == 0 else step + cfg.eval_every - step % cfg.eval_every
+        next_ckpt = step + cfg.checkpoint_every
+        bar = tqdm(
+            total=cfg.total_steps,
+            initial=step,
+            unit="step",
+            desc=f"{cfg.task} {cfg.algo}",
+            dynamic_ncols=True,
+        )
+        train_metrics: dict[str, float] = {}
+        while True:
+            if step >= next_eval or step >= cfg.total_steps:
+                final = step >= cfg.total_steps
+                episodes_n = cfg.final_eval_episodes if final else cfg.eval_episodes
+                result = evaluate(eval_env, agent, episodes_n, seed=20_000 + step)
+                sps = (step - start_step) / max(time.perf_counter() - start_wall, 1e-9)
+                row = {
+                    "step": step,
+                    "success_rate": result.success_rate,
+                    "mean_return": result.to_dict()["mean_return"],
+                    "episodes": episodes,
+                    "train_success": _mean(recent),
+                    "sps": sps,
+                    **selector.stats(),
+                }
+                rows.append(row)
+                rd.write_metrics(rows)
+                for key, value in row.items():
+                    if key != "step":
+                        writer.add_scalar(key if "/" in key else f"eval/{key}", value, step)
+                bar.set_postfix(
+                    eval=f"{result.success_rate:.2f}", llm_only=f"{llm_only:.2f}", sps=f"{sps:.0f}"
+                )
+                next_eval = step + cfg.eval_every
+                if final:
+                    break
+            if step >= next_ckpt:
+                self._checkpoint(agent, selector, step, episodes, rows, llm_only)
+                next_ckpt = step + cfg.checkpoint_every
+            action = agent.act(obs)
+            out = env.step(action)
+            agent.observe(obs, action, out.reward, out.final_obs, out.terminated, out.truncated)
+            ever |= out.final_state.success.cpu()
+            done = out.done.cpu()
+            for i in done.nonzero().reshape(-1).tolist():
+                recent.append(float(ever[i]))
+            episodes += int(done.sum())
+            ever[done] = False
+            obs = out.obs
+            step += env.num_envs
+            bar.update(env.num_envs)
+            if agent.ready_to_update():
+                train_metrics = agent.update()
+            if step % 500 < env.num_envs:
+                for key, value in train_metrics.items():
+                    writer.add_scalar(f"train/{key}", value, step)
+                writer.add_scalar("train/success", _mean(recent), step)
+        bar.close()
+        self._checkpoint(agent, selector, step, episodes, rows, llm_only)
+        writer.close()
+        return self._finish(
+            eval_env, agent, plan, rows, llm_only, step, episodes, time.perf_counter() - start_wall
+        )
+
+    def _checkpoint(
+        self,
+        agent: Agent,
+        selector: AffordanceSelector,
+        step: int,
+        episodes: int,
+        rows: list,
+        llm_only: float,
+    ) -> None:
+        atomic_torch_save(
+            self.run_dir.checkpoint,
+            {
+                "step": step,
+                "episodes": episodes,
+                "agent": agent.state_dict(include_buffer=self.config.save_buffer),
+                "selector": selector.state_dict(),
+                "rng": capture_rng_state(),
+                "rows": rows,
+                "llm_only": llm_only,
+            },
+        )
+
+    def _finish(
+        self,
+        eval_env: ResidualEnv,
+        agent: Agent,
+        plan,
+        rows: list,
+        llm_only: float,
+        step: int,
+        episodes: int,
+        wall: float,
+    ) -> TrainResult:
+        cfg, rd = self.config, self.run_dir
+        title = f"LGRL-{cfg.algo.upper()} on {cfg.task} (seed {cfg.seed})"
+        plot = plot_success(rows, llm_only, rd.plots / "success.png", title)
+        plot_selector(rows, rd.plots / "affordances.png", title)
+        if cfg.video_episodes > 0:
+            with make_eval_env(
+                cfg.task, plan, self.episode_steps, cfg.residual, agent, render=True, seed=cfg.seed
+            ) as video_env:
+                frames = evaluate(
+                    video_env, agent, cfg.video_episodes, seed=30_000, record_frames=True
+                ).frames
+            write_mp4(frames, rd.videos / "final.mp4", fps=int(round(1 / video_env.control_dt)))
+        result = TrainResult(
+            str(rd.root), rows[-1]["success_rate"], llm_only, step, episodes, wall, str(plot)
+        )
+        rd.write_json(rd.result, result.to_dict())
+        return result
+
+
+def _mean(values: deque) -> float:
+    return float(sum(values) / len(values)) if values else 0.0

@@ -1,0 +1,178 @@
+"""Affordance selector: eq. 6/7 probabilities, warm-up, eq. 8 decay, evaluation argmax, state."""
+
+from __future__ import annotations
+
+import io
+
+import pytest
+import torch
+
+from lgrl.selector import AffordanceSelector, SelectorConfig
+
+
+def trained(num_alternatives: list[int], **overrides: float) -> AffordanceSelector:
+    """A selector past its warm-up, so the critic's values count."""
+    return AffordanceSelector(num_alternatives, SelectorConfig(warmup_episodes=0, **overrides))
+
+
+def test_probabilities_match_eq6_hand_computed() -> None:
+    sel = trained([2, 3])
+    # Centred [0.5, -0.5] -> p0 = e^0.625 / (e^0.625 + e^-0.625) = sigmoid(1.25).
+    # Centred [1.5, -1.5] is clipped to [1, -1] -> sigmoid(2.5).
+    values = torch.tensor([[1.0, 0.0], [3.0, 0.0], [10.0, 9.0]], dtype=torch.float64)
+    p = sel.probabilities(0, values)
+    expected = torch.tensor(
+        [
+            [0.7772998611746911, 0.2227001388253089],
+            [0.9241418199787566, 0.0758581800212434],
+            [0.7772998611746911, 0.2227001388253089],  # shift-invariant: only differences count
+        ],
+        dtype=torch.float64,
+    )
+    torch.testing.assert_close(p, expected)
+    # Three alternatives: mean 0.5, centred [1.5, -0.5, -1] -> clipped [1, -0.5, -1].
+    p3 = sel.probabilities(1, torch.tensor([[2.0, 0.0, -0.5]], dtype=torch.float64))
+    torch.testing.assert_close(
+        p3,
+        torch.tensor(
+            [[0.8094282425293875, 0.12412984129644293, 0.06644191617416959]], dtype=torch.float64
+        ),
+    )
+
+
+def test_uncertainty_score_multiplies_probability() -> None:
+    sel = trained([2])
+    sel.c[0] = torch.tensor([0.5, 1.0], dtype=torch.float64)
+    p = sel.probabilities(0, torch.tensor([[1.0, 0.0]], dtype=torch.float64))
+    # p0 = 0.5 e^0.625 / (0.5 e^0.625 + e^-0.625) = 1 / (1 + 2 e^-1.25)
+    torch.testing.assert_close(p[0, 0], torch.tensor(0.6357240311769904, dtype=torch.float64))
+
+
+def test_warmup_chooses_by_c_only_then_values_count() -> None:
+    sel = AffordanceSelector([2], SelectorConfig(warmup_episodes=3))
+    values = torch.tensor([[5.0, -5.0]], dtype=torch.float64)
+    torch.testing.assert_close(
+        sel.probabilities(0, values), torch.full((1, 2), 0.5, dtype=torch.float64)
+    )
+    sel.c[0] = torch.tensor([0.25, 0.75], dtype=torch.float64)
+    torch.testing.assert_close(
+        sel.probabilities(0, values), torch.tensor([[0.25, 0.75]], dtype=torch.float64)
+    )
+    sel.episodes_finished(2)
+    assert sel.warming_up
+    sel.episodes_finished(1)
+    assert not sel.warming_up
+    assert sel.probabilities(0, values)[0, 0] > 0.75
+
+
+def test_invalid_alternatives_get_zero_probability_and_are_left_out_of_centring() -> None:
+    sel = trained([3])
+    values = torch.tensor([[1.0, float("nan"), 0.0], [1.0, 100.0, 0.0]], dtype=torch.float64)
+    valid = torch.tensor([[True, True, True], [True, False, True]])
+    p = sel.probabilities(0, values, valid)
+    expected_row = torch.tensor([0.7772998611746911, 0.0, 0.2227001388253089], dtype=torch.float64)
+    torch.testing.assert_close(p, expected_row.expand(2, 3))
+    choice = sel.select(0, values, valid=valid)
+    assert (choice != 1).all()
+
+
+def test_decay_eq8_single_steps_floor_and_vectorised_equals_sequential() -> None:
+    config = SelectorConfig(alpha=0.1, c_min=0.5, warmup_episodes=0)
+    only_first = torch.tensor([[True, False]])
+    sel = AffordanceSelector([2], config)
+    for k in range(1, 4):
+        sel.select(0, torch.zeros(1, 2), valid=only_first)
+        torch.testing.assert_close(sel.c[0][0], torch.tensor(max(0.9**k, 0.5), dtype=torch.float64))
+    assert sel.c[0][1] == 1.0  # not chosen: unchanged
+    for _ in range(10):
+        sel.select(0, torch.zeros(1, 2), valid=only_first)
+    assert sel.c[0][0] == 0.5  # floored at c_min
+
+    # k selections of the same alternative in one batch == k sequential selections.
+    batched = AffordanceSelector([2], SelectorConfig(alpha=0.01, warmup_episodes=0))
+    sequential = AffordanceSelector([2], SelectorConfig(alpha=0.01, warmup_episodes=0))
+    batched.select(0, torch.zeros(7, 2), valid=only_first.expand(7, 2))
+    for _ in range(7):
+        sequential.select(0, torch.zeros(1, 2), valid=only_first)
+    torch.testing.assert_close(batched.c[0], sequential.c[0])
+    torch.testing.assert_close(batched.c[0][0], torch.tensor(0.99**7, dtype=torch.float64))
+
+
+def test_sampling_follows_probabilities() -> None:
+    sel = trained([2], alpha=0.0)
+    values = torch.tensor([[1.0, 0.0]]).expand(20_000, 2)
+    share = (sel.select(0, values) == 0).double().mean().item()
+    assert share == pytest.approx(0.7773, abs=0.015)
+
+
+def test_evaluation_takes_argmax_and_changes_nothing() -> None:
+    sel = trained([3])
+    before = sel.state_dict()
+    values = torch.tensor([[0.0, 1.0, 1.0], [2.0, 2.0, 0.0], [0.0, 5.0, 1.0]])
+    valid = torch.tensor([[True, True, True], [True, True, True], [True, False, True]])
+    choice = sel.select(0, values, training=False, valid=valid)
+    assert choice.tolist() == [1, 0, 2]
+    after = sel.state_dict()
+    torch.testing.assert_close(after["c"], before["c"])
+    assert torch.equal(after["generator"], before["generator"])
+    assert (
+        sel.stats()["selector/p0_0"] != sel.stats()["selector/p0_0"]
+    )  # NaN: no training select yet
+
+
+def test_single_alternative_is_free_and_always_zero() -> None:
+    sel = AffordanceSelector([1, 2])
+    generator_before = sel.state_dict()["generator"]
+    assert sel.select(0, torch.zeros(5, 1)).tolist() == [0] * 5
+    assert sel.select(0, torch.zeros(5, 1), training=False).tolist() == [0] * 5
+    assert torch.equal(sel.probabilities(0, torch.randn(5, 1)), torch.ones(5, 1))
+    assert torch.equal(sel.state_dict()["generator"], generator_before)
+    assert sel.c[0].tolist() == [1.0]
+    assert not any(key.startswith("selector/p0_") for key in sel.stats())
+
+
+def test_stats_report_p_v_c_per_alternative() -> None:
+    sel = trained([1, 2])
+    sel.select(1, torch.tensor([[1.0, 0.0], [3.0, 0.0]]))
+    stats = sel.stats()
+    assert stats["selector/p1_0"] == pytest.approx((0.7772998611746911 + 0.9241418199787566) / 2)
+    assert stats["selector/v1_0"] == pytest.approx(2.0)
+    assert stats["selector/v1_1"] == pytest.approx(0.0)
+    assert stats["selector/c1_0"] + stats["selector/c1_1"] == pytest.approx(
+        1.0 + (1 - 0.0002) ** 2, abs=1e-3
+    )
+    assert stats["selector/warmup"] == 0.0
+
+
+def test_state_round_trip_continues_identically() -> None:
+    sel = AffordanceSelector([2, 3], SelectorConfig(alpha=0.05, warmup_episodes=2), seed=7)
+    values = torch.randn(16, 3)
+    sel.select(1, values)
+    sel.episodes_finished(5)
+    buffer = io.BytesIO()
+    torch.save(sel.state_dict(), buffer)
+    buffer.seek(0)
+    restored = AffordanceSelector([2, 3], SelectorConfig(alpha=0.05, warmup_episodes=2), seed=0)
+    restored.load_state_dict(torch.load(buffer, weights_only=True))
+    assert restored.episodes == 5
+    assert torch.equal(sel.select(1, values), restored.select(1, values))
+    torch.testing.assert_close(sel.c, restored.c)
+    with pytest.raises(ValueError, match="alternatives"):
+        AffordanceSelector([2]).load_state_dict(sel.state_dict())
+
+
+def test_same_seed_same_choices() -> None:
+    values = torch.randn(64, 2)
+    a = trained([2]).select(0, values)
+    b = trained([2]).select(0, values)
+    assert torch.equal(a, b)
+
+
+def test_bad_inputs_are_refused() -> None:
+    sel = AffordanceSelector([2])
+    with pytest.raises(ValueError, match=r"\(B, 2\)"):
+        sel.select(0, torch.zeros(4, 3))
+    with pytest.raises(IndexError):
+        sel.select(1, torch.zeros(4, 2))
+    with pytest.raises(ValueError):
+        SelectorConfig(c_min=0.0)

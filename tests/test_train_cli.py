@@ -1,0 +1,113 @@
+"""``lgrl train`` / ``lgrl eval`` end to end: kill -9 and resume, and one-line errors."""
+
+from __future__ import annotations
+
+import json
+import os
+import signal
+import subprocess
+import time
+from pathlib import Path
+
+import pytest
+import torch
+
+from cli_helpers import LGRL, error_lines, run_lgrl
+
+pytestmark = pytest.mark.sim
+
+SHORT = [
+    "--num-envs", "1", "--eval-every", "200", "--eval-episodes", "1", "--final-eval-episodes", "2",
+    "--learning-starts", "60", "--video-episodes", "0",
+]  # fmt: skip
+
+
+def _checkpoint_step(run: Path) -> int:
+    return int(torch.load(run / "checkpoints" / "last.pt", weights_only=True)["step"])
+
+
+def test_kill_9_then_resume_continues_from_the_checkpoint(tmp_path: Path) -> None:
+    run = tmp_path / "run"
+    args = [
+        "train",
+        "PickCube-v1",
+        "--steps",
+        "600",
+        "--checkpoint-every",
+        "100",
+        "--out",
+        str(run),
+        *SHORT,
+    ]
+    proc = subprocess.Popen(
+        [str(LGRL), *args],
+        stdout=subprocess.DEVNULL,
+        stderr=subprocess.DEVNULL,
+        start_new_session=True,
+    )
+    deadline = time.monotonic() + 240
+    try:
+        while time.monotonic() < deadline:
+            if (run / "checkpoints" / "last.pt").exists() and _checkpoint_step(run) >= 200:
+                break
+            assert proc.poll() is None, "training ended before it could be killed"
+            time.sleep(0.5)
+        else:
+            pytest.fail("no checkpoint at step >= 200 within 240 s")
+    finally:
+        os.killpg(proc.pid, signal.SIGKILL)
+        proc.wait()
+    saved = _checkpoint_step(run)
+    assert 200 <= saved < 600 and not (run / "result.json").exists()
+
+    resumed = run_lgrl("train", "PickCube-v1", "--out", str(run), "--resume", "--json")
+    assert resumed.returncode == 0, resumed.stderr
+    assert f"from its checkpoint at step {saved}" in resumed.stderr
+    result = json.loads(resumed.stdout.strip().splitlines()[-1])
+    assert result["steps"] == 600
+    steps = [
+        float(line.split(",")[0]) for line in (run / "metrics.csv").read_text().splitlines()[1:]
+    ]
+    assert steps == sorted(steps) and steps[-1] == 600
+
+    evaluated = run_lgrl("eval", "PickCube-v1", "--policy", str(run), "--episodes", "2", "--json")
+    assert evaluated.returncode == 0, evaluated.stderr
+    summary = json.loads(evaluated.stdout)
+    assert summary["episodes"] == 2 and 0.0 <= summary["success_rate"] <= 1.0
+
+
+def test_existing_run_without_resume_is_refused(tmp_path: Path) -> None:
+    (tmp_path / "checkpoints").mkdir()
+    (tmp_path / "checkpoints" / "last.pt").write_bytes(b"x")
+    proc = run_lgrl("train", "PickCube-v1", "--out", str(tmp_path), *SHORT)
+    assert proc.returncode == 2
+    lines = error_lines(proc)
+    assert len(lines) == 1 and "--resume" in lines[0]
+
+
+@pytest.mark.parametrize(
+    "damage", ["missing", "no_checkpoint", "corrupt_checkpoint", "corrupt_config"]
+)
+def test_eval_on_a_bad_run_directory_fails_with_one_line(tmp_path: Path, damage: str) -> None:
+    run = tmp_path / "run"
+    if damage != "missing":
+        run.mkdir()
+        (run / "config.json").write_text(json.dumps({"task": "PickCube-v1"}))
+        (run / "plan.json").write_text("{}")
+    if damage == "corrupt_checkpoint":
+        (run / "checkpoints").mkdir()
+        (run / "checkpoints" / "last.pt").write_bytes(b"not a checkpoint")
+    if damage == "corrupt_config":
+        (run / "config.json").write_text("{ truncated")
+    proc = run_lgrl("eval", "PickCube-v1", "--policy", str(run))
+    assert proc.returncode == 2, proc.stderr
+    lines = error_lines(proc)
+    assert len(lines) == 1, proc.stderr
+    assert str(run) in lines[0] or "run" in lines[0]
+
+
+def test_eval_base_policy_json() -> None:
+    proc = run_lgrl("eval", "PickCube-v1", "--policy", "base", "--episodes", "3", "--json")
+    assert proc.returncode == 0, proc.stderr
+    summary = json.loads(proc.stdout)
+    assert summary["episodes"] == 3 and summary["policy"] == "base"
