@@ -20,6 +20,7 @@ written against ManiSkill's documented GPU API and cannot be exercised on a mach
 from __future__ import annotations
 
 import functools
+import logging
 from abc import ABC, abstractmethod
 from dataclasses import dataclass
 from typing import Any, Literal
@@ -35,6 +36,21 @@ from lgrl.errors import InvalidOptionError
 
 Backend = Literal["cpu", "gpu"]
 STATE_INFO_KEY = "lgrl_state"
+
+
+class _NoCudaRenderNotice(logging.Filter):
+    """Drop ManiSkill's per-env notice that it falls back from CUDA rendering on a CPU machine:
+    expected here, and printed once per worker it would bury real warnings."""
+
+    def filter(self, record: logging.LogRecord) -> bool:
+        return "sapien_cuda" not in record.getMessage()
+
+
+def quiet_maniskill_logs() -> None:
+    from mani_skill.utils.logging_utils import logger  # its name has a trailing space
+
+    if not any(isinstance(f, _NoCudaRenderNotice) for f in logger.filters):
+        logger.addFilter(_NoCudaRenderNotice())
 
 
 @dataclass(frozen=True)
@@ -101,6 +117,16 @@ class BatchedEnv(ABC):
     def step(self, action: torch.Tensor) -> StepResult:
         """Apply (num_envs, 7) actions in [-1, 1]; auto-resets finished envs."""
 
+    def step_async(self, action: torch.Tensor) -> None:
+        """Start a step and return at once, so the caller can learn while the simulators run.
+
+        ``step_wait`` finishes it. Backends that cannot overlap simply step in ``step_wait``.
+        """
+        self._pending_action = action
+
+    def step_wait(self) -> StepResult:
+        return self.step(self._pending_action)
+
     @abstractmethod
     def render(self) -> np.ndarray:
         """RGB frames (num_envs, H, W, 3) uint8; needs ``render_mode='rgb_array'``."""
@@ -144,6 +170,7 @@ def _make_cpu_worker(spec: EnvSpec) -> gym.Env:
 
     # One simulator per process on a few cores: intra-op threads would only fight each other.
     torch.set_num_threads(1)
+    quiet_maniskill_logs()
     adapter = get_adapter(spec.task_id)
     env = gym.make(adapter.maniskill_id, num_envs=1, sim_backend="cpu", **spec.gym_kwargs(adapter))
     env = CPUGymWrapper(env, ignore_terminations=spec.ignore_terminations)
@@ -175,7 +202,14 @@ class CpuBatchedEnv(BatchedEnv):
         return torch.as_tensor(obs, dtype=torch.float32), self._states(info[STATE_INFO_KEY])
 
     def step(self, action: torch.Tensor) -> StepResult:
-        obs, reward, terminated, truncated, info = self._vec.step(action.detach().cpu().numpy())
+        self.step_async(action)
+        return self.step_wait()
+
+    def step_async(self, action: torch.Tensor) -> None:
+        self._vec.step_async(action.detach().cpu().numpy())
+
+    def step_wait(self) -> StepResult:
+        obs, reward, terminated, truncated, info = self._vec.step_wait()
         obs_t = torch.as_tensor(obs, dtype=torch.float32)
         state = self._states(info[STATE_INFO_KEY])
         final_obs, final_state = obs_t, state
@@ -270,6 +304,7 @@ def make_env(
     ``async``. Raises a one-line :class:`~lgrl.errors.LgrlError` for unknown tasks or bad options.
     """
     get_adapter(task_id)  # validate before spawning anything
+    quiet_maniskill_logs()
     if num_envs < 1:
         raise InvalidOptionError(f"num_envs must be >= 1, got {num_envs}")
     if vectorization not in ("auto", "sync", "async"):

@@ -134,10 +134,18 @@ class ResidualEnv(BatchedEnv):
         return torch.cat([obs, self._current_features()], dim=-1), state
 
     def step(self, action: torch.Tensor) -> StepResult:
+        self.step_async(action)
+        return self.step_wait()
+
+    def step_async(self, action: torch.Tensor) -> None:
         residual = action.to(self.device).clamp(-1.0, 1.0)
         applied = (self._base_action + self.config.residual_scale * residual).clamp(-1.0, 1.0)
-        features_before = self._current_features()
-        out = self.inner.step(applied)
+        self._features_before = self._current_features()
+        self.inner.step_async(applied)
+
+    def step_wait(self) -> StepResult:
+        features_before = self._features_before
+        out = self.inner.step_wait()
         self._elapsed += 1
         reward = self._reward(out)
         done = out.done

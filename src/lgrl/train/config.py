@@ -8,6 +8,7 @@ from dataclasses import dataclass, field
 from typing import Any, Literal
 
 from lgrl.residual.env import ResidualConfig
+from lgrl.residual.rewards import RewardConfig
 from lgrl.rl.ppo import PPOConfig
 from lgrl.rl.td3 import TD3Config
 from lgrl.selector import SelectorConfig
@@ -49,6 +50,13 @@ class TrainConfig:
     ppo: PPOConfig = field(default_factory=PPOConfig)
     residual: ResidualConfig = field(default_factory=ResidualConfig)
     selector: SelectorConfig = field(default_factory=SelectorConfig)
+
+    def __post_init__(self) -> None:
+        if self.algo == "ppo" and self.residual == ResidualConfig():
+            # The reference's on-policy success bonus: 10 + 3 x remaining steps (SPEC §2).
+            self.residual = ResidualConfig(
+                reward=RewardConfig(success_bonus=10.0, bonus_per_remaining_step=3.0)
+            )
 
     def to_dict(self) -> dict[str, Any]:
         return dataclasses.asdict(self)

@@ -162,6 +162,7 @@ class Trainer:
             dynamic_ncols=True,
         )
         train_metrics: dict[str, float] = {}
+        off_policy = cfg.algo == "td3"
         while True:
             if step >= next_eval or step >= cfg.total_steps:
                 final = step >= cfg.total_steps
@@ -192,8 +193,15 @@ class Trainer:
                 self._checkpoint(agent, selector, step, episodes, rows, llm_only)
                 next_ckpt = step + cfg.checkpoint_every
             action = agent.act(obs)
-            out = env.step(action)
+            env.step_async(action)
+            if off_policy and agent.ready_to_update():
+                # Learn while the simulator workers step: the update sees the buffer up to the
+                # previous transition, a one-step lag that costs nothing in sample efficiency.
+                train_metrics = agent.update()
+            out = env.step_wait()
             agent.observe(obs, action, out.reward, out.final_obs, out.terminated, out.truncated)
+            if not off_policy and agent.ready_to_update():
+                train_metrics = agent.update()  # on-policy: the next action must use the new policy
             ever |= out.final_state.success.cpu()
             done = out.done.cpu()
             for i in done.nonzero().reshape(-1).tolist():
@@ -203,8 +211,6 @@ class Trainer:
             obs = out.obs
             step += env.num_envs
             bar.update(env.num_envs)
-            if agent.ready_to_update():
-                train_metrics = agent.update()
             if step % 500 < env.num_envs:
                 for key, value in train_metrics.items():
                     writer.add_scalar(f"train/{key}", value, step)

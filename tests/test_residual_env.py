@@ -1,0 +1,50 @@
+"""The residual env on the real simulator: dimensions, zero residual = base policy, affordance choice."""
+
+from __future__ import annotations
+
+import pytest
+import torch
+
+from lgrl.envs.batched import make_env
+from lgrl.planning.store import load_plan
+from lgrl.residual.env import ResidualEnv
+from lgrl.selector import AffordanceSelector, SelectorConfig
+
+pytestmark = pytest.mark.sim
+
+
+def test_zero_residual_applies_the_base_action_and_observation_layout() -> None:
+    plan = load_plan("PickCube-v1")
+    with ResidualEnv(make_env("PickCube-v1", 1, max_episode_steps=30), plan) as env:
+        obs, _ = env.reset(seed=0)
+        assert obs.shape == (1, env.inner.obs_dim + 7 + 3 + 4 + 1)
+        base = env._base_action.clone()
+        out = env.step(torch.zeros(1, 7))
+        assert out.reward.shape == (1,) and torch.isfinite(out.reward).all()
+        # The goal in the observation is the pick goal: the cube's centre.
+        goal = out.obs[0, env.inner.obs_dim : env.inner.obs_dim + 3]
+        cube = out.state.object_pose("Cube")[0, :3]
+        assert torch.allclose(goal, cube, atol=0.01)
+        assert base.abs().max() <= 1.0
+
+
+def test_the_critic_chooses_the_pick_alternative() -> None:
+    """With a value function that prefers grasping near the peg's end, evaluation picks it."""
+    plan = load_plan("PegInsertionSide-v1")
+    descriptions = [a.description for a in plan.primitives[0].alternatives]
+    assert len(descriptions) == 2
+    inner = make_env("PegInsertionSide-v1", 1, max_episode_steps=75)
+    selector = AffordanceSelector([2, 1], SelectorConfig(warmup_episodes=0))
+    with ResidualEnv(inner, plan, selector=selector, training=False) as env:
+        obs_dim = inner.obs_dim
+        _, state = env.reset(seed=0)
+        end = env.adapter.frames(state)["Peg"].keypoint_world("end")
+
+        def prefers_end(obs: torch.Tensor) -> torch.Tensor:
+            return -(obs[:, obs_dim : obs_dim + 3] - end).norm(dim=-1)
+
+        env.value_fn = prefers_end
+        env.reset(seed=0)
+        chosen = int(env.executor.chosen[0, 0])
+        goal = env.executor.goal[0, :3]
+        assert (goal - end[0]).norm() < 1e-4, f"chose {descriptions[chosen]!r}"
