@@ -16,7 +16,15 @@ TARGET = torch.tensor([0.5, -0.3])
 
 
 def small_config(**overrides: object) -> PPOConfig:
-    defaults: dict[str, object] = dict(num_steps=8, hidden_sizes=(64, 64), learning_rate=3e-3)
+    defaults: dict[str, object] = dict(
+        num_steps=8,
+        hidden_sizes=(64, 64),
+        learning_rate=3e-3,
+        log_std_init=-1.0,
+        value_warmup_updates=0,
+        residual_penalty=0.0,
+        target_kl=None,
+    )
     defaults.update(overrides)
     return PPOConfig(**defaults)  # type: ignore[arg-type]
 
@@ -148,3 +156,13 @@ def test_same_seed_same_run() -> None:
     a, b = PPOAgent(OBS, ACT, small_config()), PPOAgent(OBS, ACT, small_config())
     assert run(a, steps=8) == run(b, steps=8)
     assert torch.equal(a.act(torch.ones(1, OBS)), b.act(torch.ones(1, OBS)))
+
+
+def test_value_warmup_leaves_the_policy_untouched() -> None:
+    agent = PPOAgent(OBS, ACT, small_config(value_warmup_updates=3))
+    obs = torch.randn(64, OBS)
+    run(agent, 3 * 8)
+    assert agent.num_updates == 3
+    assert torch.equal(agent.act(obs, deterministic=True), torch.zeros(64, ACT))
+    run(agent, 8)
+    assert not torch.equal(agent.act(obs, deterministic=True), torch.zeros(64, ACT))

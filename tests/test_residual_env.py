@@ -21,6 +21,8 @@ def test_zero_residual_applies_the_base_action_and_observation_layout() -> None:
         base = env._base_action.clone()
         out = env.step(torch.zeros(1, 7))
         assert out.reward.shape == (1,) and torch.isfinite(out.reward).all()
+        assert out.info["primitive"].tolist() == [0] and out.info["chosen"].shape == (1, 2)
+        assert out.info["success"].dtype == torch.bool
         # The goal in the observation is the pick goal: the cube's centre.
         goal = out.obs[0, env.inner.obs_dim : env.inner.obs_dim + 3]
         cube = out.state.object_pose("Cube")[0, :3]

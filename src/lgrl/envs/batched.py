@@ -22,7 +22,7 @@ from __future__ import annotations
 import functools
 import logging
 from abc import ABC, abstractmethod
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from typing import Any, Literal
 
 import gymnasium as gym
@@ -89,6 +89,8 @@ class StepResult:
     state: TaskState
     final_obs: torch.Tensor
     final_state: TaskState
+    #: Extra per-env tensors (N, ...) a wrapper reports, e.g. the residual env's primitive index.
+    info: dict[str, torch.Tensor] = field(default_factory=dict)
 
     @property
     def done(self) -> torch.Tensor:

@@ -145,6 +145,8 @@ class ResidualEnv(BatchedEnv):
 
     def step_wait(self) -> StepResult:
         features_before = self._features_before
+        acting = self.executor.primitive.clone()
+        chosen = self.executor.chosen.clone()
         out = self.inner.step_wait()
         self._elapsed += 1
         reward = self._reward(out)
@@ -160,8 +162,11 @@ class ResidualEnv(BatchedEnv):
         if done.any():
             final_obs = obs.clone()
             final_obs[done] = torch.cat([out.final_obs[done], features_before[done]], dim=-1)
+        # Per env, about the step just taken: success, the primitive that acted (P = plan
+        # finished) and the alternative chosen for every primitive in this episode.
+        info = {"success": out.final_state.success, "primitive": acting, "chosen": chosen}
         return StepResult(
-            obs, reward, out.terminated, out.truncated, out.state, final_obs, out.final_state
+            obs, reward, out.terminated, out.truncated, out.state, final_obs, out.final_state, info
         )
 
     def _reward(self, out: StepResult) -> torch.Tensor:

@@ -3,8 +3,9 @@
 LGRL specifics: the mean head is zero-initialised, so the mean residual is 0 at init and the agent
 starts as the LLM base policy plus Gaussian exploration of std exp(log_std_init) on the residual.
 Defaults follow the reference's ManiSkill PPO *(ref)* where it sets them (gamma 0.99, GAE lambda
-0.95, ratio clip 0.2, 4 minibatches, grad-norm clip 0.5, lr 3e-4, log-std init -1 on PickCube,
-running observation normalisation) and CleanRL otherwise.
+0.95, ratio clip 0.2, 4 minibatches, grad-norm clip 0.5, lr 3e-4, running observation
+normalisation) and CleanRL otherwise; the initial log-std is lower than the reference's (see
+``PPOConfig.log_std_init``).
 
 Act/observe protocol: ``act(obs)`` (stochastic) caches what the rollout needs for that batch -- the
 normalised obs, the *unclipped* Gaussian sample, its log-prob and V(s) -- and returns the sample
@@ -43,7 +44,7 @@ from lgrl.rl.seeding import (
 class PPOConfig:
     """Hyper-parameters of :class:`PPOAgent`."""
 
-    num_steps: int = 64
+    num_steps: int = 128
     """rollout length per env; one update every num_steps env steps (batch = num_steps * N)"""
     gamma: float = 0.99
     """discount factor *(ref)*; episodes are 30-75 control steps, so 0.99 keeps the success bonus
@@ -54,6 +55,12 @@ class PPOConfig:
     """Adam learning rate (policy and value)"""
     update_epochs: int = 10
     """passes over each rollout"""
+    value_warmup_updates: int = 5
+    """first updates that fit only the value net: advantages from an untrained V are noise, and
+    following them moves the residual away from the base policy for nothing"""
+    residual_penalty: float = 0.1
+    """weight of mean(mu^2) (the policy's mean residual) in the loss, as in TD3: the residual
+    stays a correction of the base policy unless the advantages clearly say otherwise"""
     num_minibatches: int = 4
     """minibatches per epoch *(ref)*; minibatch size = num_steps * N / num_minibatches"""
     clip_coef: float = 0.2
@@ -71,11 +78,12 @@ class PPOConfig:
     large value gradients (success bonuses) do not scale the policy step down"""
     norm_adv: bool = True
     """normalise advantages per minibatch"""
-    target_kl: float | None = None
+    target_kl: float | None = 0.05
     """stop the epochs early once the approximate KL of an epoch exceeds this (None: never)"""
-    log_std_init: float = -1.0
-    """initial log-std of the residual's Gaussian (std 0.37 on a_re, 0.18 on the action at
-    lambda 0.5) *(ref: PickCube)*"""
+    log_std_init: float = -1.6
+    """initial log-std of the residual's Gaussian: std 0.2 on a_re (0.1 on the action at lambda
+    0.5), the same exploration as TD3's noise. The reference's -1 (std 0.37) made 9 in 10 of our
+    PickCube training episodes fail, so the data held almost no successes to learn from."""
     hidden_sizes: tuple[int, ...] = (256, 256)
     """hidden layer widths of the policy and of the value net"""
     activation: str = "tanh"
@@ -278,7 +286,12 @@ class PPOAgent(Agent):
             clipped = mb["values"] + (value - mb["values"]).clamp(-c.vf_clip_coef, c.vf_clip_coef)
             value_loss = torch.maximum(value_loss, (clipped - mb["returns"]).square())
         value_loss = 0.5 * value_loss.mean()
-        loss = policy_loss - c.ent_coef * entropy + c.vf_coef * value_loss
+        penalty = dist.mean.pow(2).sum(-1).mean()
+        if self.num_updates < c.value_warmup_updates:
+            loss = c.vf_coef * value_loss
+        else:
+            loss = policy_loss + c.residual_penalty * penalty
+            loss = loss - c.ent_coef * entropy + c.vf_coef * value_loss
         self.optimizer.zero_grad(set_to_none=True)
         loss.backward()
         nn.utils.clip_grad_norm_(self.policy.parameters(), c.max_grad_norm)
