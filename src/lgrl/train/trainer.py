@@ -20,7 +20,7 @@ import torch
 from torch.utils.tensorboard import SummaryWriter
 from tqdm import tqdm
 
-from lgrl.envs.batched import make_env
+from lgrl.envs.batched import BatchedEnv, StepResult, make_env
 from lgrl.envs.registry import get_adapter
 from lgrl.errors import InvalidOptionError
 from lgrl.fileio import atomic_torch_save, atomic_write_text
@@ -54,6 +54,26 @@ def build_agent(config: TrainConfig, obs_dim: int, act_dim: int, device: torch.d
     if config.algo == "td3":
         return TD3Agent(obs_dim, act_dim, dataclasses.replace(config.td3, seed=config.seed), device)
     return PPOAgent(obs_dim, act_dim, dataclasses.replace(config.ppo, seed=config.seed), device)
+
+
+def training_step(
+    env: BatchedEnv, agent: Agent, obs: torch.Tensor, off_policy: bool
+) -> tuple[StepResult, dict[str, float] | None]:
+    """One env step of the loop: act, step, observe, and learn when the agent is ready.
+
+    Off-policy agents learn while the simulator workers step (``step_async``/``step_wait``): the
+    update sees the buffer up to the previous transition, a one-step lag that costs nothing in
+    sample efficiency. On-policy agents update after observing, so the next action uses the new
+    policy. Returns the step and the update's metrics (None when there was no update).
+    """
+    action = agent.act(obs)
+    env.step_async(action)
+    metrics = agent.update() if off_policy and agent.ready_to_update() else None
+    out = env.step_wait()
+    agent.observe(obs, action, out.reward, out.final_obs, out.terminated, out.truncated)
+    if not off_policy and agent.ready_to_update():
+        metrics = agent.update()
+    return out, metrics
 
 
 @dataclass
@@ -192,16 +212,8 @@ class Trainer:
             if step >= next_ckpt:
                 self._checkpoint(agent, selector, step, episodes, rows, llm_only)
                 next_ckpt = step + cfg.checkpoint_every
-            action = agent.act(obs)
-            env.step_async(action)
-            if off_policy and agent.ready_to_update():
-                # Learn while the simulator workers step: the update sees the buffer up to the
-                # previous transition, a one-step lag that costs nothing in sample efficiency.
-                train_metrics = agent.update()
-            out = env.step_wait()
-            agent.observe(obs, action, out.reward, out.final_obs, out.terminated, out.truncated)
-            if not off_policy and agent.ready_to_update():
-                train_metrics = agent.update()  # on-policy: the next action must use the new policy
+            out, metrics = training_step(env, agent, obs, off_policy)
+            train_metrics = metrics or train_metrics
             ever |= out.final_state.success.cpu()
             done = out.done.cpu()
             for i in done.nonzero().reshape(-1).tolist():
