@@ -17,7 +17,10 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("task", help="task id (see 'lgrl tasks')")
     p.add_argument("--algo", choices=("td3", "ppo"), default="td3")
     p.add_argument(
-        "--steps", type=int, default=15_000, help="env steps to train (default: %(default)s)"
+        "--steps",
+        type=int,
+        default=None,
+        help="env steps to train (default: 15000; with --resume: the run's own, or a new total)",
     )
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--num-envs", type=int, default=2, help="parallel envs (CPU: worker processes)")
@@ -44,6 +47,7 @@ def register(sub: argparse._SubParsersAction) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
+    from lgrl.errors import InvalidOptionError
     from lgrl.train.config import TrainConfig, config_from_dict
     from lgrl.train.rundir import RunDir
     from lgrl.train.trainer import Trainer
@@ -52,14 +56,15 @@ def run(args: argparse.Namespace) -> int:
     run_dir = RunDir(out)
     if args.resume:
         config = config_from_dict(run_dir.read_json(run_dir.config))
-        config.total_steps = (
-            max(config.total_steps, args.steps) if args.steps != 15_000 else config.total_steps
-        )
+        if config.task != args.task:
+            raise InvalidOptionError(f"{out} is a {config.task} run, not {args.task}")
+        if args.steps is not None:
+            config.total_steps = args.steps
     else:
         config = TrainConfig(
             task=args.task,
             algo=args.algo,
-            total_steps=args.steps,
+            total_steps=args.steps if args.steps is not None else 15_000,
             num_envs=args.num_envs,
             backend=args.backend,
             seed=args.seed,
