@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import importlib.metadata
 import platform
+import statistics
 import time
 from dataclasses import asdict, dataclass
 
@@ -86,25 +87,41 @@ def check_render(task_id: str) -> str | None:
         return str(err).splitlines()[0] if str(err) else type(err).__name__
 
 
-def measure_sps(task_id: str, num_envs: int, steps: int = 600, warmup: int = 20) -> float:
-    """Env steps per second (summed over envs) with random actions, after a warm-up."""
-    with make_env(task_id, num_envs) as env:
-        env.reset(seed=0)
-        generator = torch.Generator().manual_seed(0)
-        actions = torch.rand((warmup + steps // num_envs, num_envs, 7), generator=generator) * 2 - 1
-        for action in actions[:warmup]:
-            env.step(action)
-        start = time.perf_counter()
-        for action in actions[warmup:]:
-            env.step(action)
-        elapsed = time.perf_counter() - start
-    return (len(actions) - warmup) * num_envs / elapsed
+def measure_sps(
+    task_id: str, worker_counts: tuple[int, ...], steps: int = 600, rounds: int = 3
+) -> list[float]:
+    """Median env steps/s (summed over envs) with random actions, one figure per worker count.
+
+    The envs are built once and timed in interleaved rounds (1 worker, 2 workers, 1, 2, ...), so
+    a change in machine load during the check touches every configuration alike.
+    """
+    envs = [make_env(task_id, n) for n in worker_counts]
+    generator = torch.Generator().manual_seed(0)
+    samples: list[list[float]] = [[] for _ in envs]
+    try:
+        for env in envs:
+            env.reset(seed=0)
+            for _ in range(20):  # warm-up: first steps pay for lazy initialisation
+                env.step(torch.rand(env.num_envs, 7, generator=generator) * 2 - 1)
+        for _ in range(rounds):
+            for env, times in zip(envs, samples, strict=True):
+                count = max(1, steps // rounds // env.num_envs)
+                actions = torch.rand(count, env.num_envs, 7, generator=generator) * 2 - 1
+                start = time.perf_counter()
+                for action in actions:
+                    env.step(action)
+                times.append(count * env.num_envs / (time.perf_counter() - start))
+    finally:
+        for env in envs:
+            env.close()
+    return [statistics.median(times) for times in samples]
 
 
-def run_doctor(task_id: str = "PickCube-v1", steps: int = 600) -> DoctorReport:
+def run_doctor(task_id: str = "PickCube-v1", steps: int = 1200) -> DoctorReport:
     """All checks; raises VulkanUnavailableError (one line with the fix) when no device exists."""
     device = vulkan_device_name()
     render_error = check_render(task_id)
+    sps_1, sps_2 = measure_sps(task_id, (1, 2), steps)
     return DoctorReport(
         python=platform.python_version(),
         torch=torch.__version__,
@@ -115,6 +132,6 @@ def run_doctor(task_id: str = "PickCube-v1", steps: int = 600) -> DoctorReport:
         render_ok=render_error is None,
         render_error=render_error,
         task=task_id,
-        sps_1_worker=round(measure_sps(task_id, 1, steps), 1),
-        sps_2_workers=round(measure_sps(task_id, 2, steps), 1),
+        sps_1_worker=round(sps_1, 1),
+        sps_2_workers=round(sps_2, 1),
     )

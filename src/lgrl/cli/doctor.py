@@ -16,7 +16,7 @@ def register(sub: argparse._SubParsersAction) -> None:
         "2 worker processes. Exits non-zero with the fix when no Vulkan device is usable.",
     )
     p.add_argument("--task", default="PickCube-v1", help="task to benchmark (default: %(default)s)")
-    p.add_argument("--steps", type=int, default=600, help="timed env steps per measurement")
+    p.add_argument("--steps", type=int, default=1200, help="timed env steps per measurement")
     p.add_argument("--json", action="store_true", help="print one JSON object")
     p.set_defaults(func=run)
 
