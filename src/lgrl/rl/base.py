@@ -61,6 +61,11 @@ class Agent(ABC):
 
     # Shared helpers -----------------------------------------------------------------------------
 
+    def _normalize(self, obs: Tensor) -> Tensor:
+        """Running-mean/std normalisation when the agent keeps an ``obs_norm`` (else identity)."""
+        norm = getattr(self, "obs_norm", None)
+        return norm(obs) if norm is not None else obs
+
     def _obs(self, obs: Tensor, name: str = "obs") -> Tensor:
         obs = torch.as_tensor(obs, dtype=torch.float32, device=self.device)
         if obs.ndim != 2 or obs.shape[1] != self.obs_dim:

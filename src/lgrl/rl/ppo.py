@@ -141,9 +141,6 @@ class PPOAgent(Agent):
 
     # Acting ---------------------------------------------------------------------------------------
 
-    def _normalize(self, obs: Tensor) -> Tensor:
-        return self.obs_norm(obs) if self.obs_norm is not None else obs
-
     @torch.no_grad()
     def act(self, obs: Tensor, deterministic: bool = False) -> Tensor:
         """Clipped Gaussian sample (caching it for ``observe``), or the clipped mean."""

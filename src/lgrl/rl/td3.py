@@ -141,9 +141,6 @@ class TD3Agent(Agent):
 
     # Acting ---------------------------------------------------------------------------------------
 
-    def _normalize(self, obs: Tensor) -> Tensor:
-        return self.obs_norm(obs) if self.obs_norm is not None else obs
-
     @torch.no_grad()
     def act(self, obs: Tensor, deterministic: bool = False) -> Tensor:
         """Actor output, plus N(0, exploration_noise) unless ``deterministic``; clipped to [-1, 1]."""
