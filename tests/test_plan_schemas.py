@@ -237,7 +237,7 @@ def test_shipped_plans_validate_and_round_trip(task_id):
 def test_shipped_plan_contents():
     peg = load_plan("PegInsertionSide-v1")
     pick, insert = peg.primitives
-    assert [a.spec.position for a in pick.alternatives] == ["Peg.head", "Peg.end"]
+    assert [a.spec.position for a in pick.alternatives] == ["Peg.near_head", "Peg.near_end"]
     assert insert.mode is TransportMode.INSERT
     spec = insert.alternatives[0].spec
     assert (spec.object_keypoint, spec.target_keypoint) == ("Peg.head", "Hole.centroid")

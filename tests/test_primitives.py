@@ -7,6 +7,7 @@ import torch
 from lgrl.control import GRIPPER_CLOSED, GRIPPER_OPEN, EEDeltaPoseMapping
 from lgrl.envs.registry import get_adapter
 from lgrl.envs.state import TaskState
+from lgrl.geometry import pose_compose
 from lgrl.planning.store import load_plan
 from lgrl.primitives.executor import ExecutorConfig, Phase, PlanExecutor
 
@@ -85,3 +86,62 @@ def test_transport_default_ends_when_reached_and_static() -> None:
     ex.act(pick_cube_state(tcp, tcp, opening=0.04))
     assert ex.primitive.tolist() == [1, 2, 1]
     assert bool(ex.finished[1]) and not bool(ex.finished[0])
+
+
+def test_transport_follows_the_object_as_it_slips_in_the_grasp() -> None:
+    ex, _ = make_executor()
+    cube = torch.tensor([[0.0, 0.0, 0.1]]).expand(N, 3).clone()
+    state = pick_cube_state(cube, cube, opening=0.04)
+    ex.reset(state)
+    ex.primitive[:] = 1
+    ex._start_primitive(torch.arange(N), state)
+    goal_before = ex.goal.clone()
+    # The cube slides 1 cm down between the fingers: the TCP must aim 1 cm higher to get it there.
+    slipped = cube - torch.tensor([0.0, 0.0, 0.01])
+    ex.act(pick_cube_state(cube, slipped, opening=0.04))
+    assert torch.allclose(ex.goal[:, :3] - goal_before[:, :3], torch.tensor([0.0, 0.0, 0.01]))
+    assert torch.allclose(ex.object_goal[:, :3], torch.tensor([[0.1, 0.1, 0.25]]).expand(N, 3))
+
+
+def peg_state(tcp_pose: torch.Tensor, grasp: torch.Tensor) -> TaskState:
+    """A peg held rigidly at ``grasp`` (its pose in the TCP frame) and a hole 0.4 m away in y."""
+    adapter = get_adapter("PegInsertionSide-v1")
+    state = adapter.layout().unpack(torch.zeros(N, adapter.layout().size))
+    state["tcp_pose"][:] = tcp_pose
+    state["pose/Peg"][:] = pose_compose(tcp_pose, grasp)
+    state["peg_half_size"][:] = torch.tensor([0.1, 0.02, 0.02])
+    # Hole x-axis (insertion direction) along world +y: 90° about z.
+    state["hole_pose"][:] = torch.tensor([0.0, 0.4, 0.1, 0.7071068, 0.0, 0.0, 0.7071068])
+    state["hole_radius"][:] = 0.023
+    state["gripper_opening"][:] = 0.04
+    return state
+
+
+def test_insert_enters_the_hole_only_once_aligned() -> None:
+    adapter = get_adapter("PegInsertionSide-v1")
+    cfg = ExecutorConfig()
+    ex = PlanExecutor(
+        load_plan("PegInsertionSide-v1"), adapter, EEDeltaPoseMapping(), N, cfg, device="cpu"
+    )
+    # Held near its end, peg axis along the jaws (TCP x), TCP pointing down, peg z up.
+    grasp = torch.tensor([0.075, 0.0, 0.0, 0.0, 1.0, 0.0, 0.0]).expand(N, 7)
+    tcp = torch.cat([torch.tensor([0.0, 0.0, 0.1]), DOWN]).expand(N, 7).clone()
+    state = peg_state(tcp, grasp)
+    ex.reset(state)
+    ex.primitive[:] = 1
+    ex._start_primitive(torch.arange(N), state)
+    ex._refresh_targets(state)
+    pre_insert = ex.target.clone()
+    assert torch.allclose(ex.approach, torch.tensor([0.0, 1.0, 0.0]).expand(N, 3), atol=1e-5)
+    # Env 0 exactly at the pre-insert pose; env 1 2 mm off the hole's axis; env 2 5 mm off it.
+    at = pre_insert.clone()
+    at[1, 2] += 0.002
+    at[2, 2] += 0.005
+    ex.act(peg_state(at, grasp))
+    assert ex.phase.tolist() == [Phase.APPROACH, Phase.APPROACH, Phase.PRE]
+    # The guarded approach: insert_speed along the hole's axis, kp x error across it (unscaled
+    # by the axial cap, which would leave 0.1 m/s x 2 mm / 16 cm of correction).
+    action = ex.act(peg_state(at, grasp))
+    gains = cfg.gains
+    across_over_along = -gains.kp_position * 0.002 / gains.insert_speed
+    assert torch.isclose(action[1, 2] / action[1, 1], torch.tensor(across_over_along), rtol=0.02)

@@ -40,7 +40,7 @@ def test_the_critic_chooses_the_pick_alternative() -> None:
     with ResidualEnv(inner, plan, selector=selector, training=False) as env:
         obs_dim = inner.obs_dim
         _, state = env.reset(seed=0)
-        end = env.adapter.frames(state)["Peg"].keypoint_world("end")
+        end = env.adapter.frames(state)["Peg"].keypoint_world("near_end")
 
         def prefers_end(obs: torch.Tensor) -> torch.Tensor:
             return -(obs[:, obs_dim : obs_dim + 3] - end).norm(dim=-1)

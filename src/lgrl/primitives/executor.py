@@ -27,7 +27,7 @@ import torch
 from lgrl.control import GRIPPER_CLOSED, GRIPPER_OPEN, EEDeltaPoseMapping
 from lgrl.envs.adapters import TaskAdapter
 from lgrl.envs.state import TaskState
-from lgrl.geometry import quat_apply
+from lgrl.geometry import pose_compose, pose_inverse, quat_apply
 from lgrl.planning.parser import grasp_offset, pick_goal, transport_goal
 from lgrl.planning.schemas import PickStep, Plan, TransportMode, TransportStep
 from lgrl.primitives.pd import PDGains, pd_action, pose_error
@@ -57,6 +57,10 @@ class ExecutorConfig:
     reach_tolerance: float = 0.012
     fine_tolerance: float = 0.006
     rotation_tolerance: float = 0.2
+    #: INSERT enters the hole only once the held object is this well aligned (the hole's clearance
+    #: is 3 mm, and a 0.02 rad tilt moves a peg head 0.2 m from the TCP by 4 mm).
+    insert_tolerance: float = 0.003
+    insert_rotation_tolerance: float = 0.02
     #: Leaving the pre-contact pose needs only this; the rotation finishes during the approach.
     #: Rotating is the slowest motion (pd_ee_delta_pose turns at most ~0.8 rad/s).
     pre_rotation_tolerance: float = 0.4
@@ -146,9 +150,16 @@ class PlanExecutor:
         self._refresh_targets(state)
         self._advance(state)
         self._refresh_targets(state)
-        speed = self._speed_limits()
+        speed, guarded = self._speed_limits()
+        axis = torch.where(guarded.unsqueeze(-1), self.approach, torch.zeros_like(self.approach))
         action = pd_action(
-            self.mapping, self.config.gains, state.tcp_pose, self.target, self.gripper_goal, speed
+            self.mapping,
+            self.config.gains,
+            state.tcp_pose,
+            self.target,
+            self.gripper_goal,
+            speed,
+            approach_axis=axis,
         )
         self.previous_object = self._object_positions(state)
         self.phase_steps += 1
@@ -219,6 +230,20 @@ class PlanExecutor:
         pose[:, :3] -= self.approach[mask] * distance
         return pose
 
+    def _track_held_object(self, step: TransportStep, state: TaskState, mask: torch.Tensor) -> None:
+        """Re-aim a transport's EE goal at the object goal through the grasp as it is *now*.
+
+        The goal of the held object is fixed when the transport starts, but the object turns and
+        slides in the fingers (a peg held near one end sags under gravity, contact pushes it);
+        composing the object goal with the current grasp offset every step closes that loop.
+        """
+        idx = mask.nonzero().reshape(-1)
+        part = state.index(idx.to(state.tcp_pose.device))
+        grasp = grasp_offset(
+            part.tcp_pose.to(self.device), part.object_pose(step.object).to(self.device)
+        )
+        self.goal[idx] = pose_compose(self.object_goal[idx], pose_inverse(grasp))
+
     def _refresh_targets(self, state: TaskState) -> None:
         """Intermediate target pose and gripper command of every env's current phase."""
         cfg = self.config
@@ -226,6 +251,10 @@ class PlanExecutor:
             here = self.primitive == j
             if not here.any():
                 continue
+            if isinstance(step, TransportStep):
+                holding = here & ((self.phase == Phase.PRE) | (self.phase == Phase.APPROACH))
+                if holding.any():
+                    self._track_held_object(step, state, holding)
             if isinstance(step, PickStep):
                 plan = {
                     Phase.PRE: (cfg.pre_grasp_distance, GRIPPER_OPEN),
@@ -251,13 +280,18 @@ class PlanExecutor:
                     self.target[mask] = self._offset_goal(mask, distance)
                     self.gripper_goal[mask] = gripper
 
-    def _speed_limits(self) -> torch.Tensor:
+    def _speed_limits(self) -> tuple[torch.Tensor, torch.Tensor]:
+        """Speed limit (N,) of each env's phase, and (N,) True where it is a guarded approach."""
         gains = self.config.gains
-        fine = (self.phase == Phase.APPROACH) & ~self.finished
-        fine &= self._primitive_is(
-            lambda s: isinstance(s, PickStep) or s.mode != TransportMode.DEFAULT
+        approach = (self.phase == Phase.APPROACH) & ~self.finished
+        fine = approach & self._primitive_is(
+            lambda s: isinstance(s, PickStep) or s.mode == TransportMode.PLACE
         )
-        return torch.where(fine, gains.fine_speed, gains.max_speed)
+        insert = approach & self._primitive_is(
+            lambda s: isinstance(s, TransportStep) and s.mode == TransportMode.INSERT
+        )
+        speed = torch.where(fine, gains.fine_speed, gains.max_speed)
+        return torch.where(insert, gains.insert_speed, speed), fine | insert
 
     def _primitive_is(self, predicate: Callable[[PickStep | TransportStep], bool]) -> torch.Tensor:
         out = torch.zeros(self.num_envs, dtype=torch.bool, device=self.device)
@@ -275,6 +309,7 @@ class PlanExecutor:
         reached = (dist < cfg.reach_tolerance) & (angle < cfg.rotation_tolerance)
         reached_pre = (dist < cfg.reach_tolerance) & (angle < cfg.pre_rotation_tolerance)
         reached_fine = (dist < cfg.fine_tolerance) & (angle < cfg.rotation_tolerance)
+        aligned = (dist < cfg.insert_tolerance) & (angle < cfg.insert_rotation_tolerance)
         objects = self._object_positions(state)
         static = (objects - self.previous_object).norm(dim=-1) < cfg.static_tolerance
         opening = state.gripper_opening.to(self.device)
@@ -301,7 +336,7 @@ class PlanExecutor:
             else:
                 if step.mode == TransportMode.INSERT:
                     # Insertion needs the axes aligned before entering: no early start here.
-                    new_phase[pre & reached] = Phase.APPROACH
+                    new_phase[pre & aligned] = Phase.APPROACH
                     done |= approach & reached_fine
                 else:
                     new_phase[pre & reached_pre] = Phase.APPROACH

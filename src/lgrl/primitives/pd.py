@@ -48,9 +48,22 @@ def pd_action(
     target_pose: torch.Tensor,
     gripper: torch.Tensor,
     speed_limit: torch.Tensor | float,
+    approach_axis: torch.Tensor | None = None,
 ) -> torch.Tensor:
-    """(N, 7) action driving the TCP towards ``target_pose``; direction is kept when saturating."""
+    """(N, 7) action driving the TCP towards ``target_pose``; direction is kept when saturating.
+
+    With ``approach_axis`` (N, 3 unit vectors; zero rows = none), ``speed_limit`` caps only the
+    motion along the axis and the error across it is corrected at full speed: a slow guarded
+    approach (grasp, place, insertion) would otherwise scale the small lateral correction down with
+    the large axial one, and the arm drifts off the line (3 mm is a peg's clearance).
+    """
     pos_err, rot_err = pose_error(tcp_pose, target_pose)
     linear = _limit_norm(gains.kp_position * pos_err, speed_limit)
+    if approach_axis is not None:
+        axial = (pos_err * approach_axis).sum(-1, keepdim=True) * approach_axis
+        guarded = _limit_norm(gains.kp_position * (pos_err - axial), gains.max_speed)
+        guarded = guarded + _limit_norm(gains.kp_position * axial, speed_limit)
+        has_axis = approach_axis.norm(dim=-1, keepdim=True) > 0.5
+        linear = torch.where(has_axis, guarded, linear)
     angular = _limit_norm(gains.kp_rotation * rot_err, gains.max_angular_speed)
     return mapping.velocity_to_action(linear, angular, gripper)

@@ -19,8 +19,10 @@ class PegInsertionSideAdapter(TaskAdapter):
     reference_episode_steps = 75
     object_attributes = {"Peg": "peg", "Hole": "box"}
     graspable = {"Peg": None}
-    # Peg and box sizes are drawn once at reconfiguration; re-drawing them each reset costs 140 ms.
-    make_kwargs = {"reconfiguration_freq": 0}
+    # Peg and box sizes are drawn at reconfiguration, which costs 140 ms: every 10th reset keeps
+    # the sizes varied (ManiSkill's default of 0 keeps one size per worker for the whole run) at
+    # ~1 % of the wall time of 75-step episodes.
+    make_kwargs = {"reconfiguration_freq": 10}
 
     def scene(self) -> SceneDescription:
         return SceneDescription(
@@ -34,6 +36,8 @@ class PegInsertionSideAdapter(TaskAdapter):
                         "centroid": "centre of the peg",
                         "head": "centre of the head end face",
                         "end": "centre of the tail end face, opposite the head",
+                        "near_head": "on the peg's axis, three quarters of the way from the centre to the head",
+                        "near_end": "on the peg's axis, three quarters of the way from the centre to the end",
                     },
                     {
                         "major_axis": "along the peg's length, pointing from end to head",
@@ -81,7 +85,13 @@ class PegInsertionSideAdapter(TaskAdapter):
         return {
             "Peg": self.object_frame(
                 state.object_pose("Peg"),
-                {"centroid": (0.0, 0.0, 0.0), "head": along, "end": -along},
+                {
+                    "centroid": (0.0, 0.0, 0.0),
+                    "head": along,
+                    "end": -along,
+                    "near_head": along * 0.75,
+                    "near_end": -along * 0.75,
+                },
                 axes,
             ),
             "Hole": self.object_frame(
