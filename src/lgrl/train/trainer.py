@@ -13,7 +13,7 @@ import dataclasses
 import sys
 import time
 from collections import deque
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from typing import Any
 
 import torch
@@ -90,6 +90,16 @@ class TrainResult:
         return self.__dict__.copy()
 
 
+@dataclass
+class _Progress:
+    """Counters and evaluation rows of a run: what a checkpoint stores besides the learner."""
+
+    step: int = 0
+    episodes: int = 0
+    rows: list[dict[str, float]] = field(default_factory=list)
+    llm_only: float | None = None
+
+
 class Trainer:
     def __init__(self, config: TrainConfig, run_dir: RunDir, resume: bool = False):
         validate(config)
@@ -146,32 +156,16 @@ class Trainer:
         selector: AffordanceSelector,
         plan,
     ) -> TrainResult:
-        cfg, rd = self.config, self.run_dir
-        step, episodes, rows, llm_only = 0, 0, [], None
-        if self.resume:
-            ckpt = rd.load_checkpoint()
-            agent.load_state_dict(ckpt["agent"])
-            selector.load_state_dict(ckpt["selector"])
-            restore_rng_state(ckpt["rng"])
-            step, episodes, rows, llm_only = (
-                ckpt["step"],
-                ckpt["episodes"],
-                ckpt["rows"],
-                ckpt["llm_only"],
-            )
-            tqdm.write(f"resuming {rd.root} from its checkpoint at step {step}", file=sys.stderr)
-        if llm_only is None:
-            with make_eval_env(
-                cfg.task, plan, self.episode_steps, cfg.residual, None, seed=cfg.seed
-            ) as base_env:
-                llm_only = evaluate(
-                    base_env, None, cfg.eval_episodes, seed=10_000 + cfg.seed
-                ).success_rate
-        writer = SummaryWriter(str(rd.tensorboard))
-        start_wall, start_step = time.perf_counter(), step
-        recent = deque(maxlen=50)
-        obs, _ = env.reset(seed=cfg.seed + step)
+        cfg = self.config
+        progress = self._restore(agent, selector) if self.resume else _Progress()
+        if progress.llm_only is None:
+            progress.llm_only = self._llm_only_success(plan)
+        writer = SummaryWriter(str(self.run_dir.tensorboard))
+        start_wall, start_step = time.perf_counter(), progress.step
+        recent: deque = deque(maxlen=50)
+        obs, _ = env.reset(seed=cfg.seed + progress.step)
         ever = torch.zeros(env.num_envs, dtype=torch.bool)
+        step = progress.step
         next_eval = step if step == 0 else step + cfg.eval_every - step % cfg.eval_every
         next_ckpt = step + cfg.checkpoint_every
         bar = tqdm(
@@ -184,91 +178,112 @@ class Trainer:
         train_metrics: dict[str, float] = {}
         off_policy = cfg.algo == "td3"
         while True:
-            if step >= next_eval or step >= cfg.total_steps:
-                final = step >= cfg.total_steps
-                episodes_n = cfg.final_eval_episodes if final else cfg.eval_episodes
-                result = evaluate(eval_env, agent, episodes_n, seed=20_000 + step)
-                sps = (step - start_step) / max(time.perf_counter() - start_wall, 1e-9)
-                row = {
-                    "step": step,
-                    "success_rate": result.success_rate,
-                    "mean_return": result.to_dict()["mean_return"],
-                    "episodes": episodes,
-                    "train_success": _mean(recent),
-                    "sps": sps,
-                    **selector.stats(),
-                }
-                rows.append(row)
-                rd.write_metrics(rows)
+            if progress.step >= next_eval or progress.step >= cfg.total_steps:
+                final = progress.step >= cfg.total_steps
+                sps = (progress.step - start_step) / max(time.perf_counter() - start_wall, 1e-9)
+                row = self._evaluate(eval_env, agent, selector, progress, recent, sps, final)
                 for key, value in row.items():
                     if key != "step":
-                        writer.add_scalar(key if "/" in key else f"eval/{key}", value, step)
+                        writer.add_scalar(key if "/" in key else f"eval/{key}", value, row["step"])
                 bar.set_postfix(
-                    eval=f"{result.success_rate:.2f}", llm_only=f"{llm_only:.2f}", sps=f"{sps:.0f}"
+                    eval=f"{row['success_rate']:.2f}",
+                    llm_only=f"{progress.llm_only:.2f}",
+                    sps=f"{sps:.0f}",
                 )
-                next_eval = step + cfg.eval_every
+                next_eval = progress.step + cfg.eval_every
                 if final:
                     break
-            if step >= next_ckpt:
-                self._checkpoint(agent, selector, step, episodes, rows, llm_only)
-                next_ckpt = step + cfg.checkpoint_every
+            if progress.step >= next_ckpt:
+                self._checkpoint(agent, selector, progress)
+                next_ckpt = progress.step + cfg.checkpoint_every
             out, metrics = training_step(env, agent, obs, off_policy)
             train_metrics = metrics or train_metrics
             ever |= out.final_state.success.cpu()
             done = out.done.cpu()
             for i in done.nonzero().reshape(-1).tolist():
                 recent.append(float(ever[i]))
-            episodes += int(done.sum())
+            progress.episodes += int(done.sum())
             ever[done] = False
             obs = out.obs
-            step += env.num_envs
+            progress.step += env.num_envs
             bar.update(env.num_envs)
-            if step % 500 < env.num_envs:
+            if progress.step % 500 < env.num_envs:
                 for key, value in train_metrics.items():
-                    writer.add_scalar(f"train/{key}", value, step)
-                writer.add_scalar("train/success", _mean(recent), step)
+                    writer.add_scalar(f"train/{key}", value, progress.step)
+                writer.add_scalar("train/success", _mean(recent), progress.step)
         bar.close()
-        self._checkpoint(agent, selector, step, episodes, rows, llm_only)
+        self._checkpoint(agent, selector, progress)
         writer.close()
-        return self._finish(
-            eval_env, agent, plan, rows, llm_only, step, episodes, time.perf_counter() - start_wall
-        )
+        return self._finish(eval_env, agent, plan, progress, time.perf_counter() - start_wall)
 
-    def _checkpoint(
+    def _restore(self, agent: Agent, selector: AffordanceSelector) -> _Progress:
+        """Load the learner, the selector and the RNG state of the checkpoint; its counters."""
+        ckpt = self.run_dir.load_checkpoint()
+        agent.load_state_dict(ckpt["agent"])
+        selector.load_state_dict(ckpt["selector"])
+        restore_rng_state(ckpt["rng"])
+        progress = _Progress(ckpt["step"], ckpt["episodes"], ckpt["rows"], ckpt["llm_only"])
+        tqdm.write(
+            f"resuming {self.run_dir.root} from its checkpoint at step {progress.step}",
+            file=sys.stderr,
+        )
+        return progress
+
+    def _llm_only_success(self, plan) -> float:
+        """The base policy's success on the periodic-evaluation budget: the plot's dashed line."""
+        cfg = self.config
+        with make_eval_env(
+            cfg.task, plan, self.episode_steps, cfg.residual, None, seed=cfg.seed
+        ) as base_env:
+            return evaluate(base_env, None, cfg.eval_episodes, seed=10_000 + cfg.seed).success_rate
+
+    def _evaluate(
         self,
+        eval_env: ResidualEnv,
         agent: Agent,
         selector: AffordanceSelector,
-        step: int,
-        episodes: int,
-        rows: list,
-        llm_only: float,
-    ) -> None:
+        progress: _Progress,
+        recent: deque,
+        sps: float,
+        final: bool,
+    ) -> dict[str, float]:
+        """One deterministic evaluation, appended to the rows and to metrics.csv."""
+        cfg = self.config
+        episodes = cfg.final_eval_episodes if final else cfg.eval_episodes
+        result = evaluate(eval_env, agent, episodes, seed=20_000 + progress.step)
+        row = {
+            "step": progress.step,
+            "success_rate": result.success_rate,
+            "mean_return": result.to_dict()["mean_return"],
+            "episodes": progress.episodes,
+            "train_success": _mean(recent),
+            "sps": sps,
+            **selector.stats(),
+        }
+        progress.rows.append(row)
+        self.run_dir.write_metrics(progress.rows)
+        return row
+
+    def _checkpoint(self, agent: Agent, selector: AffordanceSelector, progress: _Progress) -> None:
         atomic_torch_save(
             self.run_dir.checkpoint,
             {
-                "step": step,
-                "episodes": episodes,
+                "step": progress.step,
+                "episodes": progress.episodes,
                 "agent": agent.state_dict(include_buffer=self.config.save_buffer),
                 "selector": selector.state_dict(),
                 "rng": capture_rng_state(),
-                "rows": rows,
-                "llm_only": llm_only,
+                "rows": progress.rows,
+                "llm_only": progress.llm_only,
             },
         )
 
     def _finish(
-        self,
-        eval_env: ResidualEnv,
-        agent: Agent,
-        plan,
-        rows: list,
-        llm_only: float,
-        step: int,
-        episodes: int,
-        wall: float,
+        self, eval_env: ResidualEnv, agent: Agent, plan, progress: _Progress, wall: float
     ) -> TrainResult:
         cfg, rd = self.config, self.run_dir
         title = f"LGRL-{cfg.algo.upper()} on {cfg.task} (seed {cfg.seed})"
+        rows, llm_only = progress.rows, float(progress.llm_only or 0.0)
         plot = plot_success(rows, llm_only, rd.plots / "success.png", title)
         plot_selector(rows, rd.plots / "affordances.png", title)
         if cfg.video_episodes > 0:
@@ -280,7 +295,13 @@ class Trainer:
                 ).frames
             write_mp4(frames, rd.videos / "final.mp4", fps=int(round(1 / video_env.control_dt)))
         result = TrainResult(
-            str(rd.root), rows[-1]["success_rate"], llm_only, step, episodes, wall, str(plot)
+            str(rd.root),
+            rows[-1]["success_rate"],
+            llm_only,
+            progress.step,
+            progress.episodes,
+            wall,
+            str(plot),
         )
         rd.write_json(rd.result, result.to_dict())
         return result
