@@ -37,6 +37,14 @@ def make_executor() -> tuple[PlanExecutor, ExecutorConfig]:
     return ex, config
 
 
+def start_transport(ex: PlanExecutor, state: TaskState) -> None:
+    """Put every env at the start of the plan's second primitive (the transport)."""
+    ex.reset(state)
+    ex.primitive[:] = 1
+    ex._start_primitive(torch.arange(N), state)
+    ex._refresh_targets(state)
+
+
 def test_pick_phases_and_termination() -> None:
     ex, cfg = make_executor()
     cube = torch.tensor([[0.0, 0.0, 0.02]]).expand(N, 3).clone()
@@ -75,9 +83,7 @@ def test_transport_default_ends_when_reached_and_static() -> None:
     ex, _ = make_executor()
     cube = torch.tensor([[0.0, 0.0, 0.1]]).expand(N, 3).clone()
     state = pick_cube_state(cube, cube, opening=0.04)
-    ex.reset(state)
-    ex.primitive[:] = 1
-    ex._start_primitive(torch.arange(N), state)
+    start_transport(ex, state)
     goal_cube = torch.tensor([[0.1, 0.1, 0.25]]).expand(N, 3)
     assert torch.allclose(ex.object_goal[:, :3], goal_cube, atol=1e-6)
     # Env 0 arrives but is still moving fast; env 1 arrives and is static; env 2 is far away.
@@ -92,9 +98,7 @@ def test_transport_follows_the_object_as_it_slips_in_the_grasp() -> None:
     ex, _ = make_executor()
     cube = torch.tensor([[0.0, 0.0, 0.1]]).expand(N, 3).clone()
     state = pick_cube_state(cube, cube, opening=0.04)
-    ex.reset(state)
-    ex.primitive[:] = 1
-    ex._start_primitive(torch.arange(N), state)
+    start_transport(ex, state)
     goal_before = ex.goal.clone()
     # The cube slides 1 cm down between the fingers: the TCP must aim 1 cm higher to get it there.
     slipped = cube - torch.tensor([0.0, 0.0, 0.01])
@@ -127,10 +131,7 @@ def test_insert_enters_the_hole_only_once_aligned() -> None:
     grasp = torch.tensor([0.075, 0.0, 0.0, 0.0, 1.0, 0.0, 0.0]).expand(N, 7)
     tcp = torch.cat([torch.tensor([0.0, 0.0, 0.1]), DOWN]).expand(N, 7).clone()
     state = peg_state(tcp, grasp)
-    ex.reset(state)
-    ex.primitive[:] = 1
-    ex._start_primitive(torch.arange(N), state)
-    ex._refresh_targets(state)
+    start_transport(ex, state)
     pre_insert = ex.target.clone()
     assert torch.allclose(ex.approach, torch.tensor([0.0, 1.0, 0.0]).expand(N, 3), atol=1e-5)
     # Env 0 exactly at the pre-insert pose; env 1 2 mm off the hole's axis; env 2 5 mm off it.
