@@ -13,13 +13,18 @@ from typing import Any
 import torch
 from torch import Tensor
 
+from lgrl.rl.networks import RunningNorm
+from lgrl.rl.seeding import derive_seed, generator_state, make_generator, set_generator_state
+
 
 class Agent(ABC):
     """A residual RL agent: acts, stores experience, learns, and checkpoints exactly."""
 
+    algo: str
     obs_dim: int
     act_dim: int
     device: torch.device
+    obs_norm: RunningNorm | None
 
     @abstractmethod
     def act(self, obs: Tensor, deterministic: bool = False) -> Tensor:
@@ -61,10 +66,48 @@ class Agent(ABC):
 
     # Shared helpers -----------------------------------------------------------------------------
 
+    def _setup(
+        self, obs_dim: int, act_dim: int, device: torch.device | str, seed: int, normalize: bool
+    ) -> None:
+        """Dimensions, device, optional running obs normalisation and the two private RNG
+        streams (acting, updating) every agent keeps, seeded per algorithm."""
+        self.obs_dim, self.act_dim = obs_dim, act_dim
+        self.device = torch.device(device)
+        self.obs_norm = RunningNorm(obs_dim).to(self.device) if normalize else None
+        self._act_generator = make_generator(derive_seed(seed, f"{self.algo}/act"), self.device)
+        self._update_generator = make_generator(
+            derive_seed(seed, f"{self.algo}/update"), self.device
+        )
+
+    def _common_state(self, config: Any) -> dict[str, Any]:
+        """The checkpoint entries every agent writes: identity, config, RNG streams, obs norm."""
+        state: dict[str, Any] = {
+            "algo": self.algo,
+            "obs_dim": self.obs_dim,
+            "act_dim": self.act_dim,
+            "config": config_to_dict(config),
+            "rng": {
+                "act": generator_state(self._act_generator),
+                "update": generator_state(self._update_generator),
+            },
+        }
+        if self.obs_norm is not None:
+            state["obs_norm"] = self.obs_norm.state_dict()
+        return state
+
+    def _load_common_state(self, state: dict[str, Any]) -> None:
+        """Check a checkpoint is this agent's kind, then restore the RNG streams and obs norm."""
+        check_dims(state, self.algo, self.obs_dim, self.act_dim)
+        if ("obs_norm" in state) != (self.obs_norm is not None):
+            raise ValueError("checkpoint and agent disagree on normalize_obs")
+        if self.obs_norm is not None:
+            self.obs_norm.load_state_dict(state["obs_norm"])
+        set_generator_state(self._act_generator, state["rng"]["act"])
+        set_generator_state(self._update_generator, state["rng"]["update"])
+
     def _normalize(self, obs: Tensor) -> Tensor:
         """Running-mean/std normalisation when the agent keeps an ``obs_norm`` (else identity)."""
-        norm = getattr(self, "obs_norm", None)
-        return norm(obs) if norm is not None else obs
+        return self.obs_norm(obs) if self.obs_norm is not None else obs
 
     def _obs(self, obs: Tensor, name: str = "obs") -> Tensor:
         obs = torch.as_tensor(obs, dtype=torch.float32, device=self.device)

@@ -28,15 +28,12 @@ from typing import Any, NamedTuple
 import torch
 from torch import Tensor, nn
 
-from lgrl.rl.base import Agent, check_dims, config_to_dict
+from lgrl.rl.base import Agent
 from lgrl.rl.buffers import RolloutBuffer
-from lgrl.rl.networks import GaussianActor, RunningNorm, ValueNet
+from lgrl.rl.networks import GaussianActor, ValueNet
 from lgrl.rl.seeding import (
     derive_seed,
-    generator_state,
-    make_generator,
     seeded_torch,
-    set_generator_state,
 )
 
 
@@ -120,20 +117,16 @@ class PPOAgent(Agent):
         device: torch.device | str = "cpu",
     ):
         self.config = c = config or PPOConfig()
-        self.obs_dim, self.act_dim = obs_dim, act_dim
-        self.device = torch.device(device)
+        self._setup(obs_dim, act_dim, device, c.seed, c.normalize_obs)
         with seeded_torch(derive_seed(c.seed, "ppo/init")):
             policy = GaussianActor(obs_dim, act_dim, c.hidden_sizes, c.activation, c.log_std_init)
             value_net = ValueNet(obs_dim, c.hidden_sizes, c.activation)
         self.policy = policy.to(self.device)
         self.value_net = value_net.to(self.device)
-        self.obs_norm = RunningNorm(obs_dim).to(self.device) if c.normalize_obs else None
         self.optimizer = torch.optim.Adam(
             itertools.chain(self.policy.parameters(), self.value_net.parameters()),
             lr=c.learning_rate,
         )
-        self._act_generator = make_generator(derive_seed(c.seed, "ppo/act"), self.device)
-        self._update_generator = make_generator(derive_seed(c.seed, "ppo/update"), self.device)
         self.rollout: RolloutBuffer | None = None  # allocated when N is first seen
         self._cache: _ActCache | None = None
         self.num_transitions = 0
@@ -309,40 +302,24 @@ class PPOAgent(Agent):
 
     def state_dict(self, include_buffer: bool = False) -> dict[str, Any]:
         """``include_buffer`` adds the rollout collected so far (empty right after an update)."""
-        state: dict[str, Any] = {
-            "algo": self.algo,
-            "obs_dim": self.obs_dim,
-            "act_dim": self.act_dim,
-            "config": config_to_dict(self.config),
+        state = self._common_state(self.config) | {
             "policy": self.policy.state_dict(),
             "value_net": self.value_net.state_dict(),
             "optimizer": self.optimizer.state_dict(),
             "counters": {"num_transitions": self.num_transitions, "num_updates": self.num_updates},
-            "rng": {
-                "act": generator_state(self._act_generator),
-                "update": generator_state(self._update_generator),
-            },
         }
-        if self.obs_norm is not None:
-            state["obs_norm"] = self.obs_norm.state_dict()
         if include_buffer and self.rollout is not None:
             state["rollout"] = self.rollout.state_dict()
         return state
 
     def load_state_dict(self, state: dict[str, Any]) -> None:
         """Restore everything; a checkpoint without a rollout starts a fresh one."""
-        check_dims(state, self.algo, self.obs_dim, self.act_dim)
-        if ("obs_norm" in state) != (self.obs_norm is not None):
-            raise ValueError("checkpoint and agent disagree on normalize_obs")
+        self._load_common_state(state)
         self.policy.load_state_dict(state["policy"])
         self.value_net.load_state_dict(state["value_net"])
         self.optimizer.load_state_dict(state["optimizer"])
-        if self.obs_norm is not None:
-            self.obs_norm.load_state_dict(state["obs_norm"])
         self.num_transitions = int(state["counters"]["num_transitions"])
         self.num_updates = int(state["counters"]["num_updates"])
-        set_generator_state(self._act_generator, state["rng"]["act"])
-        set_generator_state(self._update_generator, state["rng"]["update"])
         self._cache = None
         self.rollout = None
         if "rollout" in state:

@@ -25,15 +25,12 @@ import torch
 import torch.nn.functional as F
 from torch import Tensor
 
-from lgrl.rl.base import Agent, check_dims, config_to_dict
+from lgrl.rl.base import Agent
 from lgrl.rl.buffers import ReplayBuffer
-from lgrl.rl.networks import DeterministicActor, RunningNorm, TwinQ, freeze_, soft_update_
+from lgrl.rl.networks import DeterministicActor, TwinQ, freeze_, soft_update_
 from lgrl.rl.seeding import (
     derive_seed,
-    generator_state,
-    make_generator,
     seeded_torch,
-    set_generator_state,
 )
 
 _EPS = 1e-9  # keeps 0.1 * 10 transitions = 0.9999999 from losing an update to float rounding
@@ -114,8 +111,7 @@ class TD3Agent(Agent):
         device: torch.device | str = "cpu",
     ):
         self.config = c = config or TD3Config()
-        self.obs_dim, self.act_dim = obs_dim, act_dim
-        self.device = torch.device(device)
+        self._setup(obs_dim, act_dim, device, c.seed, c.normalize_obs)
         # Built on the CPU under a private seed: the same seed gives the same weights on any device.
         with seeded_torch(derive_seed(c.seed, "td3/init")):
             actor = DeterministicActor(obs_dim, act_dim, c.hidden_sizes, c.activation)
@@ -124,15 +120,12 @@ class TD3Agent(Agent):
         self.critic = critic.to(self.device)
         self.actor_target = freeze_(copy.deepcopy(self.actor))
         self.critic_target = freeze_(copy.deepcopy(self.critic))
-        self.obs_norm = RunningNorm(obs_dim).to(self.device) if c.normalize_obs else None
         self.actor_optimizer = torch.optim.Adam(self.actor.parameters(), lr=c.actor_lr)
         self.critic_optimizer = torch.optim.Adam(self.critic.parameters(), lr=c.critic_lr)
         buffer_device = torch.device(c.buffer_device) if c.buffer_device else self.device
         self.buffer = ReplayBuffer(
             c.buffer_size, obs_dim, act_dim, buffer_device, derive_seed(c.seed, "td3/buffer")
         )
-        self._act_generator = make_generator(derive_seed(c.seed, "td3/act"), self.device)
-        self._update_generator = make_generator(derive_seed(c.seed, "td3/update"), self.device)
         self.num_transitions = 0
         self.num_critic_updates = 0
         self.num_actor_updates = 0
@@ -273,11 +266,7 @@ class TD3Agent(Agent):
     # Checkpoints ----------------------------------------------------------------------------------
 
     def state_dict(self, include_buffer: bool = False) -> dict[str, Any]:
-        state: dict[str, Any] = {
-            "algo": self.algo,
-            "obs_dim": self.obs_dim,
-            "act_dim": self.act_dim,
-            "config": config_to_dict(self.config),
+        state = self._common_state(self.config) | {
             "actor": self.actor.state_dict(),
             "critic": self.critic.state_dict(),
             "actor_target": self.actor_target.state_dict(),
@@ -291,35 +280,23 @@ class TD3Agent(Agent):
                 "update_credit": self._update_credit,
                 "last_actor_loss": self._last_actor_loss,
             },
-            "rng": {
-                "act": generator_state(self._act_generator),
-                "update": generator_state(self._update_generator),
-            },
         }
-        if self.obs_norm is not None:
-            state["obs_norm"] = self.obs_norm.state_dict()
         if include_buffer:
             state["buffer"] = self.buffer.state_dict()
         return state
 
     def load_state_dict(self, state: dict[str, Any]) -> None:
         """Restore everything; the replay buffer only if the checkpoint has one (else kept as is)."""
-        check_dims(state, self.algo, self.obs_dim, self.act_dim)
-        if ("obs_norm" in state) != (self.obs_norm is not None):
-            raise ValueError("checkpoint and agent disagree on normalize_obs")
+        self._load_common_state(state)
         for name in ("actor", "critic", "actor_target", "critic_target"):
             getattr(self, name).load_state_dict(state[name])
         self.actor_optimizer.load_state_dict(state["actor_optimizer"])
         self.critic_optimizer.load_state_dict(state["critic_optimizer"])
-        if self.obs_norm is not None:
-            self.obs_norm.load_state_dict(state["obs_norm"])
         counters = state["counters"]
         self.num_transitions = int(counters["num_transitions"])
         self.num_critic_updates = int(counters["num_critic_updates"])
         self.num_actor_updates = int(counters["num_actor_updates"])
         self._update_credit = float(counters["update_credit"])
         self._last_actor_loss = float(counters["last_actor_loss"])
-        set_generator_state(self._act_generator, state["rng"]["act"])
-        set_generator_state(self._update_generator, state["rng"]["update"])
         if "buffer" in state:
             self.buffer.load_state_dict(state["buffer"])
