@@ -69,6 +69,9 @@ def test_kill_9_then_resume_continues_from_the_checkpoint(tmp_path: Path) -> Non
         float(line.split(",")[0]) for line in (run / "metrics.csv").read_text().splitlines()[1:]
     ]
     assert steps == sorted(steps) and steps[-1] == 600
+    starts = json.loads((run / "provenance.json").read_text())
+    assert len(starts) == 2, "one provenance record for the start, one for the resume"
+    assert starts[0]["git_commit"] == starts[1]["git_commit"] and starts[0]["torch"]
 
     evaluated = run_lgrl("eval", "PickCube-v1", "--policy", str(run), "--episodes", "2", "--json")
     assert evaluated.returncode == 0, evaluated.stderr

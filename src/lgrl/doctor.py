@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import importlib.metadata
 import platform
 import statistics
 import time
@@ -12,6 +11,7 @@ import torch
 
 from lgrl.envs.batched import make_env
 from lgrl.errors import VulkanUnavailableError
+from lgrl.provenance import package_version
 
 VULKAN_FIX = (
     "no usable Vulkan device; ManiSkill needs one even for state-only simulation. Fix: run "
@@ -40,13 +40,6 @@ class DoctorReport:
 
     def to_dict(self) -> dict:
         return {**asdict(self), "scaling_2_vs_1": round(self.scaling, 3)}
-
-
-def _version(dist: str) -> str:
-    try:
-        return importlib.metadata.version(dist)
-    except importlib.metadata.PackageNotFoundError:
-        return "not installed"
 
 
 def vulkan_device_name() -> str:
@@ -125,8 +118,8 @@ def run_doctor(task_id: str = "PickCube-v1", steps: int = 1200) -> DoctorReport:
     return DoctorReport(
         python=platform.python_version(),
         torch=torch.__version__,
-        mani_skill=_version("mani-skill"),
-        sapien=_version("sapien"),
+        mani_skill=package_version("mani-skill"),
+        sapien=package_version("sapien"),
         cuda_available=torch.cuda.is_available(),
         vulkan_device=device,
         render_ok=render_error is None,

@@ -5,6 +5,7 @@ RUN/config.json         the TrainConfig used          RUN/plan.json       the pl
 RUN/metrics.csv         one row per evaluation         RUN/tb/             TensorBoard events
 RUN/checkpoints/last.pt latest checkpoint (atomic)     RUN/result.json     final figures
 RUN/plots/*.png         learning curves                RUN/videos/*.mp4    evaluation episodes
+RUN/provenance.json     code commit, versions, machine (one record per start or resume)
 ```
 """
 
@@ -37,6 +38,7 @@ class RunDir:
     tensorboard = property(lambda self: self.root / "tb")
     plots = property(lambda self: self.root / "plots")
     videos = property(lambda self: self.root / "videos")
+    provenance = property(lambda self: self.root / "provenance.json")
 
     def write_json(self, path: Path, data: Any) -> None:
         atomic_write_text(path, json.dumps(data, indent=2, default=str) + "\n")

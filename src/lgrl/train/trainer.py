@@ -20,6 +20,7 @@ import torch
 from torch.utils.tensorboard import SummaryWriter
 from tqdm import tqdm
 
+from lgrl import provenance
 from lgrl.envs.batched import BatchedEnv, StepResult, make_env
 from lgrl.envs.registry import get_adapter
 from lgrl.errors import InvalidOptionError
@@ -115,6 +116,7 @@ class Trainer:
         if self.resume:
             if not rd.checkpoint.exists():
                 raise RunDirError(f"nothing to resume in {rd.root}: {rd.checkpoint} is missing")
+            self._record_provenance()
             return
         if rd.checkpoint.exists() or rd.result.exists():
             raise RunDirError(
@@ -122,6 +124,20 @@ class Trainer:
             )
         rd.root.mkdir(parents=True, exist_ok=True)
         rd.write_json(rd.config, self.config.to_dict())
+        self._record_provenance()
+
+    def _record_provenance(self) -> None:
+        """Append this start's code version; warn when a resume runs other code than the start."""
+        rd = self.run_dir
+        records = rd.read_json(rd.provenance) if rd.provenance.exists() else []
+        now = provenance.collect()
+        if records and records[0].get("git_commit") != now["git_commit"]:
+            tqdm.write(
+                f"warning: {rd.root} was started with code {records[0].get('git_commit')} and "
+                f"resumes with {now['git_commit']}; provenance.json records both",
+                file=sys.stderr,
+            )
+        rd.write_json(rd.provenance, [*records, now])
 
     def run(self) -> TrainResult:
         cfg = self.config
