@@ -44,8 +44,9 @@ class TD3Config:
     """discount factor *(ref)*"""
     tau: float = 0.005
     """Polyak coefficient of the target networks"""
-    actor_lr: float = 3e-4
-    """Adam learning rate of the actor"""
+    actor_lr: float = 1e-4
+    """Adam learning rate of the actor; below the usual 3e-4 because Adam moves the zero-initialised
+    residual head by ~lr per update whatever the gradient's size, and early critics are noisy"""
     critic_lr: float = 3e-4
     """Adam learning rate of the twin critics"""
     batch_size: int = 256
@@ -70,9 +71,10 @@ class TD3Config:
     """critic updates before the actor's first update: an untrained critic's gradients would push
     the residual away from the base policy before Q knows what the base policy is worth (the
     reference's collapse to 0 success from 10k to 20k steps)"""
-    residual_penalty: float = 0.1
-    """weight of mean(a_re^2) in the actor loss: keeps the residual a correction of the base policy
-    unless the critic finds a clear gain"""
+    residual_penalty: float = 1.0
+    """weight of mean(a_re^2) in the actor loss (Q is scale-normalised, as in TD3+BC): keeps the
+    residual a correction of the base policy unless the critic finds a clear gain. 0.1 let the
+    first actor updates halve PickCube's success in one of two runs (docs/benchmarks.md)"""
     hidden_sizes: tuple[int, ...] = (256, 256)
     """hidden layer widths of the actor and of each critic"""
     activation: str = "relu"
