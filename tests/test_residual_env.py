@@ -50,3 +50,12 @@ def test_the_critic_chooses_the_pick_alternative() -> None:
         chosen = int(env.executor.chosen[0, 0])
         goal = env.executor.goal[0, :3]
         assert (goal - end[0]).norm() < 1e-4, f"chose {descriptions[chosen]!r}"
+
+
+def test_a_fixed_alternative_bypasses_the_selector() -> None:
+    plan = load_plan("PegInsertionSide-v1")
+    with ResidualEnv(make_env("PegInsertionSide-v1", 1), plan, training=True) as env:
+        env.fixed_alternatives = {0: 1}
+        for seed in range(3):
+            env.reset(seed=seed)
+            assert int(env.executor.chosen[0, 0]) == 1

@@ -114,3 +114,24 @@ def test_eval_base_policy_json() -> None:
     assert proc.returncode == 0, proc.stderr
     summary = json.loads(proc.stdout)
     assert summary["episodes"] == 3 and summary["policy"] == "base"
+
+
+def test_eval_base_policy_with_one_fixed_alternative() -> None:
+    proc = run_lgrl(
+        "eval", "PegInsertionSide-v1", "--policy", "base", "--alternative", "0:1",
+        "--episodes", "2", "--json",
+    )  # fmt: skip
+    assert proc.returncode == 0, proc.stderr
+    summary = json.loads(proc.stdout)
+    assert summary["alternatives"] == {"0": 1} and summary["episodes"] == 2
+
+
+@pytest.mark.parametrize(
+    ("spec", "message"),
+    [("0:5", "primitive 0 has alternatives 0..1"), ("3:0", "primitives 0..1"), ("x", "J:I")],
+)
+def test_eval_rejects_an_impossible_alternative(spec: str, message: str) -> None:
+    proc = run_lgrl("eval", "PegInsertionSide-v1", "--policy", "base", "--alternative", spec)
+    assert proc.returncode == 2
+    lines = error_lines(proc)
+    assert len(lines) == 1 and message in lines[0], proc.stderr

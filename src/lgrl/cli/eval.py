@@ -25,6 +25,14 @@ def register(sub: argparse._SubParsersAction) -> None:
         "--plan", default=None, help="plan JSON for --policy base (default: shipped plan)"
     )
     p.add_argument(
+        "--alternative",
+        action="append",
+        default=[],
+        metavar="J:I",
+        help="primitive J always takes its alternative I (0-based; repeatable), e.g. 0:1 for the "
+        "second grasp of the first primitive; default: uniform (base) or the critic's argmax (run)",
+    )
+    p.add_argument(
         "--video", default=None, metavar="DIR", help="also write an mp4 of the first episode"
     )
     p.add_argument("--json", action="store_true", help="print one JSON object")
@@ -53,12 +61,16 @@ def run(args: argparse.Namespace) -> int:
         residual, steps = config.residual, steps or config.episode_steps
     steps = steps or adapter.reference_episode_steps
     plan = load_plan(plan_source)
+    fixed = parse_alternatives(args.alternative, [len(p.alternatives) for p in plan.primitives])
     with make_eval_env(args.task, plan, steps, residual, None, seed=args.seed) as env:
         if agent is not None:
             agent = agent(env.obs_dim)
             attach_agent(env, agent)
+        env.fixed_alternatives = fixed
         result = evaluate(env, agent, args.episodes, seed=args.seed)
     summary = {"task": args.task, "policy": args.policy, "episode_steps": steps, **result.to_dict()}
+    if fixed:
+        summary["alternatives"] = {str(j): i for j, i in fixed.items()}
     if args.video:
         with make_eval_env(
             args.task, plan, steps, residual, agent, render=True, seed=args.seed
@@ -72,6 +84,28 @@ def run(args: argparse.Namespace) -> int:
             f"{args.task} ({args.policy}): success {result.success_rate:.2f} over {result.episodes} episodes"
         )
     return 0
+
+
+def parse_alternatives(specs: list[str], num_alternatives: list[int]) -> dict[int, int]:
+    """``["0:1"]`` -> ``{0: 1}``, checked against the plan's primitives and their alternatives."""
+    from lgrl.errors import InvalidOptionError
+
+    fixed: dict[int, int] = {}
+    for spec in specs:
+        primitive, sep, alternative = spec.partition(":")
+        if not sep or not primitive.isdigit() or not alternative.isdigit():
+            raise InvalidOptionError(f"--alternative {spec!r}: expected J:I, e.g. 0:1")
+        j, i = int(primitive), int(alternative)
+        if j >= len(num_alternatives):
+            raise InvalidOptionError(
+                f"--alternative {spec}: the plan has primitives 0..{len(num_alternatives) - 1}"
+            )
+        if i >= num_alternatives[j]:
+            raise InvalidOptionError(
+                f"--alternative {spec}: primitive {j} has alternatives 0..{num_alternatives[j] - 1}"
+            )
+        fixed[j] = i
+    return fixed
 
 
 def _load_run(root: Path, task: str):

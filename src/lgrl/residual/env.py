@@ -74,6 +74,9 @@ class ResidualEnv(BatchedEnv):
         )
         #: Critic used to score alternatives; None (e.g. the LLM-only policy) means all score 0.
         self.value_fn = value_fn
+        #: primitive index -> alternative index it always takes, bypassing the selector (to
+        #: evaluate one affordance of the LLM-only policy on its own).
+        self.fixed_alternatives: dict[int, int] = {}
         self.training = training
         self.executor = PlanExecutor(
             plan,
@@ -109,6 +112,9 @@ class ResidualEnv(BatchedEnv):
     def _choose(self, primitive: int, env_idx: torch.Tensor, goals: torch.Tensor) -> torch.Tensor:
         """Score each alternative goal with the critic and let the selector pick (eq. 6–8)."""
         batch, m = goals.shape[0], goals.shape[1]
+        if primitive in self.fixed_alternatives:
+            fixed = self.fixed_alternatives[primitive]
+            return torch.full((batch,), fixed, dtype=torch.long, device=goals.device)
         values = torch.zeros(batch, m, device=goals.device)
         if m > 1 and self.value_fn is not None:
             raw = self._raw_obs[env_idx].repeat_interleave(m, dim=0)
