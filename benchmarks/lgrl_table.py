@@ -75,6 +75,8 @@ def train_row(row: TrainRow, runs: Path, scale: float, seed: int) -> dict:
     worst = min(m["success_rate"] for m in metrics)
     last = metrics[-1]
     selector = {k: round(v, 3) for k, v in last.items() if k.startswith("selector/p")}
+    starts = run_dir.read_json(run_dir.provenance) if run_dir.provenance.exists() else []
+    commits = sorted({str(s.get("git_commit")) for s in starts}) or ["unrecorded"]
     return {
         "row": row.name,
         "task": row.task,
@@ -89,6 +91,7 @@ def train_row(row: TrainRow, runs: Path, scale: float, seed: int) -> dict:
         "train_sps": round(last.get("sps", 0.0), 1),
         "selector_p_final": selector,
         "run_dir": str(run_dir.root),
+        "code": commits,
     }
 
 
@@ -126,14 +129,16 @@ def main() -> None:
     for task, success in report["llm_only"].items():
         print(f"  {task:<22} {success:.2f}")
     print(
-        "\nrow         steps   final  LLM-only  target  first step at target  worst-LLM  sps   selector p"
+        "\nrow         steps   final  LLM-only  target  first step at target  worst-LLM  sps"
+        "  code     selector p"
     )
     for r in report["training"]:
         first = r["first_step_at_target"] if r["first_step_at_target"] is not None else "never"
         print(
             f"{r['row']:<10} {r['steps']:>7}  {r['final_success']:>5.2f}  {r['llm_only_at_start']:>8.2f}"
             f"  {r['target']:>6.2f}  {first!s:>20}  {r['worst_minus_llm_only']:>+9.2f}"
-            f"  {r['train_sps']:>4.0f}  {r['selector_p_final'] or '-'}"
+            f"  {r['train_sps']:>4.0f}  {'+'.join(c[:7] for c in r['code']):<7}"
+            f"  {r['selector_p_final'] or '-'}"
         )
 
 
