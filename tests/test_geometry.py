@@ -102,3 +102,11 @@ def test_batched_broadcast_and_angle_between() -> None:
     assert quat_to_matrix(q).shape == (2, 3, 3)
     assert torch.allclose(quat_to_yaw(q), torch.tensor([0.3, -1.0]), atol=1e-6)
     assert torch.allclose(quat_angle_between(q[:1], q[1:]), torch.tensor([1.3]), atol=1e-5)
+
+
+def test_quat_multiply_follows_hamilton_rules() -> None:
+    one, i, j, k = torch.eye(4).unbind(0)
+    assert torch.equal(quat_multiply(i, j), k) and torch.equal(quat_multiply(j, i), -k)
+    assert torch.equal(quat_multiply(j, k), i) and torch.equal(quat_multiply(k, i), j)
+    assert torch.equal(quat_multiply(i, i), -one) and torch.equal(quat_multiply(one, k), k)
+    assert quat_multiply(torch.randn(3, 1, 4), torch.randn(1, 2, 4)).shape == (3, 2, 4)

@@ -42,7 +42,7 @@ def start_transport(ex: PlanExecutor, state: TaskState) -> None:
     ex.reset(state)
     ex.primitive[:] = 1
     ex._start_primitive(torch.arange(N), state)
-    ex._refresh_targets(state)
+    ex._refresh_targets()
 
 
 def test_pick_phases_and_termination() -> None:

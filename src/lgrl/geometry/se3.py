@@ -29,19 +29,36 @@ def quat_conjugate(q: Tensor) -> Tensor:
     return torch.cat([q[..., :1], -q[..., 1:]], dim=-1)
 
 
+def _hamilton_table() -> Tensor:
+    """(16, 4) table T with (a ⊗ b)_i = sum_jk a_j b_k T[4j + k, i]: the product as one matmul."""
+    table = torch.zeros(4, 4, 4)
+    for (j, k), (i, sign) in {
+        (0, 0): (0, 1), (1, 1): (0, -1), (2, 2): (0, -1), (3, 3): (0, -1),
+        (0, 1): (1, 1), (1, 0): (1, 1), (2, 3): (1, 1), (3, 2): (1, -1),
+        (0, 2): (2, 1), (1, 3): (2, -1), (2, 0): (2, 1), (3, 1): (2, 1),
+        (0, 3): (3, 1), (1, 2): (3, 1), (2, 1): (3, -1), (3, 0): (3, 1),
+    }.items():  # fmt: skip
+        table[j, k, i] = sign
+    return table.reshape(16, 4)
+
+
+_HAMILTON = _hamilton_table()
+_HAMILTON_CACHE: dict[tuple[torch.device, torch.dtype], Tensor] = {}
+
+
 def quat_multiply(a: Tensor, b: Tensor) -> Tensor:
-    """Hamilton product a ⊗ b: rotation b first, then a."""
-    aw, ax, ay, az = a.unbind(-1)
-    bw, bx, by, bz = b.unbind(-1)
-    return torch.stack(
-        [
-            aw * bw - ax * bx - ay * by - az * bz,
-            aw * bx + ax * bw + ay * bz - az * by,
-            aw * by - ax * bz + ay * bw + az * bx,
-            aw * bz + ax * by - ay * bx + az * bw,
-        ],
-        dim=-1,
-    )
+    """Hamilton product a ⊗ b: rotation b first, then a.
+
+    Written as outer product + one matmul with a constant sign table rather than 28 elementwise
+    ops: the executor calls this every control step on a few envs, where op count is the cost.
+    """
+    a, b = torch.broadcast_tensors(a, b)
+    key = (a.device, a.dtype)
+    table = _HAMILTON_CACHE.get(key)
+    if table is None:
+        table = _HAMILTON_CACHE[key] = _HAMILTON.to(device=a.device, dtype=a.dtype)
+    outer = (a.unsqueeze(-1) * b.unsqueeze(-2)).flatten(-2)
+    return outer @ table
 
 
 def quat_apply(q: Tensor, v: Tensor) -> Tensor:

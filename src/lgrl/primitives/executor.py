@@ -143,13 +143,14 @@ class PlanExecutor:
         self.primitive[idx] = 0
         self.chosen[idx] = 0
         self._start_primitive(idx, state)
-        self._refresh_targets(state)
+        self._refresh_targets()
 
     def act(self, state: TaskState) -> torch.Tensor:
         """Advance every env's state machine on ``state`` and return base actions (N, 7)."""
-        self._refresh_targets(state)
-        self._advance(state)
-        self._refresh_targets(state)
+        self._track_held_objects(state)
+        self._refresh_targets()
+        if self._advance(state):
+            self._refresh_targets()
         speed, guarded = self._speed_limits()
         axis = torch.where(guarded.unsqueeze(-1), self.approach, torch.zeros_like(self.approach))
         action = pd_action(
@@ -230,31 +231,36 @@ class PlanExecutor:
         pose[:, :3] -= self.approach[mask] * distance
         return pose
 
-    def _track_held_object(self, step: TransportStep, state: TaskState, mask: torch.Tensor) -> None:
-        """Re-aim a transport's EE goal at the object goal through the grasp as it is *now*.
+    def _track_held_objects(self, state: TaskState) -> None:
+        """Re-aim each moving transport's EE goal at its object goal through the grasp as it is now.
 
         The goal of the held object is fixed when the transport starts, but the object turns and
         slides in the fingers (a peg held near one end sags under gravity, contact pushes it);
-        composing the object goal with the current grasp offset every step closes that loop.
+        composing the object goal with the current grasp offset every step closes that loop. Once
+        per step, before the phase logic: a transport that starts in this step gets the same goal
+        from :meth:`_start_primitive`, which measures the grasp on the same state.
         """
-        idx = mask.nonzero().reshape(-1)
-        part = state.index(idx.to(state.tcp_pose.device))
-        grasp = grasp_offset(
-            part.tcp_pose.to(self.device), part.object_pose(step.object).to(self.device)
-        )
-        self.goal[idx] = pose_compose(self.object_goal[idx], pose_inverse(grasp))
+        moving = (self.phase == Phase.PRE) | (self.phase == Phase.APPROACH)
+        for j, step in enumerate(self.plan.primitives):
+            if not isinstance(step, TransportStep):
+                continue
+            idx = ((self.primitive == j) & moving).nonzero().reshape(-1)
+            if len(idx) == 0:
+                continue
+            on_state = idx.to(state.tcp_pose.device)
+            tcp = state.tcp_pose[on_state].to(self.device)
+            held = state.object_pose(step.object)[on_state].to(self.device)
+            self.goal[idx] = pose_compose(
+                self.object_goal[idx], pose_inverse(grasp_offset(tcp, held))
+            )
 
-    def _refresh_targets(self, state: TaskState) -> None:
+    def _refresh_targets(self) -> None:
         """Intermediate target pose and gripper command of every env's current phase."""
         cfg = self.config
         for j, step in enumerate(self.plan.primitives):
             here = self.primitive == j
             if not here.any():
                 continue
-            if isinstance(step, TransportStep):
-                holding = here & ((self.phase == Phase.PRE) | (self.phase == Phase.APPROACH))
-                if holding.any():
-                    self._track_held_object(step, state, holding)
             if isinstance(step, PickStep):
                 plan = {
                     Phase.PRE: (cfg.pre_grasp_distance, GRIPPER_OPEN),
@@ -300,8 +306,10 @@ class PlanExecutor:
                 out |= self.primitive == j
         return out
 
-    def _advance(self, state: TaskState) -> None:
-        """Phase transitions on the current state; starts the next primitive where one ended."""
+    def _advance(self, state: TaskState) -> bool:
+        """Phase transitions on the current state; starts the next primitive where one ended.
+
+        Returns whether any env changed phase or primitive (its targets need refreshing)."""
         cfg = self.config
         tcp = state.tcp_pose.to(self.device)
         pos_err, rot_err = pose_error(tcp, self.target)
@@ -353,3 +361,4 @@ class PlanExecutor:
         if advance.any():
             self.primitive[advance] += 1
             self._start_primitive(advance.nonzero().reshape(-1), state)
+        return bool((changed | done).any())
