@@ -66,3 +66,17 @@ def test_seeded_reset_is_reproducible(pick_cube_env) -> None:
     other, _ = pick_cube_env.reset(seed=12)
     assert torch.equal(first, again)
     assert not torch.equal(first, other)
+
+
+@pytest.mark.sim
+def test_peg_sizes_vary_and_a_seed_fixes_them_whatever_came_before() -> None:
+    with make_env("PegInsertionSide-v1", 1, vectorization="sync") as env:
+        _, state = env.reset(seed=7)
+        first = state["peg_half_size"].clone()
+        sizes = {tuple(first[0].tolist())}
+        for _ in range(25):  # unseeded resets re-draw every cpu_reconfiguration_freq-th time
+            _, state = env.reset()
+            sizes.add(tuple(state["peg_half_size"][0].tolist()))
+        _, again = env.reset(seed=7)
+        assert torch.equal(again["peg_half_size"], first)
+        assert len(sizes) >= 3, sizes

@@ -7,7 +7,8 @@ import torch
 from lgrl.control import GRIPPER_CLOSED, GRIPPER_OPEN, EEDeltaPoseMapping
 from lgrl.envs.registry import get_adapter
 from lgrl.envs.state import TaskState
-from lgrl.geometry import pose_compose
+from lgrl.geometry import axis_angle_to_quat, pose_compose
+from lgrl.planning.parser import grasp_offset
 from lgrl.planning.store import load_plan
 from lgrl.primitives.executor import ExecutorConfig, Phase, PlanExecutor
 
@@ -105,6 +106,35 @@ def test_transport_follows_the_object_as_it_slips_in_the_grasp() -> None:
     ex.act(pick_cube_state(cube, slipped, opening=0.04))
     assert torch.allclose(ex.goal[:, :3] - goal_before[:, :3], torch.tensor([0.0, 0.0, 0.01]))
     assert torch.allclose(ex.object_goal[:, :3], torch.tensor([[0.1, 0.1, 0.25]]).expand(N, 3))
+
+
+def test_transport_stops_following_an_object_it_no_longer_holds() -> None:
+    ex, _ = make_executor()
+    cube = torch.tensor([[0.0, 0.0, 0.1]]).expand(N, 3).clone()
+    start_transport(ex, pick_cube_state(cube, cube, opening=0.04))
+    goal = ex.goal.clone()
+    # Env 0 dropped the cube (fingers closed on nothing); env 1 still holds it but it slid 3 cm
+    # (stuck while the fingers move on); env 2 holds it after a 5 mm slip and keeps following.
+    dropped = cube.clone()
+    dropped[:, 2] = torch.tensor([0.02, 0.07, 0.095])
+    opening = torch.tensor([0.0, 0.04, 0.04])
+    state = pick_cube_state(cube, dropped, opening=0.04)
+    state["gripper_opening"][:] = opening.reshape(N, -1)
+    ex.act(state)
+    assert torch.equal(ex.goal[:2], goal[:2])
+    assert torch.allclose(ex.goal[2, :3] - goal[2, :3], torch.tensor([0.0, 0.0, 0.005]))
+
+
+def test_transport_follows_a_turn_of_the_object_in_the_grasp() -> None:
+    ex, _ = make_executor()
+    cube = torch.tensor([[0.0, 0.0, 0.1]]).expand(N, 3).clone()
+    start_transport(ex, pick_cube_state(cube, cube, opening=0.04))
+    state = pick_cube_state(cube, cube, opening=0.04)
+    turned = axis_angle_to_quat(torch.tensor([0.0, 0.0, 0.2])).expand(N, 4)
+    state["pose/Cube"][:, 3:7] = turned  # the cube turned 0.2 rad about z between the fingers
+    ex.act(state)
+    held_at_goal = pose_compose(ex.goal, grasp_offset(state.tcp_pose, state["pose/Cube"]))
+    assert torch.allclose(held_at_goal, ex.object_goal, atol=1e-5)
 
 
 def peg_state(tcp_pose: torch.Tensor, grasp: torch.Tensor) -> TaskState:

@@ -55,7 +55,9 @@ def test_the_critic_chooses_the_pick_alternative() -> None:
 def test_a_fixed_alternative_bypasses_the_selector() -> None:
     plan = load_plan("PegInsertionSide-v1")
     with ResidualEnv(make_env("PegInsertionSide-v1", 1), plan, training=True) as env:
-        env.fixed_alternatives = {0: 1}
-        for seed in range(3):
-            env.reset(seed=seed)
-            assert int(env.executor.chosen[0, 0]) == 1
+        c_before = [c.clone() for c in env.selector.c]
+        for fixed in (1, 0, 1):
+            env.fixed_alternatives = {0: fixed}
+            env.reset(seed=fixed)
+            assert int(env.executor.chosen[0, 0]) == fixed
+        assert all(torch.equal(a, b) for a, b in zip(c_before, env.selector.c, strict=True))

@@ -75,6 +75,7 @@ def run(args: argparse.Namespace) -> int:
         with make_eval_env(
             args.task, plan, steps, residual, agent, render=True, seed=args.seed
         ) as env:
+            env.fixed_alternatives = fixed
             frames = evaluate(env, agent, 1, seed=args.seed, record_frames=True).frames
         summary["video"] = str(write_mp4(frames, Path(args.video) / f"{args.task}-eval.mp4"))
     if args.json:

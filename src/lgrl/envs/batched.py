@@ -65,7 +65,7 @@ class EnvSpec:
     ignore_terminations: bool = False
     render_mode: str | None = None
 
-    def gym_kwargs(self, adapter: TaskAdapter) -> dict[str, Any]:
+    def gym_kwargs(self, adapter: TaskAdapter, cpu: bool) -> dict[str, Any]:
         kwargs: dict[str, Any] = dict(
             obs_mode=self.obs_mode,
             control_mode=self.control_mode,
@@ -73,6 +73,8 @@ class EnvSpec:
             max_episode_steps=self.max_episode_steps or adapter.default_episode_steps,
             **adapter.make_kwargs,
         )
+        if cpu and adapter.cpu_reconfiguration_freq:
+            kwargs["reconfiguration_freq"] = adapter.cpu_reconfiguration_freq
         if self.render_mode:
             kwargs["render_mode"] = self.render_mode
         return kwargs
@@ -174,7 +176,9 @@ def _make_cpu_worker(spec: EnvSpec) -> gym.Env:
     torch.set_num_threads(1)
     quiet_maniskill_logs()
     adapter = get_adapter(spec.task_id)
-    env = gym.make(adapter.maniskill_id, num_envs=1, sim_backend="cpu", **spec.gym_kwargs(adapter))
+    env = gym.make(
+        adapter.maniskill_id, num_envs=1, sim_backend="cpu", **spec.gym_kwargs(adapter, cpu=True)
+    )
     env = CPUGymWrapper(env, ignore_terminations=spec.ignore_terminations)
     return _StateInInfo(env, adapter)
 
@@ -200,7 +204,9 @@ class CpuBatchedEnv(BatchedEnv):
 
     def reset(self, seed: int | None = None) -> tuple[torch.Tensor, TaskState]:
         seeds = None if seed is None else [seed + i for i in range(self.num_envs)]
-        obs, info = self._vec.reset(seed=seeds)
+        # A seeded reset re-draws the scene, so what follows does not depend on reset history.
+        redraw = seed is not None and self.adapter.cpu_reconfiguration_freq > 0
+        obs, info = self._vec.reset(seed=seeds, options={"reconfigure": True} if redraw else None)
         return torch.as_tensor(obs, dtype=torch.float32), self._states(info[STATE_INFO_KEY])
 
     def step(self, action: torch.Tensor) -> StepResult:
@@ -251,7 +257,7 @@ class GpuBatchedEnv(BatchedEnv):
             self.adapter.maniskill_id,
             num_envs=num_envs,
             sim_backend="gpu",
-            **spec.gym_kwargs(self.adapter),
+            **spec.gym_kwargs(self.adapter, cpu=False),
         )
         self._base = self._env.unwrapped
         self.obs_dim = int(np.prod(self._base.single_observation_space.shape))

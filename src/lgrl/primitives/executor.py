@@ -9,8 +9,11 @@ grasp pose at fine speed) -> GRIP (close for a few steps) -> LIFT (back along th
 ends when the object has moved ``pick_done_lift`` along the lift direction, and it starts over
 when the fingers close on nothing. ``transport``: DEFAULT moves the held object to its goal and ends
 when it is reached and static; PLACE goes through a pre-place pose, descends at fine speed, opens the
-gripper and retreats; INSERT stops short of the goal along the approach axis, then slides in at fine
-speed. After the last primitive the policy holds its final target.
+gripper and retreats; INSERT stops short of the goal along the approach axis, waits there until the
+held object is aligned within ``insert_tolerance`` / ``insert_rotation_tolerance``, then slides in at
+``insert_speed``. While a transport moves, its EE goal follows the object through the grasp as it is
+now (closed loop on the object, not the hand); fine approaches cap speed only along their approach
+axis. After the last primitive the policy holds its final target.
 
 When a primitive starts in some envs, its alternatives are parsed into goals and a *chooser* picks
 one per env (the affordance selector during RL; uniform or first for the LLM-only baseline).
@@ -27,7 +30,7 @@ import torch
 from lgrl.control import GRIPPER_CLOSED, GRIPPER_OPEN, EEDeltaPoseMapping
 from lgrl.envs.adapters import TaskAdapter
 from lgrl.envs.state import TaskState
-from lgrl.geometry import pose_compose, pose_inverse, quat_apply
+from lgrl.geometry import pose_compose, pose_inverse, quat_angle_between, quat_apply
 from lgrl.planning.parser import grasp_offset, pick_goal, transport_goal
 from lgrl.planning.schemas import PickStep, Plan, TransportMode, TransportStep
 from lgrl.primitives.pd import PDGains, pd_action, pose_error
@@ -70,6 +73,11 @@ class ExecutorConfig:
     static_tolerance: float = 0.003
     #: Gripper opening (m) below which closed fingers hold nothing.
     empty_grip_opening: float = 0.004
+    #: A transport follows its object through the current grasp only while the grasp stays this
+    #: close (m, rad) to the one measured at its start: beyond, the object was dropped or is stuck
+    #: while the fingers slide on, and following it would chase the goal away.
+    max_grasp_drift: float = 0.02
+    max_grasp_turn: float = 0.3
     gains: PDGains = field(default_factory=PDGains)
 
 
@@ -116,6 +124,7 @@ class PlanExecutor:
         self.chosen = torch.zeros(n, self.num_primitives, dtype=torch.long, device=d)
         self.goal = torch.zeros(n, 7, device=d)  # EE goal of the current primitive
         self.object_goal = torch.zeros(n, 7, device=d)  # transport: goal pose of the held object
+        self.grasp_start = torch.zeros(n, 7, device=d)  # transport: object in TCP frame at start
         self.approach = torch.zeros(n, 3, device=d)  # unit direction of the final approach
         self.object_start = torch.zeros(n, 3, device=d)
         self.previous_object = torch.zeros(n, 3, device=d)
@@ -167,7 +176,16 @@ class PlanExecutor:
         return action
 
     def state_dict(self) -> dict[str, torch.Tensor]:
-        names = ("primitive", "phase", "phase_steps", "chosen", "goal", "object_goal", "approach")
+        names = (
+            "primitive",
+            "phase",
+            "phase_steps",
+            "chosen",
+            "goal",
+            "object_goal",
+            "grasp_start",
+        )
+        names += ("approach",)
         names += ("object_start", "previous_object", "target", "gripper_goal", "starts")
         return {k: getattr(self, k).clone() for k in names}
 
@@ -214,6 +232,7 @@ class PlanExecutor:
                 choice = self.chooser(j, sub, goals).to(self.device)
                 rows = torch.arange(len(sub), device=self.device)
                 self.goal[sub] = goals[rows, choice]
+                self.grasp_start[sub] = grasp
                 self.object_goal[sub] = torch.stack([p.object_pose for p in parsed], 1)[
                     rows, choice
                 ]
@@ -240,18 +259,24 @@ class PlanExecutor:
         per step, before the phase logic: a transport that starts in this step gets the same goal
         from :meth:`_start_primitive`, which measures the grasp on the same state.
         """
+        cfg = self.config
         moving = (self.phase == Phase.PRE) | (self.phase == Phase.APPROACH)
+        holding = state.gripper_opening.to(self.device) > cfg.empty_grip_opening
         for j, step in enumerate(self.plan.primitives):
             if not isinstance(step, TransportStep):
                 continue
-            idx = ((self.primitive == j) & moving).nonzero().reshape(-1)
+            idx = ((self.primitive == j) & moving & holding).nonzero().reshape(-1)
             if len(idx) == 0:
                 continue
             on_state = idx.to(state.tcp_pose.device)
             tcp = state.tcp_pose[on_state].to(self.device)
-            held = state.object_pose(step.object)[on_state].to(self.device)
-            self.goal[idx] = pose_compose(
-                self.object_goal[idx], pose_inverse(grasp_offset(tcp, held))
+            grasp = grasp_offset(tcp, state.object_pose(step.object)[on_state].to(self.device))
+            start = self.grasp_start[idx]
+            drift = (grasp[:, :3] - start[:, :3]).norm(dim=-1)
+            turn = quat_angle_between(grasp[:, 3:7], start[:, 3:7])
+            firm = (drift < cfg.max_grasp_drift) & (turn < cfg.max_grasp_turn)
+            self.goal[idx[firm]] = pose_compose(
+                self.object_goal[idx[firm]], pose_inverse(grasp[firm])
             )
 
     def _refresh_targets(self) -> None:

@@ -32,6 +32,11 @@ class TaskAdapter(ABC):
     graspable: ClassVar[dict[str, str | None]]
     #: Extra make() kwargs that the task needs for speed or determinism.
     make_kwargs: ClassVar[dict[str, Any]] = {}
+    #: CPU workers re-draw a task's random scene (object sizes) every this many resets (0: never
+    #: after the first). A seeded reset always re-draws, so a seed fixes what follows. GPU envs
+    #: never re-draw: ManiSkill cannot reconfigure during the partial resets they rely on, and
+    #: their many parallel envs already each draw their own scene.
+    cpu_reconfiguration_freq: ClassVar[int] = 0
 
     @abstractmethod
     def scene(self) -> SceneDescription:

@@ -20,9 +20,9 @@ class PegInsertionSideAdapter(TaskAdapter):
     object_attributes = {"Peg": "peg", "Hole": "box"}
     graspable = {"Peg": None}
     # Peg and box sizes are drawn at reconfiguration, which costs 140 ms: every 10th reset keeps
-    # the sizes varied (ManiSkill's default of 0 keeps one size per worker for the whole run) at
-    # ~1 % of the wall time of 75-step episodes.
-    make_kwargs = {"reconfiguration_freq": 10}
+    # the sizes varied (ManiSkill's default of 0 keeps one size per CPU worker for the whole run)
+    # at ~1 % of the wall time of 75-step episodes.
+    cpu_reconfiguration_freq = 10
 
     def scene(self) -> SceneDescription:
         return SceneDescription(
