@@ -8,6 +8,7 @@ import pytest
 import torch
 
 from lgrl.geometry import axis_angle_to_quat
+from lgrl.residual.env import ResidualConfig, residual_weights
 from lgrl.residual.rewards import (
     RewardConfig,
     pick_reward,
@@ -54,3 +55,15 @@ def test_velocity_penalty_and_bonus() -> None:
     assert success_bonus(success, remaining, CFG).tolist() == [100.0, 0.0]
     on_policy = RewardConfig(success_bonus=10.0, bonus_per_remaining_step=3.0)
     assert success_bonus(success, remaining, on_policy).tolist() == [40.0, 0.0]
+
+
+def test_residual_weight_shrinks_where_the_base_policy_is_precise() -> None:
+    config = ResidualConfig(residual_scale=0.5, precision_radius=0.05, precision_min_fraction=0.1)
+    target = torch.zeros(4, 7)
+    tcp = torch.zeros(4, 7)
+    tcp[:, 0] = torch.tensor([0.20, 0.025, 0.001, 0.20])  # far, halfway in, at the target, far
+    guarded = torch.tensor([False, False, False, True])
+    weights = residual_weights(config, target, tcp, guarded).squeeze(-1)
+    assert torch.allclose(weights, torch.tensor([0.5, 0.25, 0.05, 0.05]))
+    constant = residual_weights(ResidualConfig(precision_radius=0.0), target, tcp, guarded)
+    assert torch.equal(constant.squeeze(-1), torch.full((4,), 0.5))

@@ -130,6 +130,8 @@ class PlanExecutor:
         self.previous_object = torch.zeros(n, 3, device=d)
         self.target = torch.zeros(n, 7, device=d)  # intermediate target of the current phase
         self.gripper_goal = torch.full((n,), GRIPPER_OPEN, device=d)
+        #: (N,) True where the last action was a guarded (slow, precise) approach.
+        self.guarded = torch.zeros(n, dtype=torch.bool, device=d)
         #: Number of times primitive j has started in any env (for logging).
         self.starts = torch.zeros(self.num_primitives, dtype=torch.long)
 
@@ -160,8 +162,10 @@ class PlanExecutor:
         self._refresh_targets()
         if self._advance(state):
             self._refresh_targets()
-        speed, guarded = self._speed_limits()
-        axis = torch.where(guarded.unsqueeze(-1), self.approach, torch.zeros_like(self.approach))
+        speed, self.guarded = self._speed_limits()
+        axis = torch.where(
+            self.guarded.unsqueeze(-1), self.approach, torch.zeros_like(self.approach)
+        )
         action = pd_action(
             self.mapping,
             self.config.gains,

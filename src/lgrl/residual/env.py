@@ -1,7 +1,8 @@
 """The residual environment: the agent acts on top of the plan-driven base policy.
 
 Action: a = clip(a_p + λ · a_re, -1, 1) with a_p from :class:`PlanExecutor` and the agent's residual
-a_re ∈ [-1, 1]^7 (λ = ``residual_scale``). Observation: the task's state observation, the current
+a_re ∈ [-1, 1]^7 (λ = ``residual_scale``, shrunk where the base policy needs precision, see
+:class:`ResidualConfig`). Observation: the task's state observation, the current
 primitive's goal g (7), one-hot primitive index (P + 1, the last meaning "plan finished"), one-hot
 phase (4) and the gripper goal (1). Reward: the intrinsic reward of the current primitive plus the
 success bonus (see :mod:`lgrl.residual.rewards`).
@@ -41,9 +42,29 @@ NUM_PHASES = len(Phase)
 
 @dataclass(frozen=True)
 class ResidualConfig:
+    #: λ, the residual's weight against the base action (the reference's 0.5).
     residual_scale: float = 0.5
+    #: Within this distance (m) of its current target the base policy is placing something
+    #: precisely, and λ shrinks linearly with the distance, down to ``precision_min_fraction`` · λ;
+    #: guarded approaches (grasp, place, insertion) always use that minimum. Without it the
+    #: exploration noise alone (λ · 0.2 ≈ 3 mm of jitter per step) breaks a 3 mm-clearance insertion
+    #: and a small learned residual biases it by more than the clearance. 0 = a constant λ.
+    precision_radius: float = 0.05
+    precision_min_fraction: float = 0.1
     reward: RewardConfig = field(default_factory=RewardConfig)
     executor: ExecutorConfig = field(default_factory=ExecutorConfig)
+
+
+def residual_weights(
+    config: ResidualConfig, target: torch.Tensor, tcp_pose: torch.Tensor, guarded: torch.Tensor
+) -> torch.Tensor:
+    """(N, 1) λ per env for the next action: full in free motion, small where the base is precise."""
+    if config.precision_radius <= 0:
+        return torch.full((len(target), 1), config.residual_scale, device=target.device)
+    distance = (target[:, :3] - tcp_pose[:, :3]).norm(dim=-1)
+    fraction = (distance / config.precision_radius).clamp(config.precision_min_fraction, 1.0)
+    fraction = torch.where(guarded, config.precision_min_fraction, fraction)
+    return (config.residual_scale * fraction).unsqueeze(-1)
 
 
 class ResidualEnv(BatchedEnv):
@@ -91,6 +112,9 @@ class ResidualEnv(BatchedEnv):
         self.obs_dim = env.obs_dim + 7 + (self.num_primitives + 1) + NUM_PHASES + 1
         self._raw_obs = torch.zeros(env.num_envs, env.obs_dim, device=env.device)
         self._base_action = torch.zeros(env.num_envs, 7, device=env.device)
+        self._residual_weight = torch.full(
+            (env.num_envs, 1), self.config.residual_scale, device=env.device
+        )
         self._elapsed = torch.zeros(env.num_envs, dtype=torch.long, device=env.device)
 
     # ----------------------------------------------------------------- observation
@@ -137,6 +161,7 @@ class ResidualEnv(BatchedEnv):
         self._elapsed.zero_()
         self.executor.reset(state)
         self._base_action = self.executor.act(state)
+        self._residual_weight = self._residual_weights(state)
         return torch.cat([obs, self._current_features()], dim=-1), state
 
     def step(self, action: torch.Tensor) -> StepResult:
@@ -145,7 +170,7 @@ class ResidualEnv(BatchedEnv):
 
     def step_async(self, action: torch.Tensor) -> None:
         residual = action.to(self.device).clamp(-1.0, 1.0)
-        applied = (self._base_action + self.config.residual_scale * residual).clamp(-1.0, 1.0)
+        applied = (self._base_action + self._residual_weight * residual).clamp(-1.0, 1.0)
         self._features_before = self._current_features()
         self.inner.step_async(applied)
 
@@ -163,6 +188,7 @@ class ResidualEnv(BatchedEnv):
             self.selector.episodes_finished(int(done.sum()))
         self._elapsed[done] = 0
         self._base_action = self.executor.act(out.state)
+        self._residual_weight = self._residual_weights(out.state)
         obs = torch.cat([out.obs, self._current_features()], dim=-1)
         final_obs = obs
         if done.any():
@@ -174,6 +200,10 @@ class ResidualEnv(BatchedEnv):
         return StepResult(
             obs, reward, out.terminated, out.truncated, out.state, final_obs, out.final_state, info
         )
+
+    def _residual_weights(self, state: TaskState) -> torch.Tensor:
+        ex = self.executor
+        return residual_weights(self.config, ex.target, state.tcp_pose.to(self.device), ex.guarded)
 
     def _reward(self, out: StepResult) -> torch.Tensor:
         """Intrinsic reward of the primitive that was acting, on the state the step reached."""
