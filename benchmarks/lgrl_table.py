@@ -74,7 +74,9 @@ def train_row(row: TrainRow, runs: Path, scale: float, seed: int) -> dict:
     reached = [m["step"] for m in metrics if m["success_rate"] >= row.target]
     worst = min(m["success_rate"] for m in metrics)
     last = metrics[-1]
-    selector = {k: round(v, 3) for k, v in last.items() if k.startswith("selector/p")}
+    selector = {
+        k: round(v, 3) for k, v in last.items() if k.startswith(("selector/p", "selector/chosen"))
+    }
     starts = run_dir.read_json(run_dir.provenance) if run_dir.provenance.exists() else []
     commits = sorted({str(s.get("git_commit")) for s in starts}) or ["unrecorded"]
     return {

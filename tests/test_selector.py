@@ -142,6 +142,20 @@ def test_stats_report_p_v_c_per_alternative() -> None:
         1.0 + (1 - 0.0002) ** 2, abs=1e-3
     )
     assert stats["selector/warmup"] == 0.0
+    assert stats["selector/chosen1_0"] + stats["selector/chosen1_1"] == pytest.approx(1.0)
+
+
+def test_stats_average_over_the_selections_since_the_last_call() -> None:
+    sel = trained([2])
+    sel.select(0, torch.tensor([[1.0, 0.0]] * 3))  # p(0) = 0.777 for each of 3 envs
+    sel.select(0, torch.tensor([[0.0, 1.0]]))  # p(0) = 0.223 for 1 env
+    stats = sel.stats()
+    # c decays by a factor 1 - 2e-4 per pick between the calls: hence abs=1e-3.
+    assert stats["selector/p0_0"] == pytest.approx((3 * 0.7773 + 0.2227) / 4, abs=1e-3)
+    assert stats["selector/v0_0"] == pytest.approx(0.75)
+    again = sel.stats()  # nothing selected since: the last selection's p, no choice fraction
+    assert again["selector/p0_0"] == pytest.approx(0.2227, abs=1e-3)
+    assert again["selector/chosen0_0"] != again["selector/chosen0_0"]
 
 
 def test_state_round_trip_continues_identically() -> None:

@@ -74,6 +74,11 @@ class AffordanceSelector:
         count = len(num_alternatives)
         self._last_p: list[Tensor | None] = [None] * count
         self._last_v: list[Tensor | None] = [None] * count
+        # Sums over the training selections since the last stats() call (for logging only).
+        self._sum_p = [torch.zeros(m, dtype=torch.float64) for m in num_alternatives]
+        self._sum_v = [torch.zeros(m, dtype=torch.float64) for m in num_alternatives]
+        self._n_v = [torch.zeros(m, dtype=torch.float64) for m in num_alternatives]
+        self._chosen = [torch.zeros(m, dtype=torch.float64) for m in num_alternatives]
 
     @property
     def warming_up(self) -> bool:
@@ -166,25 +171,41 @@ class AffordanceSelector:
         self._last_p[primitive] = p.mean(0)
         masked = torch.where(ok, v, torch.full_like(v, torch.nan))
         self._last_v[primitive] = masked.nanmean(0)
+        self._sum_p[primitive] += p.sum(0).cpu()
+        self._sum_v[primitive] += masked.nan_to_num(0.0).sum(0).cpu()
+        self._n_v[primitive] += ok.sum(0).cpu().to(torch.float64)
+        self._chosen[primitive] += counts.to(torch.float64)
         return choice
 
     # Logging and checkpoints -----------------------------------------------------------------------
 
     def stats(self) -> dict[str, float]:
-        """Per multi-alternative primitive j and alternative i: the last training selection's mean p
-        and mean V over its batch (NaN before the first), and c. Keys "selector/p{j}_{i}", ...;
-        primitives with one alternative are left out (nothing to choose)."""
+        """Per multi-alternative primitive j and alternative i, over the training selections since
+        the previous call: mean p, mean V, and the fraction that chose i ("selector/p{j}_{i}",
+        "v", "chosen"); with none in between, the last selection's p and V and no fraction (NaN;
+        NaN too before the first). Plus c. Primitives with one alternative are left out. Each call
+        starts a new interval: a single selection's p is too noisy to report on its own."""
         out: dict[str, float] = {"selector/warmup": float(self.warming_up)}
         for j, m in enumerate(self.num_alternatives):
             if m == 1:
                 continue
-            p, v = self._last_p[j], self._last_v[j]
-            p_list = p.tolist() if p is not None else [float("nan")] * m
-            v_list = v.tolist() if v is not None else [float("nan")] * m
+            picks = float(self._chosen[j].sum())
+            nan = torch.full((m,), float("nan"), dtype=torch.float64)
+            if picks > 0:
+                p = self._sum_p[j] / picks
+                v = self._sum_v[j] / self._n_v[j]
+                chosen = self._chosen[j] / picks
+            else:
+                p = self._last_p[j] if self._last_p[j] is not None else nan
+                v = self._last_v[j] if self._last_v[j] is not None else nan
+                chosen = nan
             for i in range(m):
-                out[f"selector/p{j}_{i}"] = float(p_list[i])
-                out[f"selector/v{j}_{i}"] = float(v_list[i])
+                out[f"selector/p{j}_{i}"] = float(p[i])
+                out[f"selector/v{j}_{i}"] = float(v[i])
+                out[f"selector/chosen{j}_{i}"] = float(chosen[i])
                 out[f"selector/c{j}_{i}"] = float(self.c[j][i])
+            for acc in (self._sum_p[j], self._sum_v[j], self._n_v[j], self._chosen[j]):
+                acc.zero_()
         return out
 
     def state_dict(self) -> dict[str, Any]:
