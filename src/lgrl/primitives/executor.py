@@ -132,6 +132,7 @@ class PlanExecutor:
         self.gripper_goal = torch.full((n,), GRIPPER_OPEN, device=d)
         #: (N,) True where the last action was a guarded (slow, precise) approach.
         self.guarded = torch.zeros(n, dtype=torch.bool, device=d)
+        self._distance_table, self._gripper_table = self._phase_targets()
         #: Number of times primitive j has started in any env (for logging).
         self.starts = torch.zeros(self.num_primitives, dtype=torch.long)
 
@@ -175,7 +176,6 @@ class PlanExecutor:
             speed,
             approach_axis=axis,
         )
-        self.previous_object = self._object_positions(state)
         self.phase_steps += 1
         return action
 
@@ -248,12 +248,6 @@ class PlanExecutor:
         self.phase_steps[idx] = 0
         self.previous_object[idx] = self._object_positions(state)[idx]
 
-    def _offset_goal(self, mask: torch.Tensor, distance: float) -> torch.Tensor:
-        """Goal poses of ``mask``'s envs moved back against the approach direction."""
-        pose = self.goal[mask].clone()
-        pose[:, :3] -= self.approach[mask] * distance
-        return pose
-
     def _track_held_objects(self, state: TaskState) -> None:
         """Re-aim each moving transport's EE goal at its object goal through the grasp as it is now.
 
@@ -283,37 +277,47 @@ class PlanExecutor:
                 self.object_goal[idx[firm]], pose_inverse(grasp[firm])
             )
 
-    def _refresh_targets(self) -> None:
-        """Intermediate target pose and gripper command of every env's current phase."""
+    def _phase_targets(self) -> tuple[torch.Tensor, torch.Tensor]:
+        """(P, 4) offset back along the approach axis and (P, 4) gripper command, per primitive
+        and phase: the whole phase logic of the targets, as tables indexed by env."""
         cfg = self.config
+        distance = torch.zeros(self.num_primitives, len(Phase))
+        gripper = torch.zeros(self.num_primitives, len(Phase))
         for j, step in enumerate(self.plan.primitives):
-            here = self.primitive == j
-            if not here.any():
-                continue
             if isinstance(step, PickStep):
-                plan = {
+                table = {
                     Phase.PRE: (cfg.pre_grasp_distance, GRIPPER_OPEN),
                     Phase.APPROACH: (0.0, GRIPPER_OPEN),
                     Phase.GRIP: (0.0, GRIPPER_CLOSED),
                     Phase.LIFT: (cfg.lift_distance, GRIPPER_CLOSED),
                 }
             else:
-                pre = (
-                    cfg.pre_insert_distance
-                    if step.mode == TransportMode.INSERT
-                    else cfg.pre_place_distance
-                )
-                plan = {
-                    Phase.PRE: (pre if step.mode != TransportMode.DEFAULT else 0.0, GRIPPER_CLOSED),
+                pre = {
+                    TransportMode.INSERT: cfg.pre_insert_distance,
+                    TransportMode.PLACE: cfg.pre_place_distance,
+                    TransportMode.DEFAULT: 0.0,
+                }[step.mode]
+                table = {
+                    Phase.PRE: (pre, GRIPPER_CLOSED),
                     Phase.APPROACH: (0.0, GRIPPER_CLOSED),
                     Phase.GRIP: (0.0, GRIPPER_OPEN),
                     Phase.LIFT: (cfg.retreat_distance, GRIPPER_OPEN),
                 }
-            for phase, (distance, gripper) in plan.items():
-                mask = here & (self.phase == phase)
-                if mask.any():
-                    self.target[mask] = self._offset_goal(mask, distance)
-                    self.gripper_goal[mask] = gripper
+            for phase, (d, g) in table.items():
+                distance[j, phase], gripper[j, phase] = d, g
+        return distance.to(self.device), gripper.to(self.device)
+
+    def _refresh_targets(self) -> None:
+        """Intermediate target pose and gripper command of every env's current phase (envs past
+        the last primitive keep theirs)."""
+        active = ~self.finished
+        j = self.primitive.clamp(max=self.num_primitives - 1)
+        distance = self._distance_table[j, self.phase].unsqueeze(-1)
+        target = self.goal.clone()
+        target[:, :3] -= self.approach * distance
+        self.target = torch.where(active.unsqueeze(-1), target, self.target)
+        gripper = self._gripper_table[j, self.phase]
+        self.gripper_goal = torch.where(active, gripper, self.gripper_goal)
 
     def _speed_limits(self) -> tuple[torch.Tensor, torch.Tensor]:
         """Speed limit (N,) of each env's phase, and (N,) True where it is a guarded approach."""
@@ -387,6 +391,9 @@ class PlanExecutor:
         # Finishing the last primitive: keep holding its final target (phase unchanged).
         self.primitive[finished_last] = self.num_primitives
         advance = done & ~finished_last
+        # Where the object is now, for the next step's "static" test; a primitive that starts
+        # here measures its own object in _start_primitive.
+        self.previous_object = torch.where(advance.unsqueeze(-1), self.previous_object, objects)
         if advance.any():
             self.primitive[advance] += 1
             self._start_primitive(advance.nonzero().reshape(-1), state)

@@ -116,6 +116,8 @@ class ResidualEnv(BatchedEnv):
             (env.num_envs, 1), self.config.residual_scale, device=env.device
         )
         self._elapsed = torch.zeros(env.num_envs, dtype=torch.long, device=env.device)
+        #: Plan features of the observation last returned (what the next action acts on).
+        self._plan_features = self._current_features()
 
     # ----------------------------------------------------------------- observation
     def _features(
@@ -162,7 +164,8 @@ class ResidualEnv(BatchedEnv):
         self.executor.reset(state)
         self._base_action = self.executor.act(state)
         self._residual_weight = self._residual_weights(state)
-        return torch.cat([obs, self._current_features()], dim=-1), state
+        self._plan_features = self._current_features()
+        return torch.cat([obs, self._plan_features], dim=-1), state
 
     def step(self, action: torch.Tensor) -> StepResult:
         self.step_async(action)
@@ -171,7 +174,7 @@ class ResidualEnv(BatchedEnv):
     def step_async(self, action: torch.Tensor) -> None:
         residual = action.to(self.device).clamp(-1.0, 1.0)
         applied = (self._base_action + self._residual_weight * residual).clamp(-1.0, 1.0)
-        self._features_before = self._current_features()
+        self._features_before = self._plan_features
         self.inner.step_async(applied)
 
     def step_wait(self) -> StepResult:
@@ -189,7 +192,8 @@ class ResidualEnv(BatchedEnv):
         self._elapsed[done] = 0
         self._base_action = self.executor.act(out.state)
         self._residual_weight = self._residual_weights(out.state)
-        obs = torch.cat([out.obs, self._current_features()], dim=-1)
+        self._plan_features = self._current_features()
+        obs = torch.cat([out.obs, self._plan_features], dim=-1)
         final_obs = obs
         if done.any():
             final_obs = obs.clone()
