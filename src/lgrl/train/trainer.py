@@ -181,12 +181,15 @@ class Trainer:
         recent: deque = deque(maxlen=50)
         obs, _ = env.reset(seed=cfg.seed + progress.step)
         ever = torch.zeros(env.num_envs, dtype=torch.bool)
-        step = progress.step
-        next_eval = step if step == 0 else step + cfg.eval_every - step % cfg.eval_every
-        next_ckpt = step + cfg.checkpoint_every
+        next_eval = (
+            start_step
+            if start_step == 0
+            else start_step + cfg.eval_every - start_step % cfg.eval_every
+        )
+        next_ckpt = start_step + cfg.checkpoint_every
         bar = tqdm(
             total=cfg.total_steps,
-            initial=step,
+            initial=start_step,
             unit="step",
             desc=f"{cfg.task} {cfg.algo}",
             dynamic_ncols=True,
