@@ -7,7 +7,7 @@ import mani_skill.envs  # noqa: F401
 import pytest
 import torch
 
-from lgrl.envs.registry import TASK_IDS, get_adapter
+from lgrl.envs.registry import get_adapter, task_ids
 from lgrl.envs.scene import resolve_axis, resolve_keypoint
 from lgrl.errors import UnknownTaskError
 
@@ -15,7 +15,7 @@ pytestmark = pytest.mark.sim
 
 
 def test_registry_lists_the_three_tasks_and_rejects_unknown() -> None:
-    assert TASK_IDS[:3] == ["PickCube-v1", "StackCube-v1", "PegInsertionSide-v1"]
+    assert task_ids()[:3] == ["PickCube-v1", "StackCube-v1", "PegInsertionSide-v1"]
     with pytest.raises(UnknownTaskError, match="known tasks: PickCube-v1, StackCube-v1"):
         get_adapter("NoSuchTask-v1")
 

@@ -91,7 +91,7 @@ def test_unwritable_out_fails_with_one_line(tmp_path, capsys):
 def test_plan_of_another_task_is_rejected(capsys):
     path = str(shipped_plan_path("PickCube-v1"))
     assert main(["plan", "StackCube-v1", "--plan", path]) == 2
-    assert "is for task 'PickCube-v1'" in one_line_error(capsys)
+    assert "was made for task 'PickCube-v1', not 'StackCube-v1'" in one_line_error(capsys)
 
 
 def test_missing_key_names_both_variables(monkeypatch, capsys):

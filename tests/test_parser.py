@@ -8,8 +8,9 @@ import torch
 
 from lgrl.envs.scene import ObjectFrame
 from lgrl.geometry import matrix_to_quat, pose_apply, pose_compose
-from lgrl.planning.parser import grasp_offset, pick_goal, quat_between, transport_goal
-from lgrl.planning.schemas import PickSpec, TransportSpec
+from lgrl.planning.parser import quat_between
+from lgrl.primitives.pick import PickSpec, pick_goal
+from lgrl.primitives.transport import TransportSpec, grasp_offset, transport_goal
 
 N = 64
 TOL = 1e-5

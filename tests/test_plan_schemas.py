@@ -7,27 +7,18 @@ import json
 import pytest
 from pydantic import ValidationError
 
-from lgrl.envs.registry import TASK_IDS
+from lgrl.envs.registry import task_ids
 from lgrl.errors import UnknownTaskError
 from lgrl.llm.jsonparse import NoJSONError, extract_json
 from lgrl.planning import PlanFileError, load_plan, plan_to_json
-from lgrl.planning.scene_check import (
-    pick_spec_problems,
-    plan_problems,
-    task_plan_problems,
-    transport_spec_problems,
-)
-from lgrl.planning.schemas import (
-    ModalityAnswer,
-    PickCall,
-    PickSpec,
-    TaskPlanAnswer,
-    TransportCall,
-    TransportMode,
-    TransportSpec,
-    describe_validation_error,
-)
+from lgrl.planning.scene_check import plan_problems, task_plan_problems
+from lgrl.planning.schemas import ModalityAnswer, TaskPlanAnswer, describe_validation_error
 from lgrl.planning.store import scene_for_task, shipped_plan_path
+from lgrl.primitives.pick import Pick, PickCall, PickSpec
+from lgrl.primitives.transport import Transport, TransportCall, TransportMode, TransportSpec
+
+pick_spec_problems = Pick().spec_problems
+transport_spec_problems = Transport().spec_problems
 
 PEG = scene_for_task("PegInsertionSide-v1")
 PICK_PEG = PickCall(name="pick", object="Peg")
@@ -212,7 +203,10 @@ def test_task_plan_order_is_checked():
     place_a = TransportCall(name="transport", object="CubeA", target="CubeB", mode="PLACE")
     assert "not held" in " ".join(task_plan_problems(stack, [move_a]))
     assert "still holds CubeA" in " ".join(task_plan_problems(stack, [pick_a, move_a, pick_b]))
-    assert task_plan_problems(stack, [pick_a, place_a, pick_b]) == []
+    assert task_plan_problems(stack, [pick_a, place_a]) == []
+    # CubeB is the base of the stack: its role forbids picking it, and the message says so.
+    (problem,) = task_plan_problems(stack, [pick_a, place_a, pick_b])
+    assert "CubeB has the role 'movable' and cannot be picked" in problem
     onto_itself = TransportCall(name="transport", object="CubeA", target="CubeA")
     assert "onto itself" in " ".join(task_plan_problems(stack, [pick_a, onto_itself]))
     assert "unknown object 'Drawer'" in " ".join(
@@ -223,7 +217,7 @@ def test_task_plan_order_is_checked():
 # --- shipped plans -------------------------------------------------------------------------------
 
 
-@pytest.mark.parametrize("task_id", TASK_IDS)
+@pytest.mark.parametrize("task_id", task_ids())
 def test_shipped_plans_validate_and_round_trip(task_id):
     plan = load_plan(task_id)
     assert plan.task == task_id

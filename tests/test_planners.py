@@ -6,13 +6,16 @@ import json
 
 import pytest
 
-from lgrl.envs.registry import TASK_IDS
+from lgrl.envs.registry import task_ids
 from lgrl.llm import CachedChat, CacheMode, DiskCache, OpenAIChatBackend, RetryPolicy
 from lgrl.planning import LLMPlanner, Plan, PlanningError, load_plan
 from lgrl.planning.planners import PROMPTS
-from lgrl.planning.schemas import ModalityAnswer, PickSpec, TaskPlanAnswer, TransportSpec
+from lgrl.planning.schemas import ModalityAnswer, TaskPlanAnswer
 from lgrl.planning.store import scene_for_task
 from lgrl.planning.templates import load_prompt
+from lgrl.primitives.pick import PickSpec
+from lgrl.primitives.registry import get_primitive
+from lgrl.primitives.transport import TransportSpec
 from llm_server import PLANNER_MARKERS, FakeLLMServer, ScriptedPlanners
 
 KEY = "sk-planner-secret-42"
@@ -28,7 +31,7 @@ def expected_calls(plan: Plan) -> int:
     return 1 + len(plan.primitives) + sum(len(s.alternatives) for s in plan.primitives)
 
 
-@pytest.mark.parametrize("task_id", TASK_IDS)
+@pytest.mark.parametrize("task_id", task_ids())
 def test_full_run_makes_1_plus_n_plus_sum_m_calls(task_id):
     reference = load_plan(task_id)
     with FakeLLMServer(ScriptedPlanners(reference)) as server:
@@ -125,9 +128,15 @@ def test_custom_instruction_reaches_the_prompts():
     assert all('"Lift the cube to the goal."' in r.first_user_message() for r in server.requests)
 
 
-@pytest.mark.parametrize("planner", list(PROMPTS))
+def planner_prompt(planner: str):
+    if planner in PROMPTS:
+        return load_prompt(PROMPTS[planner])
+    return get_primitive(planner).affordance_prompt()
+
+
+@pytest.mark.parametrize("planner", ["task", "modality", "pick", "transport"])
 def test_prompt_files_load_and_their_examples_are_valid_answers(planner):
-    template = load_prompt(PROMPTS[planner])
+    template = planner_prompt(planner)
     assert template.system.strip().startswith(PLANNER_MARKERS[planner])
     assert {"scene", "instruction"} <= template.placeholders()
     answer_type = {
@@ -136,7 +145,8 @@ def test_prompt_files_load_and_their_examples_are_valid_answers(planner):
         "pick": PickSpec,
         "transport": TransportSpec,
     }[planner]
-    examples = [json.loads(line) for line in template.system.splitlines() if line.startswith("{")]
+    lines = template.system.splitlines()
+    examples = [json.loads(line) for line in lines if line.startswith('{"')]
     assert len(examples) >= 3
     for example in examples:
         assert example.pop("reasoning")

@@ -4,13 +4,17 @@ from __future__ import annotations
 
 import torch
 
-from lgrl.control import GRIPPER_CLOSED, GRIPPER_OPEN, EEDeltaPoseMapping
 from lgrl.envs.registry import get_adapter
 from lgrl.envs.state import TaskState
 from lgrl.geometry import axis_angle_to_quat, pose_compose
-from lgrl.planning.parser import grasp_offset
 from lgrl.planning.store import load_plan
-from lgrl.primitives.executor import ExecutorConfig, Phase, PlanExecutor
+from lgrl.primitives.base import Phase
+from lgrl.primitives.executor import PlanExecutor
+from lgrl.primitives.pick import PickParams
+from lgrl.primitives.transport import grasp_offset
+from lgrl.robot import PANDA
+
+GRIPPER_OPEN, GRIPPER_CLOSED = PANDA.gripper_open, PANDA.gripper_closed
 
 DOWN = torch.tensor([0.0, 1.0, 0.0, 0.0])  # TCP pointing down (180° about x)
 N = 3
@@ -30,19 +34,17 @@ def pick_cube_state(
     return state
 
 
-def make_executor() -> tuple[PlanExecutor, ExecutorConfig]:
-    config = ExecutorConfig()
-    ex = PlanExecutor(
-        load_plan("PickCube-v1"), get_adapter("PickCube-v1"), EEDeltaPoseMapping(), N, config
-    )
-    return ex, config
+def make_executor() -> tuple[PlanExecutor, PickParams]:
+    adapter = get_adapter("PickCube-v1")
+    ex = PlanExecutor(load_plan("PickCube-v1"), adapter, N, adapter.profile().residual.executor)
+    return ex, ex.params[0]
 
 
 def start_transport(ex: PlanExecutor, state: TaskState) -> None:
     """Put every env at the start of the plan's second primitive (the transport)."""
     ex.reset(state)
     ex.primitive[:] = 1
-    ex._start_primitive(torch.arange(N), state)
+    ex._start_steps(torch.arange(N), state)
     ex._refresh_targets()
 
 
@@ -65,7 +67,7 @@ def test_pick_phases_and_termination() -> None:
     assert (ex.phase == Phase.LIFT).all()
     # Lifted by less than pick_done_lift in env 0, more in envs 1 and 2 -> only those finish.
     lifted = cube.clone()
-    lifted[:, 2] += torch.tensor([0.02, cfg.pick_done_lift + 0.01, 0.06])
+    lifted[:, 2] += torch.tensor([0.02, cfg.done_lift + 0.01, 0.06])
     ex.act(pick_cube_state(lifted, lifted, opening=0.04))
     assert ex.primitive.tolist() == [0, 1, 1]
     assert (ex.phase[1:] == Phase.PRE).all()
@@ -86,7 +88,7 @@ def test_transport_default_ends_when_reached_and_static() -> None:
     state = pick_cube_state(cube, cube, opening=0.04)
     start_transport(ex, state)
     goal_cube = torch.tensor([[0.1, 0.1, 0.25]]).expand(N, 3)
-    assert torch.allclose(ex.object_goal[:, :3], goal_cube, atol=1e-6)
+    assert torch.allclose(ex.slots["object_goal"][:, :3], goal_cube, atol=1e-6)
     # Env 0 arrives but is still moving fast; env 1 arrives and is static; env 2 is far away.
     ex.previous_object = torch.stack([goal_cube[0] - 0.02, goal_cube[1], cube[2]])
     tcp = torch.stack([goal_cube[0], goal_cube[1], cube[2]])
@@ -105,7 +107,9 @@ def test_transport_follows_the_object_as_it_slips_in_the_grasp() -> None:
     slipped = cube - torch.tensor([0.0, 0.0, 0.01])
     ex.act(pick_cube_state(cube, slipped, opening=0.04))
     assert torch.allclose(ex.goal[:, :3] - goal_before[:, :3], torch.tensor([0.0, 0.0, 0.01]))
-    assert torch.allclose(ex.object_goal[:, :3], torch.tensor([[0.1, 0.1, 0.25]]).expand(N, 3))
+    assert torch.allclose(
+        ex.slots["object_goal"][:, :3], torch.tensor([[0.1, 0.1, 0.25]]).expand(N, 3)
+    )
 
 
 def test_transport_stops_following_an_object_it_no_longer_holds() -> None:
@@ -134,7 +138,7 @@ def test_transport_follows_a_turn_of_the_object_in_the_grasp() -> None:
     state["pose/Cube"][:, 3:7] = turned  # the cube turned 0.2 rad about z between the fingers
     ex.act(state)
     held_at_goal = pose_compose(ex.goal, grasp_offset(state.tcp_pose, state["pose/Cube"]))
-    assert torch.allclose(held_at_goal, ex.object_goal, atol=1e-5)
+    assert torch.allclose(held_at_goal, ex.slots["object_goal"], atol=1e-5)
 
 
 def peg_state(tcp_pose: torch.Tensor, grasp: torch.Tensor) -> TaskState:
@@ -153,10 +157,8 @@ def peg_state(tcp_pose: torch.Tensor, grasp: torch.Tensor) -> TaskState:
 
 def test_insert_enters_the_hole_only_once_aligned() -> None:
     adapter = get_adapter("PegInsertionSide-v1")
-    cfg = ExecutorConfig()
-    ex = PlanExecutor(
-        load_plan("PegInsertionSide-v1"), adapter, EEDeltaPoseMapping(), N, cfg, device="cpu"
-    )
+    cfg = adapter.profile().residual.executor
+    ex = PlanExecutor(load_plan("PegInsertionSide-v1"), adapter, N, cfg, device="cpu")
     # Held near its end, peg axis along the jaws (TCP x), TCP pointing down, peg z up.
     grasp = torch.tensor([0.075, 0.0, 0.0, 0.0, 1.0, 0.0, 0.0]).expand(N, 7)
     tcp = torch.cat([torch.tensor([0.0, 0.0, 0.1]), DOWN]).expand(N, 7).clone()

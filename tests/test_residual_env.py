@@ -37,7 +37,7 @@ def test_the_critic_chooses_the_pick_alternative() -> None:
     assert len(descriptions) == 2
     inner = make_env("PegInsertionSide-v1", 1, max_episode_steps=75)
     selector = AffordanceSelector([2, 1], SelectorConfig(warmup_episodes=0))
-    with ResidualEnv(inner, plan, selector=selector, training=False) as env:
+    with ResidualEnv(inner, plan, selector=selector, selection="argmax") as env:
         obs_dim = inner.obs_dim
         _, state = env.reset(seed=0)
         end = env.adapter.frames(state)["Peg"].keypoint_world("near_end")
@@ -54,7 +54,7 @@ def test_the_critic_chooses_the_pick_alternative() -> None:
 
 def test_a_fixed_alternative_bypasses_the_selector() -> None:
     plan = load_plan("PegInsertionSide-v1")
-    with ResidualEnv(make_env("PegInsertionSide-v1", 1), plan, training=True) as env:
+    with ResidualEnv(make_env("PegInsertionSide-v1", 1), plan, selection="train") as env:
         c_before = [c.clone() for c in env.selector.c]
         for fixed in (1, 0, 1):
             env.fixed_alternatives = {0: fixed}

@@ -6,6 +6,7 @@ import platform
 import statistics
 import time
 from dataclasses import asdict, dataclass
+from typing import Any
 
 import torch
 
@@ -38,7 +39,7 @@ class DoctorReport:
     def scaling(self) -> float:
         return self.sps_2_workers / self.sps_1_worker if self.sps_1_worker else 0.0
 
-    def to_dict(self) -> dict:
+    def to_dict(self) -> dict[str, Any]:
         return {**asdict(self), "scaling_2_vs_1": round(self.scaling, 3)}
 
 

@@ -12,6 +12,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 import torch
+from numpy.typing import NDArray
 
 from lgrl.envs.batched import BatchedEnv
 from lgrl.envs.state import TaskState
@@ -26,7 +27,7 @@ class RolloutResult:
     successes: list[bool] = field(default_factory=list)
     returns: list[float] = field(default_factory=list)
     lengths: list[int] = field(default_factory=list)
-    frames: list[np.ndarray] = field(default_factory=list)
+    frames: list[NDArray[np.uint8]] = field(default_factory=list)  # env 0's RGB (H, W, 3)
 
     @property
     def episodes(self) -> int:
@@ -36,7 +37,7 @@ class RolloutResult:
     def success_rate(self) -> float:
         return float(np.mean(self.successes)) if self.successes else 0.0
 
-    def to_dict(self) -> dict:
+    def to_dict(self) -> dict[str, float]:
         return {
             "episodes": self.episodes,
             "success_rate": self.success_rate,

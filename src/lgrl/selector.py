@@ -196,8 +196,9 @@ class AffordanceSelector:
                 v = self._sum_v[j] / self._n_v[j]
                 chosen = self._chosen[j] / picks
             else:
-                p = self._last_p[j] if self._last_p[j] is not None else nan
-                v = self._last_v[j] if self._last_v[j] is not None else nan
+                last_p, last_v = self._last_p[j], self._last_v[j]
+                p = last_p if last_p is not None else nan
+                v = last_v if last_v is not None else nan
                 chosen = nan
             for i in range(m):
                 out[f"selector/p{j}_{i}"] = float(p[i])

@@ -5,12 +5,13 @@ from __future__ import annotations
 import argparse
 import json
 
-from lgrl.envs.registry import get_adapter
 
-
-def register(sub: argparse._SubParsersAction) -> None:
+def register(
+    sub: argparse._SubParsersAction[argparse.ArgumentParser], common: argparse.ArgumentParser
+) -> None:
     p = sub.add_parser(
         "doctor",
+        parents=[common],
         help="check versions, the Vulkan device, rendering and simulator speed",
         description="Check versions, the Vulkan device, rendering and simulator steps/s with 1 and "
         "2 worker processes. Exits non-zero with the fix when no Vulkan device is usable.",
@@ -22,9 +23,10 @@ def register(sub: argparse._SubParsersAction) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
-    from lgrl.doctor import run_doctor  # heavy imports only once the arguments are valid
+    from lgrl.doctor import run_doctor
+    from lgrl.envs.registry import get_adapter
 
-    get_adapter(args.task)
+    get_adapter(args.task)  # an unknown task fails before the slow checks
     report = run_doctor(args.task, args.steps)
     if args.json:
         print(json.dumps(report.to_dict()))

@@ -7,12 +7,17 @@ import json
 from pathlib import Path
 
 
-def register(sub: argparse._SubParsersAction) -> None:
+def register(
+    sub: argparse._SubParsersAction[argparse.ArgumentParser], common: argparse.ArgumentParser
+) -> None:
     p = sub.add_parser(
         "eval",
+        parents=[common],
         help="evaluate the LLM-only policy ('base') or a trained run directory",
         description="Deterministic evaluation. --policy base runs the plan's base policy with zero "
-        "residual (the LLM-only baseline); --policy RUN_DIR loads a run's last checkpoint.",
+        "residual (the LLM-only baseline), drawing each primitive's alternative uniformly; "
+        "--policy RUN_DIR loads a run's last checkpoint, whose critic takes the highest-valued "
+        "alternative (argmax).",
     )
     p.add_argument("task", help="task id (see 'lgrl tasks')")
     p.add_argument("--policy", required=True, help="'base' or a run directory from 'lgrl train'")
@@ -22,7 +27,9 @@ def register(sub: argparse._SubParsersAction) -> None:
         "--episode-steps", type=int, default=None, help="default: the run's, else the reference's"
     )
     p.add_argument(
-        "--plan", default=None, help="plan JSON for --policy base (default: shipped plan)"
+        "--plan",
+        default=None,
+        help="plan JSON for --policy base (default: the task's shipped plan)",
     )
     p.add_argument(
         "--alternative",
@@ -44,23 +51,20 @@ def run(args: argparse.Namespace) -> int:
     from lgrl.errors import InvalidOptionError
     from lgrl.planning.store import load_plan
     from lgrl.report.video import write_mp4
-    from lgrl.residual.env import ResidualConfig
     from lgrl.train.evaluate import attach_agent, evaluate, make_eval_env
 
     adapter = get_adapter(args.task)
     if args.episodes < 1:
         raise InvalidOptionError(f"--episodes must be >= 1, got {args.episodes}")
-    agent, residual, steps, plan_source = (
-        None,
-        ResidualConfig(),
-        args.episode_steps,
-        args.plan or args.task,
-    )
+    profile = adapter.profile()
+    agent, residual, steps, plan_source = None, profile.residual, args.episode_steps, args.plan
     if args.policy != "base":
+        if args.plan:
+            raise InvalidOptionError("--plan goes with --policy base; a run uses its own plan")
         agent, config, plan_source = _load_run(Path(args.policy), args.task)
-        residual, steps = config.residual, steps or config.episode_steps
-    steps = steps or adapter.reference_episode_steps
-    plan = load_plan(plan_source)
+        residual, steps = config.residual or residual, steps or config.episode_steps
+    steps = steps or profile.episode_steps
+    plan = load_plan(plan_source or args.task, expected_task=args.task)
     fixed = parse_alternatives(args.alternative, [len(p.alternatives) for p in plan.primitives])
     with make_eval_env(args.task, plan, steps, residual, None, seed=args.seed) as env:
         if agent is not None:
@@ -113,6 +117,7 @@ def _load_run(root: Path, task: str):
     """(agent factory taking obs_dim, config, plan path) of a run directory; one-line errors."""
     import torch
 
+    from lgrl.envs.registry import get_adapter, load_task_module
     from lgrl.errors import InvalidOptionError
     from lgrl.train.config import config_from_dict
     from lgrl.train.rundir import RunDir, RunDirError
@@ -135,12 +140,15 @@ def _load_run(root: Path, task: str):
         ) from None
     if config.task != task:
         raise InvalidOptionError(f"run {root} was trained on {config.task}, not {task}")
+    for source in config.task_modules:
+        load_task_module(source)
     checkpoint = run_dir.load_checkpoint()
     if not run_dir.plan.exists():
         raise RunDirError(f"{root} is not a run directory: plan.json is missing")
 
     def factory(obs_dim: int):
-        agent = build_agent(config, obs_dim, 7, torch.device("cpu"))
+        action_dim = get_adapter(config.task).robot.action_dim
+        agent = build_agent(config, obs_dim, action_dim, torch.device("cpu"))
         agent.load_state_dict(checkpoint["agent"])
         return agent
 

@@ -1,8 +1,10 @@
 """Entry point of the ``lgrl`` console script.
 
-Each command lives in its own module exposing ``register(subparsers)``, which adds its parser and
-sets ``func``. Errors derived from :class:`lgrl.errors.LgrlError` are printed as one line and exit
-non-zero; anything else is a bug and keeps its traceback.
+Each command lives in its own module exposing ``register(subparsers, common)``, which adds its
+parser (with the ``common`` options every command takes) and sets ``func``. Command modules import
+nothing heavy at module level, so ``--help`` answers at once. Errors derived from
+:class:`lgrl.errors.LgrlError` are printed as one line and exit non-zero; anything else is a bug
+and keeps its traceback.
 """
 
 from __future__ import annotations
@@ -16,14 +18,30 @@ from lgrl.errors import LgrlError
 COMMAND_MODULES = ("doctor", "tasks", "rollout", "plan", "train", "eval")
 
 
+def common_options() -> argparse.ArgumentParser:
+    """Options every command takes: where user tasks come from."""
+    common = argparse.ArgumentParser(add_help=False)
+    common.add_argument(
+        "--task-module",
+        action="append",
+        default=[],
+        metavar="FILE",
+        help="a Python file (or module name) defining a task: its ManiSkill env, adapter and plan; "
+        "repeatable. Installed packages can also declare tasks in the 'lgrl.tasks' entry-point "
+        "group (see docs/adding-a-task.md)",
+    )
+    return common
+
+
 def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(
         prog="lgrl",
         description="LLM-guided reinforcement learning for robot manipulation on ManiSkill3.",
     )
     sub = parser.add_subparsers(dest="command", metavar="COMMAND", required=True)
+    common = common_options()
     for name in COMMAND_MODULES:
-        importlib.import_module(f"lgrl.cli.{name}").register(sub)
+        importlib.import_module(f"lgrl.cli.{name}").register(sub, common)
     return parser
 
 
@@ -31,6 +49,11 @@ def main(argv: list[str] | None = None) -> int:
     parser = build_parser()
     args = parser.parse_args(argv)
     try:
+        if args.task_module:
+            from lgrl.envs.registry import load_task_module
+
+            for source in args.task_module:
+                load_task_module(source)
         return int(args.func(args) or 0)
     except LgrlError as err:
         print(f"lgrl {args.command}: error: {err}", file=sys.stderr)

@@ -12,28 +12,28 @@ import json
 import os
 import sys
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 from lgrl.errors import InvalidOptionError
-from lgrl.llm import (
-    API_KEY_ENV_VARS,
-    CachedChat,
-    CacheMode,
-    CallStats,
-    DiskCache,
-    OpenAIChatBackend,
-    RetryPolicy,
-    api_key_from_env,
-    default_cache_dir,
-)
-from lgrl.planning import LLMPlanner, Plan, load_plan, render_plan, save_plan
-from lgrl.planning.store import scene_for_task
+
+if TYPE_CHECKING:  # the LLM client (openai) and torch load only when a plan is made
+    from lgrl.llm import CachedChat, CallStats
+    from lgrl.planning.schemas import Plan
 
 DEFAULT_MODEL = "gpt-4o"
+#: The values of :class:`lgrl.llm.CacheMode` (spelt out so that ``--help`` imports no client).
+CACHE_MODES = ("use", "refresh", "off", "replay")
+#: The variables :func:`lgrl.llm.api_key_from_env` reads, in order.
+API_KEY_ENV_VARS = ("LGRL_LLM_API_KEY", "OPENAI_API_KEY")
 
 
-def register(subparsers: argparse._SubParsersAction) -> None:
+def register(
+    subparsers: argparse._SubParsersAction[argparse.ArgumentParser],
+    common: argparse.ArgumentParser,
+) -> None:
     p = subparsers.add_parser(
         "plan",
+        parents=[common],
         help="show a task's plan, or make one with an LLM",
         description=(
             "Show the stored plan of a task (--llm replay, no LLM call), or plan it with the three "
@@ -60,8 +60,8 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     )
     p.add_argument(
         "--cache",
-        choices=[m.value for m in CacheMode],
-        default=CacheMode.USE.value,
+        choices=CACHE_MODES,
+        default="use",
         help="use: serve cached answers (default); refresh: ask again; off; replay: offline, cache only",
     )
     p.add_argument("--refresh", action="store_true", help="same as --cache refresh")
@@ -86,13 +86,17 @@ def register(subparsers: argparse._SubParsersAction) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
+    from lgrl.llm import CallStats
+    from lgrl.planning.planners import LLMPlanner
+    from lgrl.planning.store import load_plan, scene_for_task
+
     scene = scene_for_task(args.task)
     if args.llm == "replay":
         if args.instruction:
             raise InvalidOptionError(
                 "--instruction needs --llm openai; a stored plan keeps its own"
             )
-        plan = load_plan(args.plan or args.task, scene=scene)
+        plan = load_plan(args.plan or args.task, scene=scene, expected_task=args.task)
         stats = CallStats()
     else:
         if args.plan:
@@ -106,6 +110,16 @@ def run(args: argparse.Namespace) -> int:
 
 def build_chat(args: argparse.Namespace) -> CachedChat:
     """Cache in front of the server; no server (nor key) is needed in cache replay mode."""
+    from lgrl.llm import (
+        CachedChat,
+        CacheMode,
+        DiskCache,
+        OpenAIChatBackend,
+        RetryPolicy,
+        api_key_from_env,
+        default_cache_dir,
+    )
+
     if args.timeout <= 0 or args.max_retries < 0:
         raise InvalidOptionError("--timeout must be > 0 and --max-retries >= 0")
     mode = CacheMode.REFRESH if args.refresh else CacheMode(args.cache)
@@ -123,6 +137,9 @@ def build_chat(args: argparse.Namespace) -> CachedChat:
 
 def report(plan: Plan, stats: CallStats, args: argparse.Namespace) -> None:
     """The plan on stdout (JSON or text); call counts go to stderr with --json to keep it pure."""
+    from lgrl.planning.store import save_plan
+    from lgrl.planning.text import render_plan
+
     if args.out:
         save_plan(plan, args.out)
     notes = [f"LLM calls: {stats.calls} (cache hits: {stats.hits}, sent: {stats.sent})"]

@@ -5,13 +5,15 @@ from __future__ import annotations
 import argparse
 import json
 
-from lgrl.envs.registry import get_adapter
 from lgrl.errors import InvalidOptionError
 
 
-def register(sub: argparse._SubParsersAction) -> None:
+def register(
+    sub: argparse._SubParsersAction[argparse.ArgumentParser], common: argparse.ArgumentParser
+) -> None:
     p = sub.add_parser(
         "rollout",
+        parents=[common],
         help="run episodes under a simple policy (zero or random actions)",
         description="Run episodes of TASK under a simple policy and print the success rate.",
     )
@@ -28,6 +30,7 @@ def run(args: argparse.Namespace) -> int:
     from tqdm import tqdm
 
     from lgrl.envs.batched import make_env
+    from lgrl.envs.registry import get_adapter
     from lgrl.rollout import random_policy, run_episodes, zero_policy
 
     get_adapter(args.task)

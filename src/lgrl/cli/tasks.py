@@ -4,13 +4,15 @@ from __future__ import annotations
 
 import argparse
 import json
+from typing import Any
 
-from lgrl.envs.registry import TASK_IDS, get_adapter
 
-
-def register(sub: argparse._SubParsersAction) -> None:
+def register(
+    sub: argparse._SubParsersAction[argparse.ArgumentParser], common: argparse.ArgumentParser
+) -> None:
     p = sub.add_parser(
         "tasks",
+        parents=[common],
         help="list tasks with their instruction, objects, keypoints and axes",
         description="List every task with its id, instruction, objects, keypoints and axes.",
     )
@@ -18,14 +20,17 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.set_defaults(func=run)
 
 
-def task_entries() -> list[dict]:
+def task_entries() -> list[dict[str, Any]]:
+    from lgrl.envs.registry import get_adapter, task_ids
+
     entries = []
-    for task_id in TASK_IDS:
+    for task_id in task_ids():
         adapter = get_adapter(task_id)
         entry = adapter.scene().to_dict()
         entry["maniskill_id"] = adapter.maniskill_id
-        entry["episode_steps"] = adapter.default_episode_steps
-        entry["reference_episode_steps"] = adapter.reference_episode_steps
+        entry["maniskill_episode_steps"] = adapter.default_episode_steps
+        entry["episode_steps"] = adapter.profile().episode_steps
+        entry["module"] = type(adapter).__module__
         entries.append(entry)
     return entries
 
@@ -37,11 +42,12 @@ def run(args: argparse.Namespace) -> int:
         return 0
     for entry in entries:
         print(
-            f"{entry['id']}  ({entry['episode_steps']} steps; LGRL reference: {entry['reference_episode_steps']})"
+            f"{entry['id']}  ({entry['episode_steps']} steps; "
+            f"ManiSkill's own: {entry['maniskill_episode_steps']})"
         )
         print(f"  instruction: {entry['instruction']}")
         for obj in entry["objects"]:
-            print(f"  {obj['name']}: {obj['description']}")
+            print(f"  {obj['name']} ({obj['role']}): {obj['description']}")
             print(f"    keypoints: {', '.join(obj['keypoints']) or '-'}")
             print(f"    axes:      {', '.join(obj['axes']) or '-'}")
         print()

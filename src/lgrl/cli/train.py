@@ -7,9 +7,12 @@ import json
 from pathlib import Path
 
 
-def register(sub: argparse._SubParsersAction) -> None:
+def register(
+    sub: argparse._SubParsersAction[argparse.ArgumentParser], common: argparse.ArgumentParser
+) -> None:
     p = sub.add_parser(
         "train",
+        parents=[common],
         help="train an LGRL agent on a task",
         description="Train a residual TD3/PPO agent over the LLM plan's base policy. The run "
         "directory receives config, plan, metrics (CSV + TensorBoard), checkpoints, plots and a video.",
@@ -26,7 +29,7 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--num-envs", type=int, default=2, help="parallel envs (CPU: worker processes)")
     p.add_argument("--backend", choices=("cpu", "gpu"), default="cpu")
     p.add_argument(
-        "--episode-steps", type=int, default=None, help="default: the LGRL reference's length"
+        "--episode-steps", type=int, default=None, help="default: the task profile's length"
     )
     p.add_argument("--plan", default=None, help="plan JSON (default: the task's shipped plan)")
     p.add_argument("--eval-every", type=int, default=2_500)
@@ -76,6 +79,9 @@ def run(args: argparse.Namespace) -> int:
             checkpoint_every=args.checkpoint_every,
             save_buffer=args.save_buffer,
             video_episodes=args.video_episodes,
+            task_modules=[
+                str(Path(m).resolve()) if m.endswith(".py") else m for m in args.task_module
+            ],
         )
         if args.learning_starts is not None:
             config.td3.learning_starts = args.learning_starts

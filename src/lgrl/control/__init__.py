@@ -1,5 +1,5 @@
-"""End-effector control over ManiSkill's ``pd_ee_delta_pose`` controller."""
+"""World-frame end-effector commands -> ``pd_ee_delta_pose`` actions."""
 
-from lgrl.control.ee import GRIPPER_CLOSED, GRIPPER_OPEN, EEDeltaPoseMapping
+from lgrl.control.ee import EEDeltaPoseMapping
 
-__all__ = ["EEDeltaPoseMapping", "GRIPPER_CLOSED", "GRIPPER_OPEN"]
+__all__ = ["EEDeltaPoseMapping"]

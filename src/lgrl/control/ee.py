@@ -21,9 +21,6 @@ from dataclasses import dataclass
 
 import torch
 
-#: Gripper action values of ManiSkill's Panda gripper controller.
-GRIPPER_OPEN = 1.0
-GRIPPER_CLOSED = -1.0
 #: Sign that makes a positive rotation action a positive rotation about the commanded axis.
 ROTATION_SIGN = -1.0
 
@@ -35,7 +32,8 @@ class EEDeltaPoseMapping:
     control_dt: float = 0.05
     position_scale: float = 0.1
     rotation_scale: float = 0.1
-    #: Steady-state fraction of a commanded per-step delta that the EE achieves (measured, above).
+    #: Steady-state fraction of a commanded per-step delta that the EE achieves (measured on
+    #: PickCube, above; a task profile may set its own, see :class:`lgrl.tasks.profile.TaskProfile`).
     position_tracking: float = 0.30
     rotation_tracking: float = 0.39
 

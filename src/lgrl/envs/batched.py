@@ -30,7 +30,7 @@ import numpy as np
 import torch
 
 from lgrl.envs.adapters import TaskAdapter
-from lgrl.envs.registry import get_adapter
+from lgrl.envs.registry import get_adapter, load_task_module, task_module_sources
 from lgrl.envs.state import TaskState
 from lgrl.errors import InvalidOptionError
 
@@ -64,6 +64,8 @@ class EnvSpec:
     max_episode_steps: int | None = None
     ignore_terminations: bool = False
     render_mode: str | None = None
+    #: Task files a worker imports before building the env (user tasks; see the registry).
+    task_modules: tuple[str, ...] = ()
 
     def gym_kwargs(self, adapter: TaskAdapter, cpu: bool) -> dict[str, Any]:
         kwargs: dict[str, Any] = dict(
@@ -108,7 +110,7 @@ class BatchedEnv(ABC):
         self.num_envs = num_envs
         self.device = device
         self.max_episode_steps = spec.max_episode_steps or self.adapter.default_episode_steps
-        self.action_dim = 7
+        self.action_dim = self.adapter.robot.action_dim
         #: Seconds of simulated time per control step (ManiSkill's 1 / control_freq).
         self.control_dt: float = 0.05
         self.obs_dim: int = 0
@@ -119,7 +121,7 @@ class BatchedEnv(ABC):
 
     @abstractmethod
     def step(self, action: torch.Tensor) -> StepResult:
-        """Apply (num_envs, 7) actions in [-1, 1]; auto-resets finished envs."""
+        """Apply (num_envs, action_dim) actions in [-1, 1]; auto-resets finished envs."""
 
     def step_async(self, action: torch.Tensor) -> None:
         """Start a step and return at once, so the caller can learn while the simulators run.
@@ -175,6 +177,8 @@ def _make_cpu_worker(spec: EnvSpec) -> gym.Env:
     # One simulator per process on a few cores: intra-op threads would only fight each other.
     torch.set_num_threads(1)
     quiet_maniskill_logs()
+    for source in spec.task_modules:
+        load_task_module(source)
     adapter = get_adapter(spec.task_id)
     env = gym.make(
         adapter.maniskill_id, num_envs=1, sim_backend="cpu", **spec.gym_kwargs(adapter, cpu=True)
@@ -327,6 +331,7 @@ def make_env(
         max_episode_steps,
         ignore_terminations,
         render_mode,
+        task_module_sources(),
     )
     if backend == "cpu":
         return CpuBatchedEnv(spec, num_envs, vectorization)

@@ -1,33 +1,126 @@
-"""Registry of task adapters by task id; the single place that lists the supported tasks."""
+"""Registry of task adapters by task id: the built-in tasks, installed task packages and task files.
+
+Tasks come from three places, all through the same :func:`register_adapter`:
+
+- the ManiSkill tasks lgrl adapts (PickCube, StackCube, PegInsertionSide), listed here;
+- modules named by the ``lgrl.tasks`` entry-point group of any installed distribution (lgrl's own
+  RLBench-analog tasks use it too), imported on the first lookup;
+- a Python file given with ``--task-module FILE`` (:func:`load_task_module`).
+
+A task module defines its ManiSkill env class (``@register_env``), its adapter
+(``@register_adapter``) and its plan. CPU worker processes import the same modules again
+(:func:`task_module_sources` travels with the env spec), so a task defined outside the package
+trains with workers like a built-in one.
+"""
 
 from __future__ import annotations
 
-from lgrl.envs.adapters import (
-    PegInsertionSideAdapter,
-    PickCubeAdapter,
-    StackCubeAdapter,
-    TaskAdapter,
-)
-from lgrl.errors import UnknownTaskError
+import hashlib
+import importlib
+import importlib.util
+import sys
+from importlib.metadata import entry_points
+from pathlib import Path
+from typing import TYPE_CHECKING
 
-_ADAPTERS: dict[str, type[TaskAdapter]] = {
-    cls.task_id: cls for cls in (PickCubeAdapter, StackCubeAdapter, PegInsertionSideAdapter)
-}
+from lgrl.errors import LgrlError, UnknownTaskError
 
-TASK_IDS: list[str] = list(_ADAPTERS)
+if TYPE_CHECKING:
+    from lgrl.envs.adapters.base import TaskAdapter
+
+ENTRY_POINT_GROUP = "lgrl.tasks"
+
+_ADAPTERS: dict[str, type[TaskAdapter]] = {}
+#: Task ids in registration order.
+_TASK_IDS: list[str] = []
+#: Task files loaded with --task-module, as absolute paths, in load order.
+_TASK_FILES: list[str] = []
+_DISCOVERED = False
+
+
+class TaskModuleError(LgrlError, ImportError):
+    """A task module that is missing or fails to import."""
+
+
+def register_adapter(cls: type[TaskAdapter]) -> type[TaskAdapter]:
+    """Add a task's adapter class (usable as a class decorator); a later one replaces it."""
+    if cls.task_id not in _ADAPTERS:
+        _TASK_IDS.append(cls.task_id)
+    _ADAPTERS[cls.task_id] = cls
+    return cls
+
+
+def _discover() -> None:
+    """Register the built-in tasks and import every ``lgrl.tasks`` entry point, once."""
+    global _DISCOVERED
+    if _DISCOVERED:
+        return
+    _DISCOVERED = True
+    from lgrl.envs.adapters import PegInsertionSideAdapter, PickCubeAdapter, StackCubeAdapter
+
+    for cls in (PickCubeAdapter, StackCubeAdapter, PegInsertionSideAdapter):
+        register_adapter(cls)
+    for entry in entry_points(group=ENTRY_POINT_GROUP):
+        try:
+            entry.load()
+        except Exception as err:  # a broken third-party task must not hide the others
+            print(
+                f"lgrl: warning: task entry point {entry.name!r} ({entry.value}) failed to "
+                f"import: {type(err).__name__}: {err}",
+                file=sys.stderr,
+            )
+
+
+def task_ids() -> list[str]:
+    _discover()
+    return list(_TASK_IDS)
 
 
 def get_adapter(task_id: str) -> TaskAdapter:
     """The adapter for ``task_id``; raises :class:`UnknownTaskError` naming the known tasks."""
+    _discover()
     try:
         return _ADAPTERS[task_id]()
     except KeyError:
-        raise UnknownTaskError(task_id, TASK_IDS) from None
+        raise UnknownTaskError(task_id, _TASK_IDS) from None
 
 
-def register_adapter(cls: type[TaskAdapter]) -> type[TaskAdapter]:
-    """Add a user task (usable as a class decorator)."""
-    if cls.task_id not in _ADAPTERS:
-        TASK_IDS.append(cls.task_id)
-    _ADAPTERS[cls.task_id] = cls
-    return cls
+def load_task_module(source: str) -> None:
+    """Import a task module: a ``.py`` file path, or an importable module name.
+
+    A file is imported under a name derived from its absolute path, so loading it twice (the CLI,
+    then a worker) runs it once per process.
+    """
+    _discover()
+    path = Path(source)
+    if source.endswith(".py") or path.exists():
+        resolved = str(path.resolve())
+        if resolved in _TASK_FILES:
+            return
+        if not path.is_file():
+            raise TaskModuleError(f"task module {source} does not exist")
+        digest = hashlib.sha256(resolved.encode()).hexdigest()[:12]
+        name = f"lgrl_user_task_{path.stem}_{digest}"
+        spec = importlib.util.spec_from_file_location(name, resolved)
+        if spec is None or spec.loader is None:
+            raise TaskModuleError(f"task module {source} cannot be imported as Python")
+        module = importlib.util.module_from_spec(spec)
+        sys.modules[name] = module
+        try:
+            spec.loader.exec_module(module)
+        except Exception as err:
+            del sys.modules[name]
+            raise TaskModuleError(
+                f"task module {source} failed to import: {type(err).__name__}: {err}"
+            ) from err
+        _TASK_FILES.append(resolved)
+        return
+    try:
+        importlib.import_module(source)
+    except ImportError as err:
+        raise TaskModuleError(f"task module {source!r} cannot be imported: {err}") from err
+
+
+def task_module_sources() -> tuple[str, ...]:
+    """The task files loaded in this process (to load again in worker processes)."""
+    return tuple(_TASK_FILES)

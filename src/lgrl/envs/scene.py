@@ -9,6 +9,8 @@ parser can compute both world-frame targets and object-centric transport goals.
 from __future__ import annotations
 
 from dataclasses import dataclass, field
+from enum import Enum
+from typing import Any, Literal
 
 import torch
 
@@ -26,22 +28,57 @@ WORLD_AXES: dict[str, tuple[float, float, float]] = {
 DEFAULT_AXIS = "DEFAULT"
 
 
+class Role(str, Enum):
+    """What the robot may do with a scene object; plan checks refuse what its role forbids."""
+
+    GRASPABLE = "graspable"  # a free body the gripper can pick up and carry
+    MOVABLE = "movable"  # a free body that can be pushed but not grasped
+    FIXED = "fixed"  # part of the static scene (a box with a hole, a cupboard)
+    GOAL = "goal marker"  # a point or pose in space with no body (cannot be touched)
+    JOINTED = "jointed part"  # a graspable part that moves only along its joint (drawer, door)
+
+    @property
+    def graspable(self) -> bool:
+        return self in (Role.GRASPABLE, Role.JOINTED)
+
+
+@dataclass(frozen=True)
+class Joint:
+    """The joint a :attr:`Role.JOINTED` part moves along: its type and an axis of the part."""
+
+    type: Literal["prismatic", "revolute"]
+    axis: str  # name of one of the part's axes
+    description: str = ""
+
+
 @dataclass(frozen=True)
 class SceneObject:
-    """One object a plan may name, e.g. ``Peg`` with keypoints ``head``/``end``."""
+    """One object a plan may name, e.g. ``Peg`` with keypoints ``head``/``end``, and its role."""
 
     name: str
     description: str
     keypoints: dict[str, str]
     axes: dict[str, str]
+    role: Role
+    joint: Joint | None = None
 
-    def to_dict(self) -> dict:
-        return {
+    def __post_init__(self) -> None:
+        if (self.role is Role.JOINTED) != (self.joint is not None):
+            raise ValueError(f"{self.name}: a joint is given exactly for a {Role.JOINTED.value}")
+        if self.joint is not None and self.joint.axis not in self.axes:
+            raise ValueError(f"{self.name}: joint axis {self.joint.axis!r} is not one of its axes")
+
+    def to_dict(self) -> dict[str, Any]:
+        out: dict[str, Any] = {
             "name": self.name,
             "description": self.description,
+            "role": self.role.value,
             "keypoints": dict(self.keypoints),
             "axes": dict(self.axes),
         }
+        if self.joint is not None:
+            out["joint"] = {"type": self.joint.type, "axis": self.joint.axis}
+        return out
 
 
 @dataclass(frozen=True)
@@ -70,7 +107,11 @@ class SceneDescription:
         """All axis references valid in this scene, world axes included."""
         return list(WORLD_AXES) + [f"{o.name}.{a}" for o in self.objects for a in o.axes]
 
-    def to_dict(self) -> dict:
+    def graspable_names(self) -> list[str]:
+        """Objects the gripper may close on (their grasp flag is part of the task state)."""
+        return [o.name for o in self.objects if o.role.graspable]
+
+    def to_dict(self) -> dict[str, Any]:
         return {
             "id": self.task_id,
             "instruction": self.instruction,

@@ -16,7 +16,8 @@ _EPS = 1e-9
 
 def normalize(v: Tensor, eps: float = _EPS) -> Tensor:
     """Unit vectors along the last dimension (zero vectors stay zero rather than NaN)."""
-    return v / v.norm(dim=-1, keepdim=True).clamp_min(eps)
+    norm: Tensor = v.norm(dim=-1, keepdim=True)  # Tensor.norm is typed as returning Any
+    return v / norm.clamp_min(eps)
 
 
 def split_pose(pose: Tensor) -> tuple[Tensor, Tensor]:

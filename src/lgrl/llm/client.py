@@ -18,6 +18,13 @@ from dataclasses import dataclass, field
 from typing import Any, Protocol
 
 import openai
+from openai.types.chat import (
+    ChatCompletionAssistantMessageParam,
+    ChatCompletionDeveloperMessageParam,
+    ChatCompletionMessageParam,
+    ChatCompletionSystemMessageParam,
+    ChatCompletionUserMessageParam,
+)
 
 from lgrl.llm.errors import (
     LLMConfigError,
@@ -152,7 +159,7 @@ class OpenAIChatBackend:
             params["max_tokens"] = request.max_tokens
         try:
             response = self._client.chat.completions.create(
-                model=request.model, messages=request.message_dicts(), **params
+                model=request.model, messages=self._message_params(request), **params
             )
         except openai.APITimeoutError:
             raise _Transient(f"no answer within {self.timeout_s:g} s") from None
@@ -169,7 +176,30 @@ class OpenAIChatBackend:
             raise self._not_a_completion(f"unreadable response ({_one_line(str(err))})") from None
         return self._reply_text(response)
 
-    def _reply_text(self, response: Any) -> str:
+    def _message_params(self, request: ChatRequest) -> list[ChatCompletionMessageParam]:
+        """The request's messages as the SDK's typed dicts (the same {"role", "content"} dicts)."""
+        params: list[ChatCompletionMessageParam] = []
+        for role, content in request.messages:
+            if role == "system":
+                params.append(ChatCompletionSystemMessageParam(role="system", content=content))
+            elif role == "user":
+                params.append(ChatCompletionUserMessageParam(role="user", content=content))
+            elif role == "assistant":
+                params.append(
+                    ChatCompletionAssistantMessageParam(role="assistant", content=content)
+                )
+            elif role == "developer":
+                params.append(
+                    ChatCompletionDeveloperMessageParam(role="developer", content=content)
+                )
+            else:
+                raise LLMRequestError(
+                    f"cannot send a message with role {role!r} to LLM server {self.server}; "
+                    "use system, user, assistant or developer"
+                )
+        return params
+
+    def _reply_text(self, response: object) -> str:
         if isinstance(response, str):
             raise self._not_a_completion(f"a non-JSON body: {_one_line(response)[:80]!r}")
         choices = getattr(response, "choices", None)

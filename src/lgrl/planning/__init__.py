@@ -1,43 +1,29 @@
-"""LGRL planning: LLM planners (task, modality, affordance), plan schemas and files, and the parser
-from symbolic pose specs to batched goal poses."""
+"""LGRL planning: LLM planners (task, modality, affordance), plan schemas and files, and the shared
+geometry of symbolic pose specs. Names are loaded on first use, so importing the package is cheap."""
 
-from lgrl.planning.parser import TransportGoal, grasp_offset, pick_goal, transport_goal
-from lgrl.planning.planners import LLMPlanner, PlanningError
-from lgrl.planning.schemas import (
-    PickAlternative,
-    PickSpec,
-    PickStep,
-    Plan,
-    Provenance,
-    TransportAlternative,
-    TransportMode,
-    TransportSpec,
-    TransportStep,
-)
-from lgrl.planning.store import PlanFileError, load_plan, plan_to_json, save_plan, validate_plan
-from lgrl.planning.text import render_plan, render_scene
+from __future__ import annotations
 
-__all__ = [
-    "LLMPlanner",
-    "PickAlternative",
-    "PickSpec",
-    "PickStep",
-    "Plan",
-    "PlanFileError",
-    "PlanningError",
-    "Provenance",
-    "TransportAlternative",
-    "TransportGoal",
-    "TransportMode",
-    "TransportSpec",
-    "TransportStep",
-    "grasp_offset",
-    "load_plan",
-    "pick_goal",
-    "plan_to_json",
-    "render_plan",
-    "render_scene",
-    "save_plan",
-    "transport_goal",
-    "validate_plan",
-]
+from importlib import import_module
+from typing import Any
+
+_EXPORTS = {
+    "LLMPlanner": "lgrl.planning.planners",
+    "PlanningError": "lgrl.planning.planners",
+    "Plan": "lgrl.planning.schemas",
+    "Provenance": "lgrl.planning.schemas",
+    "PlanFileError": "lgrl.planning.store",
+    "load_plan": "lgrl.planning.store",
+    "plan_to_json": "lgrl.planning.store",
+    "save_plan": "lgrl.planning.store",
+    "validate_plan": "lgrl.planning.store",
+    "render_plan": "lgrl.planning.text",
+    "render_scene": "lgrl.planning.text",
+}
+
+__all__ = sorted(_EXPORTS)
+
+
+def __getattr__(name: str) -> Any:
+    if name not in _EXPORTS:
+        raise AttributeError(f"module 'lgrl.planning' has no attribute {name!r}")
+    return getattr(import_module(_EXPORTS[name]), name)

@@ -15,49 +15,31 @@ from dataclasses import dataclass
 from datetime import UTC, datetime
 from typing import Any, TypeVar
 
-from pydantic import ValidationError
+from pydantic import BaseModel, ValidationError
 
 from lgrl.envs.scene import SceneDescription
 from lgrl.errors import LgrlError
 from lgrl.llm.client import ChatBackend, ChatRequest
 from lgrl.llm.jsonparse import NoJSONError, extract_json
-from lgrl.planning.scene_check import (
-    pick_spec_problems,
-    task_plan_problems,
-    transport_spec_problems,
-)
+from lgrl.planning.scene_check import task_plan_problems
 from lgrl.planning.schemas import (
     ModalityAnswer,
-    PickCall,
-    PickSpec,
-    PickStep,
     Plan,
+    PlanStep,
+    PrimitiveCall,
     Provenance,
     TaskPlanAnswer,
-    TransportCall,
-    TransportSpec,
-    TransportStep,
     describe_validation_error,
 )
 from lgrl.planning.templates import PromptTemplate, load_prompt
-from lgrl.planning.text import render_calls, render_scene
+from lgrl.planning.text import render_calls, render_primitives, render_scene
+from lgrl.primitives.registry import primitive_of, primitives
 
 T = TypeVar("T")
-Call = PickCall | TransportCall
 
-#: Prompt file of each planner, in the order Algorithm 1 calls them.
-PROMPTS = {
-    "task": "task_planner",
-    "modality": "modality_identifier",
-    "pick": "pick_affordance",
-    "transport": "transport_affordance",
-}
-_TITLES = {
-    "task": "task planner",
-    "modality": "affordance modality identifier",
-    "pick": "pick affordance planner",
-    "transport": "transport affordance planner",
-}
+#: Prompt files of the planners that are not a primitive's own, in Algorithm 1's order.
+PROMPTS = {"task": "task_planner", "modality": "modality_identifier"}
+_TITLES = {"task": "task planner", "modality": "affordance modality identifier"}
 _REASK = "reask"
 #: Free-text key the prompts allow before the answer; dropped before validation.
 _REASONING_KEY = "reasoning"
@@ -87,14 +69,14 @@ class LLMPlanner:
         context = _Context(render_scene(scene), instruction)
         calls = self.task_plan(scene, context)
         context.plan = render_calls(calls)
-        steps: list[PickStep | TransportStep] = []
+        steps: list[PlanStep] = []
         for index, call in enumerate(calls):
             descriptions = self.modalities(context, call, index, len(calls))
             alternatives = [
                 {"description": d, "spec": self.affordance(scene, context, call, d)}
                 for d in descriptions
             ]
-            step_type = PickStep if isinstance(call, PickCall) else TransportStep
+            step_type = primitive_of(call).step_model
             steps.append(step_type(**call.model_dump(), alternatives=alternatives))
         return Plan(
             task=scene.task_id,
@@ -109,58 +91,69 @@ class LLMPlanner:
             model=self.model,
             date=datetime.now(UTC).date().isoformat(),
             temperature=self.temperature,
-            prompts={name: load_prompt(file).version for name, file in PROMPTS.items()},
+            prompts={
+                **{name: load_prompt(file).version for name, file in PROMPTS.items()},
+                **{name: p.affordance_prompt().version for name, p in primitives().items()},
+            },
         )
 
-    def task_plan(self, scene: SceneDescription, context: _Context) -> list[Call]:
+    def task_plan(self, scene: SceneDescription, context: _Context) -> list[PrimitiveCall]:
         """T: the ordered primitive calls."""
 
-        def check(data: Any) -> list[Call]:
+        def check(data: Any) -> list[PrimitiveCall]:
             calls = TaskPlanAnswer.model_validate(data).primitives
             _raise_problems(task_plan_problems(scene, calls))
             return calls
 
-        return self._ask("task", "", check, scene=context.scene, instruction=context.instruction)
+        return self._ask(
+            load_prompt(PROMPTS["task"]),
+            _TITLES["task"],
+            check,
+            scene=context.scene,
+            instruction=context.instruction,
+            primitives=render_primitives(),
+        )
 
-    def modalities(self, context: _Context, call: Call, index: int, count: int) -> list[str]:
+    def modalities(
+        self, context: _Context, call: PrimitiveCall, index: int, count: int
+    ) -> list[str]:
         """M: the alternatives of one primitive, in words."""
         return self._ask(
-            "modality",
-            f" for {call.signature()}",
+            load_prompt(PROMPTS["modality"]),
+            f"{_TITLES['modality']} for {call.signature()}",
             lambda data: ModalityAnswer.model_validate(data).alternatives,
             **context.values(),
             primitive=f"step {index + 1} of {count}: {call.signature()}",
         )
 
     def affordance(
-        self, scene: SceneDescription, context: _Context, call: Call, alternative: str
-    ) -> PickSpec | TransportSpec:
-        """Ψ: the symbolic pose spec of one alternative (pick pose or transport goal)."""
-        if isinstance(call, PickCall):
-            planner, spec_type, problems = "pick", PickSpec, pick_spec_problems
-        else:
-            planner, spec_type, problems = "transport", TransportSpec, transport_spec_problems
+        self, scene: SceneDescription, context: _Context, call: PrimitiveCall, alternative: str
+    ) -> BaseModel:
+        """Ψ: the symbolic pose spec of one alternative, by the primitive's own planner."""
+        primitive = primitive_of(call)
 
-        def check(data: Any) -> PickSpec | TransportSpec:
-            spec = spec_type.model_validate(data)
-            _raise_problems(problems(scene, call, spec))
+        def check(data: Any) -> BaseModel:
+            spec = primitive.spec_model.model_validate(data)
+            _raise_problems(primitive.spec_problems(scene, call, spec))
             return spec
 
         return self._ask(
-            planner,
-            f" for {call.signature()} {alternative!r}",
+            primitive.affordance_prompt(),
+            f"{primitive.affordance_title} for {call.signature()} {alternative!r}",
             check,
             **context.values(),
             primitive=call.signature(),
             alternative=alternative,
         )
 
-    def _ask(self, planner: str, subject: str, check: Callable[[Any], T], **values: str) -> T:
+    def _ask(
+        self, template: PromptTemplate, title: str, check: Callable[[Any], T], **values: str
+    ) -> T:
         """One planner query with bounded re-asks; ``check`` turns parsed JSON into the answer.
 
-        ``subject`` (e.g. `` for pick(Peg)``) only serves the error message.
+        ``title`` (e.g. ``pick affordance planner for pick(Peg) 'from above'``) names the planner
+        in the error message.
         """
-        template = load_prompt(PROMPTS[planner])
         messages = template.render(**values)
         problem = ""
         for _ in range(self.max_attempts):
@@ -174,7 +167,7 @@ class LLMPlanner:
             reask = load_prompt(_REASK).render(problem=problem)
             messages = [*messages, {"role": "assistant", "content": reply}, *reask]
         raise PlanningError(
-            f"the {_TITLES[planner]}{subject} gave no valid answer in {self.max_attempts} attempt(s); "
+            f"the {title} gave no valid answer in {self.max_attempts} attempt(s); "
             f"last problem: {problem}"
         )
 

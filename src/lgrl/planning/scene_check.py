@@ -1,4 +1,6 @@
-"""Check that planner output only names what exists in the scene.
+"""Check that planner output only names what exists in the scene, and respects objects' roles.
+
+These are the shared checks; each primitive's module combines them for its own call and spec.
 
 Each function returns a list of problems in words (empty = valid), phrased so that they can be sent
 back to the LLM as they are and still make sense in a one-line error.
@@ -8,16 +10,8 @@ from __future__ import annotations
 
 from collections.abc import Sequence
 
-from lgrl.envs.scene import DEFAULT_AXIS, WORLD_AXES, SceneDescription
-from lgrl.planning.schemas import (
-    PickCall,
-    PickSpec,
-    PickStep,
-    Plan,
-    TransportCall,
-    TransportMode,
-    TransportSpec,
-)
+from lgrl.envs.scene import DEFAULT_AXIS, WORLD_AXES, Role, SceneDescription
+from lgrl.planning.schemas import Plan, PrimitiveCall
 
 
 def ref_object(ref: str) -> str:
@@ -25,7 +19,7 @@ def ref_object(ref: str) -> str:
     return ref.partition(".")[0] if "." in ref else ""
 
 
-def _object_problem(scene: SceneDescription, name: str, where: str) -> list[str]:
+def object_problem(scene: SceneDescription, name: str, where: str) -> list[str]:
     if name in scene.object_names():
         return []
     return [f"{where}: unknown object {name!r}; objects are {', '.join(scene.object_names())}"]
@@ -38,7 +32,7 @@ def keypoint_problems(
     obj, _, kp = ref.partition(".")
     if not kp:
         return [f"{where}: {ref!r} is not of the form Object.keypoint"]
-    if problems := _object_problem(scene, obj, where):
+    if problems := object_problem(scene, obj, where):
         return problems
     keypoints = scene.object(obj).keypoints
     if kp not in keypoints:
@@ -68,7 +62,7 @@ def axis_problems(
         return [
             f"{where}: {ref!r} is neither a world axis ({', '.join(WORLD_AXES)}) nor Object.axis"
         ]
-    if problems := _object_problem(scene, obj, where):
+    if problems := object_problem(scene, obj, where):
         return problems
     axes = scene.object(obj).axes
     if axis not in axes:
@@ -80,69 +74,47 @@ def axis_problems(
     return []
 
 
-def task_plan_problems(
-    scene: SceneDescription, calls: Sequence[PickCall | TransportCall]
+def role_problems(
+    scene: SceneDescription, name: str, where: str, allowed: Sequence[Role], action: str
 ) -> list[str]:
-    """Objects exist, and a transport moves the object currently held (picked, not yet placed)."""
+    """``name`` must have one of the ``allowed`` roles; the message says which objects do."""
+    if name not in scene.object_names():
+        return []  # reported as an unknown object
+    role = scene.object(name).role
+    if role in allowed:
+        return []
+    able = [o.name for o in scene.objects if o.role in allowed]
+    return [
+        f"{where}: {name} has the role '{role.value}' and cannot be {action}; "
+        f"objects that can: {', '.join(able) or 'none'}"
+    ]
+
+
+def task_plan_problems(scene: SceneDescription, calls: Sequence[PrimitiveCall]) -> list[str]:
+    """Every named object exists, and each call fits what is held before it (its primitive says)."""
+    from lgrl.primitives.registry import primitive_of
+
     problems: list[str] = []
     held: str | None = None
     for i, call in enumerate(calls):
         where = f"step {i + 1} {call.signature()}"
-        problems += _object_problem(scene, call.object, where)
-        if isinstance(call, PickCall):
-            if held is not None:
-                problems.append(f"{where}: the gripper still holds {held}; place it first")
-            held = call.object
-            continue
-        problems += _object_problem(scene, call.target, where)
-        if call.target == call.object:
-            problems.append(f"{where}: an object cannot be transported onto itself")
-        if held != call.object:
-            problems.append(f"{where}: {call.object} is not held; pick it first")
-        if call.mode is TransportMode.PLACE:
-            held = None
-    return problems
-
-
-def pick_spec_problems(scene: SceneDescription, call: PickCall, spec: PickSpec) -> list[str]:
-    where = call.signature()
-    return (
-        keypoint_problems(scene, spec.position, f"{where} position", owner=call.object)
-        + axis_problems(scene, spec.z_axis, f"{where} z_axis", allow_default=True)
-        + axis_problems(scene, spec.x_axis, f"{where} x_axis", allow_default=True)
-    )
-
-
-def transport_spec_problems(
-    scene: SceneDescription, call: TransportCall, spec: TransportSpec
-) -> list[str]:
-    where = call.signature()
-    problems = keypoint_problems(
-        scene, spec.object_keypoint, f"{where} object_keypoint", call.object
-    )
-    problems += keypoint_problems(
-        scene, spec.target_keypoint, f"{where} target_keypoint", call.target
-    )
-    for i, (obj_axis, target_axis) in enumerate(spec.aligned_axes):
-        pair = f"{where} aligned_axes[{i}]"
-        problems += axis_problems(
-            scene, obj_axis, f"{pair} object axis", [call.object], allow_world=False
-        )
-        problems += axis_problems(scene, target_axis, f"{pair} target axis", [call.target])
-    problems += axis_problems(scene, spec.approach_axis, f"{where} approach_axis", [call.target])
+        for name in call.named_objects().values():
+            problems += object_problem(scene, name, where)
+        found, held = primitive_of(call).call_problems(scene, call, held, where)
+        problems += found
     return problems
 
 
 def plan_problems(scene: SceneDescription, plan: Plan) -> list[str]:
-    """Everything above, for a whole stored plan."""
+    """Everything above, for a whole stored plan, and every alternative's spec."""
+    from lgrl.primitives.registry import primitive_of
+
     problems = []
     if plan.task != scene.task_id:
         problems.append(f"the plan is for task {plan.task!r}, the scene is {scene.task_id!r}")
     problems += task_plan_problems(scene, plan.primitives)
     for step in plan.primitives:
+        primitive = primitive_of(step)
         for alt in step.alternatives:
-            if isinstance(step, PickStep):
-                problems += pick_spec_problems(scene, step, alt.spec)
-            else:
-                problems += transport_spec_problems(scene, step, alt.spec)
+            problems += primitive.spec_problems(scene, step, alt.spec)
     return problems

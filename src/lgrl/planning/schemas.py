@@ -2,19 +2,20 @@
 
 Shapes only; whether the names exist in a scene is checked by :mod:`lgrl.planning.scene_check`.
 A plan is ``{"format", "task", "instruction", "provenance", "primitives": [...]}`` with primitives in
-execution order, each ``pick`` or ``transport`` with its alternatives (a description in words and a
-symbolic pose spec).
+execution order, each a call of a registered primitive (``pick``, ``transport``, ...) with its
+alternatives (a description in words and a symbolic pose spec). The schema of each call and spec
+belongs to its primitive (:mod:`lgrl.primitives`); these models dispatch on the ``name``.
 """
 
 from __future__ import annotations
 
-from enum import Enum
 from typing import Annotated, Any, Literal
 
 from pydantic import (
     BaseModel,
     ConfigDict,
     Field,
+    SerializeAsAny,
     StringConstraints,
     ValidationError,
     field_validator,
@@ -29,46 +30,56 @@ Ref = Annotated[str, StringConstraints(strip_whitespace=True, min_length=1, max_
 Description = Annotated[str, StringConstraints(strip_whitespace=True, min_length=1, max_length=300)]
 
 
-class _Strict(BaseModel):
+class Strict(BaseModel):
     """Unknown keys are errors: a misspelt field must be re-asked, not silently dropped."""
 
     model_config = ConfigDict(extra="forbid")
 
 
-class TransportMode(str, Enum):
-    DEFAULT = "DEFAULT"  # move the held object to the goal and keep holding it
-    PLACE = "PLACE"  # release it at the goal
-    INSERT = "INSERT"  # fine, slow final approach along the approach axis
+class PrimitiveCall(Strict):
+    """A task-planner call: the primitive's name and the object it manipulates (each primitive's
+    call schema adds its own fields)."""
 
-
-class PickCall(_Strict):
-    name: Literal["pick"]
+    name: str
     object: Name
 
     def signature(self) -> str:
-        return f"pick({self.object})"
+        return f"{self.name}({self.object})"
+
+    def named_objects(self) -> dict[str, str]:
+        """Field -> object name, for every object the call names (each must exist)."""
+        return {"object": self.object}
 
 
-class TransportCall(_Strict):
-    name: Literal["transport"]
-    object: Name
-    target: Name
-    mode: TransportMode = TransportMode.DEFAULT
+class Alternative(Strict):
+    """One way of carrying out a step: a description in words and its symbolic pose spec."""
 
-    def signature(self) -> str:
-        return f"transport({self.object}, {self.target}, mode={self.mode.value})"
+    description: Description
+    spec: Any
 
 
-PrimitiveCall = Annotated[PickCall | TransportCall, Field(discriminator="name")]
+class PlanStep(PrimitiveCall):
+    """A planned step: the call plus its alternatives (each primitive's step schema types them)."""
+
+    alternatives: list[SerializeAsAny[Alternative]] = Field(
+        min_length=1, max_length=MAX_ALTERNATIVES
+    )
 
 
-class TaskPlanAnswer(_Strict):
-    """Answer of the task planner T."""
+class TaskPlanAnswer(Strict):
+    """Answer of the task planner T: calls of registered primitives, each checked by its schema."""
 
-    primitives: list[PrimitiveCall] = Field(min_length=1, max_length=MAX_PRIMITIVES)
+    primitives: list[SerializeAsAny[PrimitiveCall]] = Field(min_length=1, max_length=MAX_PRIMITIVES)
+
+    @field_validator("primitives", mode="before")
+    @classmethod
+    def _by_primitive(cls, value: Any) -> Any:
+        from lgrl.primitives.registry import validate_calls
+
+        return validate_calls(value)
 
 
-class ModalityAnswer(_Strict):
+class ModalityAnswer(Strict):
     """Answer of the affordance modality identifier M: feasible alternatives, in words."""
 
     alternatives: list[Description] = Field(min_length=1, max_length=MAX_ALTERNATIVES)
@@ -79,55 +90,6 @@ class ModalityAnswer(_Strict):
         if len({v.lower() for v in value}) != len(value):
             raise ValueError("alternatives must be distinct")
         return value
-
-
-class PickSpec(_Strict):
-    """Where and how to grasp: a keypoint of the object and the gripper's z/x axes (or DEFAULT)."""
-
-    position: Ref
-    z_axis: Ref = "DEFAULT"
-    x_axis: Ref = "DEFAULT"
-
-
-class TransportSpec(_Strict):
-    """Object-centric goal: which keypoint goes where, which axes align, how to approach."""
-
-    object_keypoint: Ref
-    target_keypoint: Ref
-    #: [object_axis, target_axis] pairs: 0 keeps the object's orientation, 1 aligns an axis, 2 fix it.
-    aligned_axes: list[tuple[Ref, Ref]] = Field(default_factory=list, max_length=2)
-    #: A world axis or an axis of the target; the final approach runs along this line.
-    approach_axis: Ref
-    #: Metres from the target keypoint along ``approach_axis`` (positive = the axis' direction).
-    offset: float = Field(default=0.0, ge=-0.5, le=0.5)
-
-    @field_validator("aligned_axes")
-    @classmethod
-    def _distinct_pairs(cls, value: list[tuple[str, str]]) -> list[tuple[str, str]]:
-        if len(value) == 2 and (value[0][0] == value[1][0] or value[0][1] == value[1][1]):
-            raise ValueError("the two aligned axis pairs must use different axes")
-        return value
-
-
-class PickAlternative(_Strict):
-    description: Description
-    spec: PickSpec
-
-
-class TransportAlternative(_Strict):
-    description: Description
-    spec: TransportSpec
-
-
-class PickStep(PickCall):
-    alternatives: list[PickAlternative] = Field(min_length=1, max_length=MAX_ALTERNATIVES)
-
-
-class TransportStep(TransportCall):
-    alternatives: list[TransportAlternative] = Field(min_length=1, max_length=MAX_ALTERNATIVES)
-
-
-PlannedPrimitive = Annotated[PickStep | TransportStep, Field(discriminator="name")]
 
 
 class Provenance(BaseModel):
@@ -141,12 +103,19 @@ class Provenance(BaseModel):
     date: str | None = None
 
 
-class Plan(_Strict):
+class Plan(Strict):
     format: Literal[1] = PLAN_FORMAT
     task: Name
     instruction: Description
     provenance: Provenance
-    primitives: list[PlannedPrimitive] = Field(min_length=1, max_length=MAX_PRIMITIVES)
+    primitives: list[SerializeAsAny[PlanStep]] = Field(min_length=1, max_length=MAX_PRIMITIVES)
+
+    @field_validator("primitives", mode="before")
+    @classmethod
+    def _by_primitive(cls, value: Any) -> Any:
+        from lgrl.primitives.registry import validate_steps
+
+        return validate_steps(value)
 
     def to_json_dict(self) -> dict[str, Any]:
         return self.model_dump(mode="json", exclude_none=True)

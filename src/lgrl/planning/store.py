@@ -10,6 +10,7 @@ import json
 import os
 from importlib.resources import files
 from pathlib import Path
+from typing import Any
 
 from pydantic import ValidationError
 
@@ -25,10 +26,12 @@ class PlanFileError(LgrlError, ValueError):
 
 
 def shipped_plans_dir() -> Path:
+    """Where the built-in ManiSkill tasks keep their plans (``TaskAdapter.plan_data``'s default)."""
     return Path(str(files("lgrl.planning") / "plans"))
 
 
 def shipped_plan_path(task_id: str) -> Path:
+    """The plan file of a built-in task."""
     return shipped_plans_dir() / f"{task_id}.json"
 
 
@@ -68,33 +71,53 @@ def validate_plan(data: object, source: str, scene: SceneDescription | None = No
     return plan
 
 
-def load_plan(task_or_path: str | os.PathLike[str], scene: SceneDescription | None = None) -> Plan:
-    """A validated plan from a file path, or the shipped plan of a task id."""
-    path, task_id = _locate(task_or_path)
+def load_plan(
+    task_or_path: str | os.PathLike[str],
+    scene: SceneDescription | None = None,
+    expected_task: str | None = None,
+) -> Plan:
+    """A validated plan from a file path, or the shipped plan of a task id.
+
+    ``expected_task``: the task the caller runs; a plan made for another task is refused, naming
+    both (before the scene checks, whose messages would be confusing for the wrong scene).
+    """
+    text = os.fspath(task_or_path)
+    if isinstance(task_or_path, os.PathLike) or text.endswith(".json") or os.sep in text:
+        data, source = _read_plan_file(Path(text)), f"plan file {text}"
+    else:
+        data, source = _shipped_plan_data(text), f"the shipped plan of {text}"
+        expected_task = expected_task or text
+    claimed = data.get("task") if isinstance(data, dict) else None
+    if expected_task is not None and isinstance(claimed, str) and claimed != expected_task:
+        raise PlanFileError(
+            f"{source} was made for task {claimed!r}, not {expected_task!r}; "
+            f"pass a plan for {expected_task} (or run {claimed})"
+        )
+    return validate_plan(data, source, scene)
+
+
+def _read_plan_file(path: Path) -> Any:
     try:
         text = path.read_text(encoding="utf-8")
     except FileNotFoundError:
-        if task_id is not None:
-            raise PlanFileError(
-                f"no shipped plan for {task_id}; make one with: lgrl plan {task_id} --llm openai --out FILE"
-            ) from None
         raise PlanFileError(f"plan file {path} does not exist") from None
     except (OSError, UnicodeDecodeError) as err:
         raise PlanFileError(f"cannot read plan file {path}: {err}") from None
     try:
-        data = json.loads(text)
+        return json.loads(text)
     except json.JSONDecodeError as err:
         raise PlanFileError(f"plan file {path} is not JSON: {err}") from None
-    plan = validate_plan(data, f"plan file {path}", scene)
-    if task_id is not None and plan.task != task_id:
-        raise PlanFileError(f"plan file {path} is for task {plan.task!r}, not {task_id!r}")
-    return plan
 
 
-def _locate(task_or_path: str | os.PathLike[str]) -> tuple[Path, str | None]:
-    """(file, task id if it was given as one). Anything path-like (``.json``, a separator) is a file."""
-    text = os.fspath(task_or_path)
-    if isinstance(task_or_path, os.PathLike) or text.endswith(".json") or os.sep in text:
-        return Path(text), None
-    scene_for_task(text)  # unknown task ids fail here, naming the known ones
-    return shipped_plan_path(text), text
+def _shipped_plan_data(task_id: str) -> Any:
+    from lgrl.envs.registry import get_adapter  # the registry pulls in every adapter: import late
+
+    adapter = get_adapter(task_id)  # unknown task ids fail here, naming the known ones
+    try:
+        return adapter.plan_data()
+    except FileNotFoundError:
+        raise PlanFileError(
+            f"no shipped plan for {task_id}; make one with: lgrl plan {task_id} --llm openai --out FILE"
+        ) from None
+    except (OSError, ValueError) as err:
+        raise PlanFileError(f"the shipped plan of {task_id} cannot be read: {err}") from None

@@ -4,8 +4,10 @@ from __future__ import annotations
 
 from collections.abc import Sequence
 
+from pydantic import BaseModel
+
 from lgrl.envs.scene import DEFAULT_AXIS, WORLD_AXES, SceneDescription
-from lgrl.planning.schemas import PickCall, PickSpec, Plan, TransportCall, TransportSpec
+from lgrl.planning.schemas import Plan, PrimitiveCall
 
 _WORLD_AXIS_WORDS = {
     "ABSOLUTE_VERTICAL": "world up",
@@ -19,7 +21,13 @@ def render_scene(scene: SceneDescription) -> str:
     """Objects with their keypoints and axes (as the exact references a plan must use)."""
     lines = [f"Task id: {scene.task_id}", "", "Objects:"]
     for obj in scene.objects:
-        lines.append(f"- {obj.name}: {obj.description}")
+        lines.append(f"- {obj.name} ({obj.role.value}): {obj.description}")
+        if obj.joint is not None:
+            joint = obj.joint
+            words = f", {joint.description}" if joint.description else ""
+            lines.append(
+                f"  moves along a {joint.type} joint about/along {obj.name}.{joint.axis}{words}"
+            )
         lines.append("  keypoints:")
         lines += [f"    {obj.name}.{name}: {words}" for name, words in obj.keypoints.items()]
         if obj.axes:
@@ -37,21 +45,23 @@ def render_scene(scene: SceneDescription) -> str:
     return "\n".join(lines)
 
 
-def render_calls(calls: Sequence[PickCall | TransportCall]) -> str:
+def render_primitives() -> str:
+    """Every registered primitive as the task planner's prompt lists it."""
+    from lgrl.primitives.registry import primitives
+
+    return "\n".join(p.planner_text for p in primitives().values())
+
+
+def render_calls(calls: Sequence[PrimitiveCall]) -> str:
     """Numbered primitive calls, e.g. ``1. pick(Peg)``."""
     return "\n".join(f"{i + 1}. {call.signature()}" for i, call in enumerate(calls))
 
 
-def describe_spec(spec: PickSpec | TransportSpec) -> str:
-    """One line per pose spec, e.g. ``grasp at Peg.end, gripper z: ABSOLUTE_VERTICAL, x: Peg.major_axis``."""
-    if isinstance(spec, PickSpec):
-        return f"grasp at {spec.position}, gripper z: {spec.z_axis}, x: {spec.x_axis}"
-    aligned = ", ".join(f"{a} -> {b}" for a, b in spec.aligned_axes) or "keep orientation"
-    offset = f" + {spec.offset:g} m" if spec.offset else ""
-    return (
-        f"{spec.object_keypoint} -> {spec.target_keypoint}{offset}; align: {aligned}; "
-        f"approach along {spec.approach_axis}"
-    )
+def describe_spec(call: PrimitiveCall, spec: BaseModel) -> str:
+    """One line per pose spec, in the words of the call's primitive."""
+    from lgrl.primitives.registry import primitive_of
+
+    return primitive_of(call).describe_spec(spec)
 
 
 def render_plan(plan: Plan) -> str:
@@ -66,5 +76,5 @@ def render_plan(plan: Plan) -> str:
         lines.append(f"{i + 1}. {step.signature()}: {count} alternative{'s' if count != 1 else ''}")
         for j, alt in enumerate(step.alternatives):
             lines.append(f"   {chr(ord('a') + j)}) {alt.description}")
-            lines.append(f"      {describe_spec(alt.spec)}")
+            lines.append(f"      {describe_spec(step, alt.spec)}")
     return "\n".join(lines)

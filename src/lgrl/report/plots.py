@@ -9,6 +9,7 @@ import matplotlib
 
 matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
+from matplotlib.figure import Figure  # noqa: E402
 
 _SELECTOR_KEY = re.compile(r"^selector/([pvc])(\d+)_(\d+)$")
 
@@ -63,7 +64,7 @@ def plot_selector(rows: list[dict[str, float]], path: Path, title: str) -> Path 
     return _save(fig, path)
 
 
-def _save(fig: plt.Figure, path: Path) -> Path:
+def _save(fig: Figure, path: Path) -> Path:
     path.parent.mkdir(parents=True, exist_ok=True)
     fig.tight_layout()
     fig.savefig(path, dpi=110)

@@ -16,43 +16,24 @@ observation that alternative's goal would give (eq. 6/7) and asks the selector t
 from __future__ import annotations
 
 from collections.abc import Callable
-from dataclasses import dataclass, field
+from typing import Literal
 
 import numpy as np
 import torch
 
-from lgrl.control import EEDeltaPoseMapping
 from lgrl.envs.batched import BatchedEnv, StepResult
 from lgrl.envs.state import TaskState
-from lgrl.planning.schemas import PickStep, Plan
-from lgrl.primitives.executor import ExecutorConfig, Phase, PlanExecutor
-from lgrl.residual.rewards import (
-    RewardConfig,
-    pick_reward,
-    pose_errors,
-    success_bonus,
-    transport_reward,
-    velocity_penalty,
-)
+from lgrl.planning.schemas import Plan
+from lgrl.primitives.base import Phase
+from lgrl.primitives.executor import PlanExecutor
+from lgrl.residual.config import ResidualConfig
+from lgrl.residual.rewards import success_bonus, velocity_penalty
+from lgrl.rl.seeding import derive_seed
 from lgrl.selector import AffordanceSelector
 
 ValueFn = Callable[[torch.Tensor], torch.Tensor]
+Selection = Literal["train", "argmax", "uniform"]
 NUM_PHASES = len(Phase)
-
-
-@dataclass(frozen=True)
-class ResidualConfig:
-    #: λ, the residual's weight against the base action (the reference's 0.5).
-    residual_scale: float = 0.5
-    #: Within this distance (m) of its current target the base policy is placing something
-    #: precisely, and λ shrinks linearly with the distance, down to ``precision_min_fraction`` · λ;
-    #: guarded approaches (grasp, place, insertion) always use that minimum. Without it the
-    #: exploration noise alone (λ · 0.2 ≈ 3 mm of jitter per step) breaks a 3 mm-clearance insertion
-    #: and a small learned residual biases it by more than the clearance. 0 = a constant λ.
-    precision_radius: float = 0.05
-    precision_min_fraction: float = 0.1
-    reward: RewardConfig = field(default_factory=RewardConfig)
-    executor: ExecutorConfig = field(default_factory=ExecutorConfig)
 
 
 def residual_weights(
@@ -77,8 +58,8 @@ class ResidualEnv(BatchedEnv):
         config: ResidualConfig | None = None,
         selector: AffordanceSelector | None = None,
         value_fn: ValueFn | None = None,
-        training: bool = True,
-        fallback_seed: int = 0,
+        selection: Selection = "train",
+        seed: int = 0,
     ):
         self.inner = env
         self.spec = env.spec
@@ -89,29 +70,33 @@ class ResidualEnv(BatchedEnv):
         self.control_dt = env.control_dt
         self.action_dim = env.action_dim
         self.plan = plan
-        self.config = config or ResidualConfig()
+        self.config = config or env.adapter.profile().residual
         self.selector = selector or AffordanceSelector(
-            [len(p.alternatives) for p in plan.primitives], seed=fallback_seed
+            [len(p.alternatives) for p in plan.primitives], seed=seed
         )
         #: Critic used to score alternatives; None (e.g. the LLM-only policy) means all score 0.
         self.value_fn = value_fn
         #: primitive index -> alternative index it always takes, bypassing the selector (to
         #: evaluate one affordance of the LLM-only policy on its own).
         self.fixed_alternatives: dict[int, int] = {}
-        self.training = training
+        #: How alternatives are chosen: ``train`` samples from the selector (eq. 6-8, updating
+        #: its uncertainty scores), ``argmax`` takes the critic's best, ``uniform`` draws each
+        #: alternative with equal probability (the LLM-only baseline: no critic, no preference).
+        self.selection: Selection = selection
+        self._uniform = torch.Generator().manual_seed(derive_seed(seed, "uniform-alternatives"))
         self.executor = PlanExecutor(
             plan,
             env.adapter,
-            EEDeltaPoseMapping(control_dt=env.control_dt),
             env.num_envs,
             self.config.executor,
             chooser=self._choose,
             device=env.device,
+            control_dt=env.control_dt,
         )
         self.num_primitives = len(plan.primitives)
         self.obs_dim = env.obs_dim + 7 + (self.num_primitives + 1) + NUM_PHASES + 1
         self._raw_obs = torch.zeros(env.num_envs, env.obs_dim, device=env.device)
-        self._base_action = torch.zeros(env.num_envs, 7, device=env.device)
+        self._base_action = torch.zeros(env.num_envs, env.action_dim, device=env.device)
         self._residual_weight = torch.full(
             (env.num_envs, 1), self.config.residual_scale, device=env.device
         )
@@ -146,15 +131,15 @@ class ResidualEnv(BatchedEnv):
             raw = self._raw_obs[env_idx].repeat_interleave(m, dim=0)
             prim = torch.full((batch * m,), primitive, dtype=torch.long, device=goals.device)
             phase = torch.full_like(prim, int(Phase.PRE))
-            gripper = torch.full(
-                (batch * m,), 1.0 if isinstance(self.plan.primitives[primitive], PickStep) else -1.0
-            )
+            gripper = torch.full((batch * m,), self.executor.scoring_gripper(primitive))
             feats = self._features(
                 goals.reshape(batch * m, 7), prim, phase, gripper.to(goals.device)
             )
             with torch.no_grad():
                 values = self.value_fn(torch.cat([raw, feats], dim=-1)).reshape(batch, m)
-        return self.selector.select(primitive, values, training=self.training)
+        if self.selection == "uniform":
+            return torch.randint(m, (batch,), generator=self._uniform).to(goals.device)
+        return self.selector.select(primitive, values, training=self.selection == "train")
 
     # ----------------------------------------------------------------- env API
     def reset(self, seed: int | None = None) -> tuple[torch.Tensor, TaskState]:
@@ -188,7 +173,8 @@ class ResidualEnv(BatchedEnv):
         self._raw_obs = out.obs
         if done.any():
             self.executor.reset(out.state, done)
-            self.selector.episodes_finished(int(done.sum()))
+            if self.selection == "train":
+                self.selector.episodes_finished(int(done.sum()))
         self._elapsed[done] = 0
         self._base_action = self.executor.act(out.state)
         self._residual_weight = self._residual_weights(out.state)
@@ -210,27 +196,14 @@ class ResidualEnv(BatchedEnv):
         return residual_weights(self.config, ex.target, state.tcp_pose.to(self.device), ex.guarded)
 
     def _reward(self, out: StepResult) -> torch.Tensor:
-        """Intrinsic reward of the primitive that was acting, on the state the step reached."""
+        """Intrinsic reward of the step that was acting, on the state the step reached, plus the
+        velocity penalty and the success bonus."""
         cfg = self.config.reward
-        ex = self.executor
         state = out.final_state
-        current = ex.primitive.clamp(max=self.num_primitives - 1)
-        reward = torch.zeros(self.num_envs, device=self.device)
-        for j, step in enumerate(self.plan.primitives):
-            mask = current == j
-            if not mask.any():
-                continue
-            if isinstance(step, PickStep):
-                e_pos, e_rot = pose_errors(state.tcp_pose[mask], ex.goal[mask])
-                reward[mask] = pick_reward(e_pos, e_rot, cfg)
-            else:
-                e_pos, e_rot = pose_errors(
-                    state.object_pose(step.object)[mask], ex.object_goal[mask]
-                )
-                reward[mask] = transport_reward(e_pos, e_rot, cfg)
-        reward += velocity_penalty(state["arm_qvel"], cfg)
+        reward = self.executor.reward(state, cfg)
+        reward += velocity_penalty(state["arm_qvel"].to(self.device), cfg)
         remaining = self.max_episode_steps - self._elapsed
-        return reward + success_bonus(state.success, remaining, cfg)
+        return reward + success_bonus(state.success.to(self.device), remaining, cfg)
 
     def render(self) -> np.ndarray:
         return self.inner.render()

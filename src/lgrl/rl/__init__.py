@@ -2,7 +2,7 @@
 
 from __future__ import annotations
 
-from typing import Any
+from typing import Any, Protocol
 
 import torch
 
@@ -10,8 +10,18 @@ from lgrl.rl.base import Agent
 from lgrl.rl.ppo import PPOAgent, PPOConfig
 from lgrl.rl.td3 import TD3Agent, TD3Config
 
+
+class AgentFactory(Protocol):
+    """An agent class's constructor as :func:`make_agent` calls it. The config is typed ``Any``
+    because each class takes its own config class; :func:`make_agent` checks it at run time."""
+
+    def __call__(
+        self, obs_dim: int, act_dim: int, config: Any, device: torch.device | str
+    ) -> Agent: ...
+
+
 #: Algorithm name -> (agent class, config class), for the CLI and trainer.
-AGENTS: dict[str, tuple[type[Agent], type[Any]]] = {
+AGENTS: dict[str, tuple[AgentFactory, type[object]]] = {
     "td3": (TD3Agent, TD3Config),
     "ppo": (PPOAgent, PPOConfig),
 }
@@ -21,7 +31,7 @@ def make_agent(
     algo: str,
     obs_dim: int,
     act_dim: int,
-    config: Any | None = None,
+    config: object | None = None,
     device: torch.device | str = "cpu",
 ) -> Agent:
     """Build the agent named ``algo`` ("td3" or "ppo") with ``config`` (its defaults if None)."""
@@ -31,7 +41,7 @@ def make_agent(
     config = config if config is not None else config_cls()
     if not isinstance(config, config_cls):
         raise TypeError(f"{algo} needs a {config_cls.__name__}, got {type(config).__name__}")
-    return agent_cls(obs_dim, act_dim, config, device)  # type: ignore[call-arg]
+    return agent_cls(obs_dim, act_dim, config, device)
 
 
 __all__ = ["AGENTS", "Agent", "PPOAgent", "PPOConfig", "TD3Agent", "TD3Config", "make_agent"]

@@ -8,13 +8,16 @@ from __future__ import annotations
 
 import dataclasses
 from abc import ABC, abstractmethod
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import torch
 from torch import Tensor
 
 from lgrl.rl.networks import RunningNorm
 from lgrl.rl.seeding import derive_seed, generator_state, make_generator, set_generator_state
+
+if TYPE_CHECKING:
+    from _typeshed import DataclassInstance
 
 
 class Agent(ABC):
@@ -79,7 +82,7 @@ class Agent(ABC):
             derive_seed(seed, f"{self.algo}/update"), self.device
         )
 
-    def _common_state(self, config: Any) -> dict[str, Any]:
+    def _common_state(self, config: DataclassInstance) -> dict[str, Any]:
         """The checkpoint entries every agent writes: identity, config, RNG streams, obs norm."""
         state: dict[str, Any] = {
             "algo": self.algo,
@@ -145,7 +148,7 @@ class Agent(ABC):
         return x
 
 
-def config_to_dict(config: Any) -> dict[str, Any]:
+def config_to_dict(config: DataclassInstance) -> dict[str, Any]:
     """A config dataclass as a checkpoint-safe dict (tuples become lists)."""
 
     def plain(value: Any) -> Any:

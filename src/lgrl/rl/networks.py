@@ -8,6 +8,7 @@ Gradients still reach the zero layer (they depend on the hidden activations), so
 from __future__ import annotations
 
 from collections.abc import Sequence
+from typing import TYPE_CHECKING, TypeVar
 
 import torch
 from torch import Tensor, nn
@@ -20,6 +21,8 @@ ACTIVATIONS: dict[str, type[nn.Module]] = {
     "leaky_relu": nn.LeakyReLU,
     "silu": nn.SiLU,
 }
+
+_M = TypeVar("_M", bound=nn.Module)
 
 
 def mlp(
@@ -55,6 +58,10 @@ class DeterministicActor(nn.Module):
     def forward(self, obs: Tensor) -> Tensor:
         return torch.tanh(self.net(obs))
 
+    if TYPE_CHECKING:  # nn.Module.__call__ runs forward (plus hooks) but is typed as returning Any
+
+        def __call__(self, obs: Tensor) -> Tensor: ...
+
 
 class TwinQ(nn.Module):
     """Two independent Q(s, a) MLPs (clipped double-Q); one module so one optimiser covers both."""
@@ -66,11 +73,18 @@ class TwinQ(nn.Module):
 
     def forward(self, obs: Tensor, action: Tensor) -> tuple[Tensor, Tensor]:
         x = torch.cat([obs, action], dim=-1)
-        return self.q1(x).squeeze(-1), self.q2(x).squeeze(-1)
+        q1: Tensor = self.q1(x)
+        q2: Tensor = self.q2(x)
+        return q1.squeeze(-1), q2.squeeze(-1)
+
+    if TYPE_CHECKING:
+
+        def __call__(self, obs: Tensor, action: Tensor) -> tuple[Tensor, Tensor]: ...
 
     def q1_value(self, obs: Tensor, action: Tensor) -> Tensor:
         """Q1 only: what the actor loss and the affordance selector use (eq. 7)."""
-        return self.q1(torch.cat([obs, action], dim=-1)).squeeze(-1)
+        q1: Tensor = self.q1(torch.cat([obs, action], dim=-1))
+        return q1.squeeze(-1)
 
 
 class GaussianActor(nn.Module):
@@ -90,8 +104,12 @@ class GaussianActor(nn.Module):
         self.log_std = nn.Parameter(torch.full((act_dim,), float(log_std_init)))
 
     def forward(self, obs: Tensor) -> Normal:
-        mean = self.mean(obs)
+        mean: Tensor = self.mean(obs)
         return Normal(mean, self.log_std.exp().expand_as(mean), validate_args=False)
+
+    if TYPE_CHECKING:
+
+        def __call__(self, obs: Tensor) -> Normal: ...
 
 
 class ValueNet(nn.Module):
@@ -102,7 +120,12 @@ class ValueNet(nn.Module):
         self.net = mlp(obs_dim, 1, hidden_sizes, activation)
 
     def forward(self, obs: Tensor) -> Tensor:
-        return self.net(obs).squeeze(-1)
+        value: Tensor = self.net(obs)
+        return value.squeeze(-1)
+
+    if TYPE_CHECKING:
+
+        def __call__(self, obs: Tensor) -> Tensor: ...
 
 
 class RunningNorm(nn.Module):
@@ -110,6 +133,12 @@ class RunningNorm(nn.Module):
 
     Statistics are buffers, so they travel in ``state_dict`` and move with ``.to(device)``.
     """
+
+    # Declared so the type checker knows the registered buffers are tensors (nn.Module's
+    # __getattr__ is typed as returning Tensor | Module).
+    mean: Tensor
+    var: Tensor
+    count: Tensor
 
     def __init__(self, dim: int, clip: float = 10.0, eps: float = 1e-8):
         super().__init__()
@@ -140,6 +169,10 @@ class RunningNorm(nn.Module):
         std = (self.var + self.eps).sqrt()
         return ((x - self.mean.to(x.dtype)) / std.to(x.dtype)).clamp(-self.clip, self.clip)
 
+    if TYPE_CHECKING:
+
+        def __call__(self, x: Tensor) -> Tensor: ...
+
 
 @torch.no_grad()
 def soft_update_(target: nn.Module, source: nn.Module, tau: float) -> None:
@@ -148,7 +181,7 @@ def soft_update_(target: nn.Module, source: nn.Module, tau: float) -> None:
         t.lerp_(s, tau)
 
 
-def freeze_(module: nn.Module) -> nn.Module:
+def freeze_(module: _M) -> _M:
     """Mark a (target) network as not trainable."""
     for p in module.parameters():
         p.requires_grad_(False)

@@ -140,7 +140,8 @@ class PPOAgent(Agent):
         obs = self._obs(obs)
         x = self._normalize(obs)
         if deterministic:
-            return self.policy.mean(x).clamp(-1.0, 1.0)
+            mean: Tensor = self.policy.mean(x)
+            return mean.clamp(-1.0, 1.0)
         dist = self.policy(x)
         noise = torch.randn(dist.loc.shape, generator=self._act_generator, device=self.device)
         sample = dist.loc + dist.scale * noise

@@ -74,7 +74,10 @@ def set_generator_state(generator: torch.Generator, state: torch.Tensor) -> None
 def capture_rng_state() -> dict[str, Any]:
     """Snapshot of the global Python, NumPy, torch CPU and (when present) CUDA RNG states."""
     version, mt_state, gauss_next = random.getstate()
-    _, keys, pos, has_gauss, cached_gaussian = np.random.get_state()
+    np_state = np.random.get_state(legacy=True)
+    if isinstance(np_state, dict):  # only when the global RandomState is not MT19937
+        raise TypeError(f"NumPy's global RNG is {np_state['bit_generator']}, expected MT19937")
+    _, keys, pos, has_gauss, cached_gaussian = np_state
     state: dict[str, Any] = {
         "python": {
             "version": int(version),

@@ -3,11 +3,10 @@
 from __future__ import annotations
 
 import dataclasses
-import json
 from dataclasses import dataclass, field
 from typing import Any, Literal
 
-from lgrl.residual.env import ResidualConfig
+from lgrl.residual.config import ResidualConfig
 from lgrl.residual.rewards import RewardConfig
 from lgrl.rl.ppo import PPOConfig
 from lgrl.rl.td3 import TD3Config
@@ -29,7 +28,7 @@ class TrainConfig:
     seed: int = 0
     """Seed of everything: envs, networks, exploration, selector."""
     episode_steps: int | None = None
-    """Control steps per episode; default = the LGRL reference's length for the task."""
+    """Control steps per episode; default = the task profile's (the LGRL reference's length)."""
     plan: str | None = None
     """Plan file; default = the shipped plan of the task."""
     eval_every: int = 2_500
@@ -48,21 +47,30 @@ class TrainConfig:
     """Intra-op threads for the learner; the simulator workers use the other cores."""
     td3: TD3Config = field(default_factory=TD3Config)
     ppo: PPOConfig = field(default_factory=PPOConfig)
-    residual: ResidualConfig = field(default_factory=ResidualConfig)
+    residual: ResidualConfig | None = None
+    """The residual MDP (λ, rewards, executor); default = the task profile's. Saved resolved."""
     selector: SelectorConfig = field(default_factory=SelectorConfig)
-
-    def __post_init__(self) -> None:
-        if self.algo == "ppo" and self.residual == ResidualConfig():
-            # The reference's on-policy success bonus: 10 + 3 x remaining steps (SPEC §2).
-            self.residual = ResidualConfig(
-                reward=RewardConfig(success_bonus=10.0, bonus_per_remaining_step=3.0)
-            )
+    task_modules: list[str] = field(default_factory=list)
+    """Task files (``--task-module``) the task comes from; loaded again on resume and eval."""
 
     def to_dict(self) -> dict[str, Any]:
         return dataclasses.asdict(self)
 
-    def to_json(self) -> str:
-        return json.dumps(self.to_dict(), indent=2, default=str)
+    def resolved(self) -> TrainConfig:
+        """A copy with every task-dependent default filled in from the task's profile."""
+        from lgrl.envs.registry import get_adapter
+
+        profile = get_adapter(self.task).profile()
+        residual = self.residual
+        if residual is None:
+            residual = profile.residual
+            if self.algo == "ppo":
+                # The reference's on-policy success bonus: 10 + 3 x remaining steps (SPEC §2).
+                bonus = RewardConfig(success_bonus=10.0, bonus_per_remaining_step=3.0)
+                residual = dataclasses.replace(residual, reward=bonus)
+        return dataclasses.replace(
+            self, residual=residual, episode_steps=self.episode_steps or profile.episode_steps
+        )
 
 
 def config_from_dict(data: dict[str, Any]) -> TrainConfig:

@@ -6,10 +6,10 @@ import torch
 
 from lgrl.envs.batched import make_env
 from lgrl.planning.schemas import Plan
-from lgrl.residual.env import ResidualConfig, ResidualEnv
+from lgrl.residual.config import ResidualConfig
+from lgrl.residual.env import ResidualEnv
 from lgrl.rl.base import Agent
 from lgrl.rollout import RolloutResult, run_episodes
-from lgrl.selector import AffordanceSelector, SelectorConfig
 
 
 def make_eval_env(
@@ -28,11 +28,7 @@ def make_eval_env(
     base = make_env(
         task, num_envs, max_episode_steps=episode_steps, render_mode="rgb_array" if render else None
     )
-    num_alternatives = [len(p.alternatives) for p in plan.primitives]
-    # warmup_episodes huge: the LLM-only selector stays uniform (p ∝ c) for ever.
-    selector_config = SelectorConfig() if agent else SelectorConfig(warmup_episodes=2**62)
-    selector = AffordanceSelector(num_alternatives, selector_config, seed=seed)
-    env = ResidualEnv(base, plan, residual, selector=selector, training=True)
+    env = ResidualEnv(base, plan, residual, selection="uniform", seed=seed)
     if agent is not None:
         attach_agent(env, agent)
     return env
@@ -41,7 +37,7 @@ def make_eval_env(
 def attach_agent(env: ResidualEnv, agent: Agent) -> None:
     """Let ``agent``'s critic choose alternatives by argmax from now on."""
     env.value_fn = agent.value
-    env.training = False
+    env.selection = "argmax"
 
 
 def evaluate(

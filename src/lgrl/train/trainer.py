@@ -22,12 +22,13 @@ from tqdm import tqdm
 
 from lgrl import provenance
 from lgrl.envs.batched import BatchedEnv, StepResult, make_env
-from lgrl.envs.registry import get_adapter
+from lgrl.envs.registry import get_adapter, load_task_module
 from lgrl.errors import InvalidOptionError
 from lgrl.fileio import atomic_torch_save, atomic_write_text
 from lgrl.planning.store import load_plan, plan_to_json
 from lgrl.report.plots import plot_selector, plot_success
 from lgrl.report.video import write_mp4
+from lgrl.residual.config import ResidualConfig
 from lgrl.residual.env import ResidualEnv
 from lgrl.rl.base import Agent
 from lgrl.rl.ppo import PPOAgent
@@ -103,12 +104,15 @@ class _Progress:
 
 class Trainer:
     def __init__(self, config: TrainConfig, run_dir: RunDir, resume: bool = False):
+        for source in config.task_modules:
+            load_task_module(source)
         validate(config)
-        self.config = config
+        self.config = config.resolved()
         self.run_dir = run_dir
         self.resume = resume
         self.adapter = get_adapter(config.task)
-        self.episode_steps = config.episode_steps or self.adapter.reference_episode_steps
+        self.episode_steps: int = self.config.episode_steps or self.adapter.profile().episode_steps
+        self.residual: ResidualConfig = self.config.residual or self.adapter.profile().residual
 
     # ------------------------------------------------------------------ setup
     def _prepare_run_dir(self) -> None:
@@ -144,18 +148,18 @@ class Trainer:
         self._prepare_run_dir()
         torch.set_num_threads(cfg.torch_threads)
         seed_everything(cfg.seed)
-        plan = load_plan(cfg.plan or cfg.task)
+        plan = load_plan(cfg.plan or cfg.task, expected_task=cfg.task)
         if not self.resume:
             atomic_write_text(self.run_dir.plan, plan_to_json(plan))
         base = make_env(cfg.task, cfg.num_envs, cfg.backend, max_episode_steps=self.episode_steps)
         selector = AffordanceSelector(
             [len(p.alternatives) for p in plan.primitives], cfg.selector, seed=cfg.seed
         )
-        env = ResidualEnv(base, plan, cfg.residual, selector=selector, training=True)
+        env = ResidualEnv(base, plan, self.residual, selector=selector, selection="train")
         agent = build_agent(cfg, env.obs_dim, env.action_dim, env.device)
         env.value_fn = agent.value
         eval_env = make_eval_env(
-            cfg.task, plan, self.episode_steps, cfg.residual, agent, seed=cfg.seed
+            cfg.task, plan, self.episode_steps, self.residual, agent, seed=cfg.seed
         )
         try:
             return self._loop(env, eval_env, agent, selector, plan)
@@ -252,7 +256,7 @@ class Trainer:
         """The base policy's success on the periodic-evaluation budget: the plot's dashed line."""
         cfg = self.config
         with make_eval_env(
-            cfg.task, plan, self.episode_steps, cfg.residual, None, seed=cfg.seed
+            cfg.task, plan, self.episode_steps, self.residual, None, seed=cfg.seed
         ) as base_env:
             return evaluate(base_env, None, cfg.eval_episodes, seed=10_000 + cfg.seed).success_rate
 
@@ -307,7 +311,7 @@ class Trainer:
         plot_selector(rows, rd.plots / "affordances.png", title)
         if cfg.video_episodes > 0:
             with make_eval_env(
-                cfg.task, plan, self.episode_steps, cfg.residual, agent, render=True, seed=cfg.seed
+                cfg.task, plan, self.episode_steps, self.residual, agent, render=True, seed=cfg.seed
             ) as video_env:
                 frames = evaluate(
                     video_env, agent, cfg.video_episodes, seed=30_000, record_frames=True

@@ -1,19 +1,25 @@
 """Task adapters: the one place that knows a ManiSkill task's internals.
 
-An adapter names the task for planners (instruction + :class:`SceneDescription`), reads its
-privileged state from the unwrapped ManiSkill env (batched, so one code path serves 1 CPU env and
-thousands of GPU envs), and turns that state into object frames with keypoints and axes.
+An adapter names the task for planners (instruction + :class:`SceneDescription` with each object's
+role), reads its privileged state from the unwrapped ManiSkill env (batched, so one code path serves
+1 CPU env and thousands of GPU envs), turns that state into object frames with keypoints and axes,
+and gives the task's :class:`TaskProfile` (what is tuned per task) and its shipped plan.
 """
 
 from __future__ import annotations
 
+import json
 from abc import ABC, abstractmethod
+from functools import cached_property
+from importlib.resources import files
 from typing import Any, ClassVar
 
 import torch
 
+from lgrl.envs.profile import TaskProfile
 from lgrl.envs.scene import ObjectFrame, ObjectFrames, SceneDescription
 from lgrl.envs.state import StateLayout, TaskState
+from lgrl.robot import PANDA, RobotDescription
 
 
 class TaskAdapter(ABC):
@@ -22,14 +28,17 @@ class TaskAdapter(ABC):
     task_id: ClassVar[str]
     maniskill_id: ClassVar[str]
     instruction: ClassVar[str]
-    #: ManiSkill's own episode length and the LGRL reference's shorter one (SPEC §2).
+    #: ManiSkill's own episode length (the task profile's is the one lgrl trains with).
     default_episode_steps: ClassVar[int]
-    reference_episode_steps: ClassVar[int]
+    #: The robot (joints, TCP, gripper values, action layout).
+    robot: ClassVar[RobotDescription] = PANDA
     #: Object names as planners see them -> attribute of the ManiSkill env holding the actor.
+    #: Objects without a body (goal markers) are absent: their frames come from ``read_extra``.
     object_attributes: ClassVar[dict[str, str]]
-    #: Objects the robot may grasp -> key of ManiSkill's evaluate() info that already holds their
-    #: grasp flag (None: compute it). Reusing that flag halves the cost of reading the state.
-    graspable: ClassVar[dict[str, str | None]]
+    #: Graspable objects (by scene role) -> key of ManiSkill's evaluate() info that already holds
+    #: their grasp flag; the others are computed with ``agent.is_grasping``. Reusing the flag
+    #: halves the cost of reading the state.
+    grasp_info_keys: ClassVar[dict[str, str]] = {}
     #: Extra make() kwargs that the task needs for speed or determinism.
     make_kwargs: ClassVar[dict[str, Any]] = {}
     #: CPU workers re-draw a task's random scene (object sizes) every this many resets (0: never
@@ -40,7 +49,27 @@ class TaskAdapter(ABC):
 
     @abstractmethod
     def scene(self) -> SceneDescription:
-        """Objects, keypoints and axes the planners may reference."""
+        """Objects with their roles, keypoints and axes the planners may reference."""
+
+    @abstractmethod
+    def profile(self) -> TaskProfile:
+        """What is tuned for this task (episode length, λ, distances, gates) over the defaults."""
+
+    def plan_data(self) -> dict[str, Any]:
+        """The shipped plan as parsed JSON (validated by :func:`lgrl.planning.store.load_plan`).
+
+        Default: ``lgrl/planning/plans/<task_id>.json``, where the built-in ManiSkill tasks keep
+        theirs; a task defined in its own file returns the dict it holds. Raises
+        FileNotFoundError when there is none.
+        """
+        path = files("lgrl.planning").joinpath("plans", f"{self.task_id}.json")
+        data: dict[str, Any] = json.loads(path.read_text(encoding="utf-8"))
+        return data
+
+    @cached_property
+    def graspable(self) -> tuple[str, ...]:
+        """Objects the gripper may close on (from the scene's roles): the state has their flag."""
+        return tuple(self.scene().graspable_names())
 
     @abstractmethod
     def extra_fields(self) -> tuple[tuple[str, tuple[int, ...]], ...]:
@@ -58,7 +87,7 @@ class TaskAdapter(ABC):
         fields: list[tuple[str, tuple[int, ...]]] = [
             ("tcp_pose", (7,)),
             ("gripper_opening", (1,)),
-            ("arm_qvel", (7,)),
+            ("arm_qvel", (self.robot.arm_joints,)),
             ("success", (1,)),
         ]
         fields += [(f"pose/{name}", (7,)) for name in self.object_attributes]
@@ -74,6 +103,7 @@ class TaskAdapter(ABC):
         info = info if info and "success" in info else env.evaluate()
         qpos = env.agent.robot.get_qpos()
         n = qpos.shape[0]
+        robot = self.robot
 
         def column(x: Any) -> torch.Tensor:
             # CPUGymWrapper un-batches info, so flags may arrive as numpy scalars.
@@ -81,13 +111,14 @@ class TaskAdapter(ABC):
 
         values: dict[str, torch.Tensor] = {
             "tcp_pose": env.agent.tcp.pose.raw_pose.to(torch.float32),
-            "gripper_opening": column(qpos[:, -2:].sum(-1)),
-            "arm_qvel": column(env.agent.robot.get_qvel()[:, :7]),
+            "gripper_opening": column(qpos[:, -robot.finger_joints :].sum(-1)),
+            "arm_qvel": column(env.agent.robot.get_qvel()[:, : robot.arm_joints]),
             "success": column(info["success"]),
         }
         for name, attr in self.object_attributes.items():
             values[f"pose/{name}"] = getattr(env, attr).pose.raw_pose.to(torch.float32)
-        for name, key in self.graspable.items():
+        for name in self.graspable:
+            key = self.grasp_info_keys.get(name)
             flag = info.get(key) if key else None
             if flag is None:
                 flag = env.agent.is_grasping(getattr(env, self.object_attributes[name]))

@@ -7,7 +7,8 @@ from typing import Any
 import torch
 
 from lgrl.envs.adapters.base import TaskAdapter
-from lgrl.envs.scene import ObjectFrame, ObjectFrames, SceneDescription, SceneObject
+from lgrl.envs.profile import TaskProfile
+from lgrl.envs.scene import ObjectFrame, ObjectFrames, Role, SceneDescription, SceneObject
 from lgrl.envs.state import TaskState
 
 _CUBE_KEYPOINTS = {
@@ -23,8 +24,8 @@ _CUBE_AXES = {
 _LOCAL_AXES = {"x_axis": (1.0, 0.0, 0.0), "y_axis": (0.0, 1.0, 0.0), "z_axis": (0.0, 0.0, 1.0)}
 
 
-def cube_object(name: str, description: str) -> SceneObject:
-    return SceneObject(name, description, dict(_CUBE_KEYPOINTS), dict(_CUBE_AXES))
+def cube_object(name: str, description: str, role: Role = Role.GRASPABLE) -> SceneObject:
+    return SceneObject(name, description, dict(_CUBE_KEYPOINTS), dict(_CUBE_AXES), role)
 
 
 def cube_half_size_column(env: Any) -> torch.Tensor:
@@ -47,9 +48,11 @@ class PickCubeAdapter(TaskAdapter):
     maniskill_id = "PickCube-v1"
     instruction = "Pick up the cube and move it to the goal position."
     default_episode_steps = 50
-    reference_episode_steps = 30
     object_attributes = {"Cube": "cube"}
-    graspable = {"Cube": "is_grasped"}
+    grasp_info_keys = {"Cube": "is_grasped"}
+
+    def profile(self) -> TaskProfile:
+        return TaskProfile(episode_steps=30)  # the LGRL reference's length (ManiSkill: 50)
 
     def scene(self) -> SceneDescription:
         return SceneDescription(
@@ -62,6 +65,7 @@ class PickCubeAdapter(TaskAdapter):
                     "a goal point in free space where the cube's centre must end up",
                     {"centroid": "the goal point"},
                     {},
+                    Role.GOAL,
                 ),
             ),
         )
@@ -89,9 +93,11 @@ class StackCubeAdapter(TaskAdapter):
     maniskill_id = "StackCube-v1"
     instruction = "Pick up the red cube A and stack it on top of the green cube B."
     default_episode_steps = 50
-    reference_episode_steps = 40
     object_attributes = {"CubeA": "cubeA", "CubeB": "cubeB"}
-    graspable = {"CubeA": "is_cubeA_grasped"}
+    grasp_info_keys = {"CubeA": "is_cubeA_grasped"}
+
+    def profile(self) -> TaskProfile:
+        return TaskProfile(episode_steps=40)  # the LGRL reference's length (ManiSkill: 50)
 
     def scene(self) -> SceneDescription:
         return SceneDescription(
@@ -99,7 +105,11 @@ class StackCubeAdapter(TaskAdapter):
             self.instruction,
             (
                 cube_object("CubeA", "a red 4 cm cube resting on the table"),
-                cube_object("CubeB", "a green 4 cm cube resting on the table"),
+                cube_object(
+                    "CubeB",
+                    "a green 4 cm cube resting on the table, the base of the stack",
+                    Role.MOVABLE,
+                ),
             ),
         )
 

@@ -7,7 +7,8 @@ from typing import Any
 import torch
 
 from lgrl.envs.adapters.base import TaskAdapter
-from lgrl.envs.scene import ObjectFrames, SceneDescription, SceneObject
+from lgrl.envs.profile import TaskProfile, profile_with
+from lgrl.envs.scene import ObjectFrames, Role, SceneDescription, SceneObject
 from lgrl.envs.state import TaskState
 
 
@@ -16,13 +17,26 @@ class PegInsertionSideAdapter(TaskAdapter):
     maniskill_id = "PegInsertionSide-v1"
     instruction = "Pick up the peg and insert its head into the hole in the box from the side."
     default_episode_steps = 100
-    reference_episode_steps = 75
     object_attributes = {"Peg": "peg", "Hole": "box"}
-    graspable = {"Peg": None}
     # Peg and box sizes are drawn at reconfiguration, which costs 140 ms: every 10th reset keeps
     # the sizes varied (ManiSkill's default of 0 keeps one size per CPU worker for the whole run)
     # at ~1 % of the wall time of 75-step episodes.
     cpu_reconfiguration_freq = 10
+
+    def profile(self) -> TaskProfile:
+        return profile_with(
+            75,  # the LGRL reference's length (ManiSkill: 100)
+            primitive_params={
+                "transport": {
+                    # Deeper than the hole (ManiSkill's peg half-lengths reach 0.125 m).
+                    "pre_insert_distance": 0.16,
+                    # The hole's clearance is 3 mm, and a 0.02 rad tilt moves a peg head 0.2 m
+                    # from the TCP by 4 mm.
+                    "insert_tolerance": 0.003,
+                    "insert_rotation_tolerance": 0.02,
+                }
+            },
+        )
 
     def scene(self) -> SceneDescription:
         return SceneDescription(
@@ -44,6 +58,7 @@ class PegInsertionSideAdapter(TaskAdapter):
                         "minor_axis": "across the peg, horizontal when it lies on the table",
                         "z_axis": "across the peg, vertical when it lies on the table",
                     },
+                    Role.GRASPABLE,
                 ),
                 SceneObject(
                     "Hole",
@@ -56,6 +71,7 @@ class PegInsertionSideAdapter(TaskAdapter):
                         "insertion_axis": "the direction a peg travels when pushed into the hole",
                         "z_axis": "vertical axis of the box",
                     },
+                    Role.FIXED,
                 ),
             ),
         )

@@ -1,0 +1,85 @@
+"""The table of primitives by name: the only place plans, planners and the executor find them.
+
+The built-in ``pick`` and ``transport`` register on first use; a user's primitive registers with
+:func:`register_primitive` (a class decorator) before a plan that uses it is validated.
+"""
+
+from __future__ import annotations
+
+from functools import cache
+from typing import Annotated, Any, Union
+
+from pydantic import Field, TypeAdapter
+
+from lgrl.errors import LgrlError
+from lgrl.primitives.base import PlanStep, Primitive, PrimitiveCall
+
+_PRIMITIVES: dict[str, Primitive[Any, Any, Any]] = {}
+_BUILTINS_LOADED = False
+
+
+class UnknownPrimitiveError(LgrlError, KeyError):
+    def __str__(self) -> str:
+        return str(self.args[0])
+
+
+def _load_builtins() -> None:
+    global _BUILTINS_LOADED
+    if not _BUILTINS_LOADED:
+        _BUILTINS_LOADED = True
+        from lgrl.primitives import pick, transport  # noqa: F401  (they register themselves)
+
+
+def register_primitive(cls: type[Primitive[Any, Any, Any]]) -> type[Primitive[Any, Any, Any]]:
+    """Add a primitive class (usable as a decorator); a later one of the same name replaces it."""
+    _load_builtins()
+    _PRIMITIVES[cls.name] = cls()
+    _adapters.cache_clear()
+    return cls
+
+
+def primitives() -> dict[str, Primitive[Any, Any, Any]]:
+    """Every registered primitive by name, in registration order."""
+    _load_builtins()
+    return dict(_PRIMITIVES)
+
+
+def get_primitive(name: str) -> Primitive[Any, Any, Any]:
+    _load_builtins()
+    try:
+        return _PRIMITIVES[name]
+    except KeyError:
+        raise UnknownPrimitiveError(
+            f"unknown primitive {name!r}; primitives are {', '.join(_PRIMITIVES)}"
+        ) from None
+
+
+def primitive_of(step: PrimitiveCall) -> Primitive[Any, Any, Any]:
+    return get_primitive(step.name)
+
+
+@cache
+def _adapters() -> tuple[TypeAdapter[list[PrimitiveCall]], TypeAdapter[list[PlanStep]]]:
+    """Discriminated unions over the registered primitives' call and step schemas."""
+    calls = tuple(p.call_model for p in _PRIMITIVES.values())
+    steps = tuple(p.step_model for p in _PRIMITIVES.values())
+    return TypeAdapter(list[_tagged(calls)]), TypeAdapter(list[_tagged(steps)])  # type: ignore[valid-type]
+
+
+def _tagged(types: tuple[type[Any], ...]) -> Any:
+    """One schema, or a union of several told apart by their ``name``."""
+    if len(types) == 1:
+        return types[0]
+    return Annotated[Union[types], Field(discriminator="name")]  # noqa: UP007  (built at run time)
+
+
+def validate_calls(data: Any) -> list[PrimitiveCall]:
+    """Task-planner calls, each validated by its primitive's call schema."""
+    _load_builtins()
+    return _adapters()[0].validate_python(data)
+
+
+def validate_steps(data: Any) -> list[PlanStep]:
+    """Planned steps, each validated by its primitive's step schema."""
+    _load_builtins()
+    return _adapters()[1].validate_python(data)
