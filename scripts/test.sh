@@ -6,4 +6,5 @@ bash scripts/setup.sh
 export PATH="$PWD/.venv/bin:$PATH"
 ruff check src tests
 ruff format --check src tests
+mypy
 python -m pytest "$@"

@@ -2,6 +2,10 @@
 
 Everything is built from boxes and cylinders in code (no asset downloads). The saucepan is a
 kinematic body (pot + side handle); the lid is a dynamic disc with a cylindrical knob on top.
+
+The file is a complete lgrl task, written only against lgrl's public interface, the way a user's
+task file is (see ``docs/adding-a-task.md``): the ManiSkill env class, its adapter and its plan.
+lgrl finds it through the ``lgrl.tasks`` entry point in ``pyproject.toml``.
 """
 
 from __future__ import annotations
@@ -23,6 +27,12 @@ from mani_skill.utils.registration import register_env
 from mani_skill.utils.scene_builder.table import TableSceneBuilder
 from mani_skill.utils.structs.actor import Actor
 from mani_skill.utils.structs.pose import Pose
+
+from lgrl.envs import register_adapter
+from lgrl.envs.adapters import TaskAdapter
+from lgrl.envs.profile import TaskProfile
+from lgrl.envs.scene import ObjectFrames, Role, SceneDescription, SceneObject
+from lgrl.envs.state import TaskState
 
 # SAPIEN cylinders lie along their local x-axis; this rotation (90 deg about y) stands them up.
 _X_TO_Z = sapien.Pose(q=[math.cos(math.pi / 4), 0.0, math.sin(math.pi / 4), 0.0])
@@ -251,3 +261,128 @@ class TakeLidOffSaucepanEnv(BaseEnv):  # type: ignore[misc]  # BaseEnv is untype
         self, obs: Any, action: torch.Tensor, info: dict[str, Any]
     ) -> torch.Tensor:
         return self.compute_dense_reward(obs=obs, action=action, info=info) / 5.0
+
+
+@register_adapter
+class TakeLidOffSaucepanAdapter(TaskAdapter):
+    """Lid (graspable, by its knob) and Saucepan (fixed); the plan lifts the lid above the pan."""
+
+    task_id = "TakeLidOffSaucepan-v1"
+    maniskill_id = "TakeLidOffSaucepan-v1"
+    instruction = "Take the lid off the saucepan."
+    default_episode_steps = 50
+    object_attributes = {"Lid": "lid", "Saucepan": "saucepan"}
+    grasp_info_keys = {"Lid": "is_lid_grasped"}
+
+    def scene(self) -> SceneDescription:
+        lid = SceneObject(
+            "Lid",
+            "a flat round lid resting on the saucepan's rim, with a small cylindrical knob on top",
+            {
+                "centroid": "centre of the lid's disc",
+                "knob": "centre of the knob on top of the lid",
+            },
+            {
+                "z_axis": "the lid's normal, pointing up while it rests on the pan",
+                "x_axis": "a horizontal axis in the lid's plane",
+            },
+            Role.GRASPABLE,
+        )
+        pan = SceneObject(
+            "Saucepan",
+            "a saucepan fixed on the table, with a side handle; the lid covers its opening",
+            {
+                "centroid": "centre of the pot's base on the table",
+                "rim": "centre of the pot's opening, at the rim",
+                "above": "a point 12 cm above the centre of the rim, clear of the pot",
+            },
+            {
+                "z_axis": "the pot's vertical axis, pointing up",
+                "handle_axis": "horizontal, from the pot's centre towards its handle",
+            },
+            Role.FIXED,
+        )
+        return SceneDescription(self.task_id, self.instruction, (lid, pan))
+
+    def profile(self) -> TaskProfile:
+        return TaskProfile(episode_steps=50)
+
+    def extra_fields(self) -> tuple[tuple[str, tuple[int, ...]], ...]:
+        return (("knob_offset_z", (1,)), ("pan_height", (1,)))
+
+    def read_extra(self, env: Any) -> dict[str, torch.Tensor]:
+        n = env.num_envs
+        return {
+            "knob_offset_z": torch.full((n, 1), float(env.knob_offset_z), device=env.device),
+            "pan_height": torch.full((n, 1), float(env.pan_height), device=env.device),
+        }
+
+    def frames(self, state: TaskState) -> ObjectFrames:
+        zeros = torch.zeros_like(state["pan_height"])
+        knob = torch.cat([zeros, zeros, state["knob_offset_z"]], dim=-1)
+        rim = torch.cat([zeros, zeros, state["pan_height"]], dim=-1)
+        up = {"z_axis": (0.0, 0.0, 1.0)}
+        return {
+            "Lid": self.object_frame(
+                state.object_pose("Lid"),
+                {"centroid": (0.0, 0.0, 0.0), "knob": knob},
+                {**up, "x_axis": (1.0, 0.0, 0.0)},
+            ),
+            "Saucepan": self.object_frame(
+                state.object_pose("Saucepan"),
+                {"centroid": (0.0, 0.0, 0.0), "rim": rim, "above": rim + _ABOVE_RIM},
+                {**up, "handle_axis": (1.0, 0.0, 0.0)},
+            ),
+        }
+
+    def plan_data(self) -> dict[str, Any]:
+        return PLAN
+
+
+_ABOVE_RIM = torch.tensor([0.0, 0.0, 0.12])
+
+#: The shipped plan: authored by the lgrl developers from the scene above, not LLM output.
+PLAN: dict[str, Any] = {
+    "format": 1,
+    "task": "TakeLidOffSaucepan-v1",
+    "instruction": "Take the lid off the saucepan.",
+    "provenance": {
+        "source": "reference",
+        "author": "lgrl developers",
+        "note": "written by hand from the task's scene description; not LLM output",
+    },
+    "primitives": [
+        {
+            "name": "pick",
+            "object": "Lid",
+            "alternatives": [
+                {
+                    "description": "grasp the lid by its knob from above",
+                    "spec": {
+                        "position": "Lid.knob",
+                        "z_axis": "ABSOLUTE_VERTICAL",
+                        "x_axis": "DEFAULT",
+                    },
+                }
+            ],
+        },
+        {
+            "name": "transport",
+            "object": "Lid",
+            "target": "Saucepan",
+            "mode": "DEFAULT",
+            "alternatives": [
+                {
+                    "description": "lift the lid straight up, clear of the saucepan",
+                    "spec": {
+                        "object_keypoint": "Lid.centroid",
+                        "target_keypoint": "Saucepan.above",
+                        "aligned_axes": [],
+                        "approach_axis": "ABSOLUTE_VERTICAL",
+                        "offset": 0.0,
+                    },
+                }
+            ],
+        },
+    ],
+}
