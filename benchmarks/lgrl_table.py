@@ -1,4 +1,4 @@
-"""Train and evaluate the LGRL configurations of issue 4 and print one table of what was measured.
+"""Train and evaluate the LGRL configurations and print one table of what was measured.
 
     .venv/bin/python benchmarks/lgrl_table.py                     # every row (hours on 2 CPU cores)
     .venv/bin/python benchmarks/lgrl_table.py --only pick-td3,llm-only
@@ -6,8 +6,8 @@
 
 Runs live under ``--runs`` (default ``runs/benchmark``): a finished run is read back, an interrupted
 one resumes from its checkpoint, so the script can be stopped and started again. Episode lengths
-are the LGRL reference's (PickCube 30, StackCube 40, PegInsertionSide 75 control steps), because the
-figures are compared with the reference's. One seed; figures on a shared 2-core machine are noisy.
+are each task profile's: the LGRL reference's for PickCube 30, StackCube 40, PegInsertionSide 75
+control steps, because the figures are compared with the reference's; TakeLidOffSaucepan 50. One seed; figures on a shared 2-core machine are noisy.
 """
 
 from __future__ import annotations
@@ -19,7 +19,6 @@ from pathlib import Path
 
 from lgrl.envs.registry import get_adapter
 from lgrl.planning.store import load_plan
-from lgrl.residual.env import ResidualConfig
 from lgrl.train.config import TrainConfig
 from lgrl.train.evaluate import evaluate, make_eval_env
 from lgrl.train.rundir import RunDir
@@ -41,14 +40,16 @@ TRAIN_ROWS = (
     TrainRow("stack-td3", "StackCube-v1", "td3", 100_000, 0.90, 10_000),
     TrainRow("peg-td3", "PegInsertionSide-v1", "td3", 200_000, 0.0, 20_000),
     TrainRow("pick-ppo", "PickCube-v1", "ppo", 200_000, 0.90, 20_000),
+    TrainRow("lid-td3", "TakeLidOffSaucepan-v1", "td3", 50_000, 0.90, 5_000),
 )
-LLM_ONLY_TASKS = ("PickCube-v1", "StackCube-v1", "PegInsertionSide-v1")
+LLM_ONLY_TASKS = ("PickCube-v1", "StackCube-v1", "PegInsertionSide-v1", "TakeLidOffSaucepan-v1")
 
 
 def llm_only_success(task: str, episodes: int, seed: int) -> float:
     """The base policy with zero residual; alternatives drawn uniformly (no critic)."""
-    steps = get_adapter(task).reference_episode_steps
-    with make_eval_env(task, load_plan(task), steps, ResidualConfig(), None, seed=seed) as env:
+    profile = get_adapter(task).profile()
+    plan = load_plan(task)
+    with make_eval_env(task, plan, profile.episode_steps, profile.residual, None, seed=seed) as env:
         return evaluate(env, None, episodes, seed=seed).success_rate
 
 

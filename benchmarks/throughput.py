@@ -31,7 +31,9 @@ update per transition; SB3: ``train_freq=1, gradient_steps=num_envs``), policy d
 past ``learning_starts``, so the timed window is all training) and then timed over ``--steps`` env
 steps (summed over envs). The timed steps are split into ``--rounds`` rounds that run every row in
 turn (the order rotating), so a change in machine load touches all rows alike; the table gives each
-row's total steps / total wall time and the range of its per-round figures. Worker processes use
+row's total steps / total wall time and the range of its per-round figures, and the two ratios
+(ours / SB3, LGRL overhead) are reported as the median of their per-round values (8 rounds by
+default) beside the whole-run figure. Worker processes use
 one torch thread each in both stacks (lgrl's workers set it; the SB3 worker factory here does too).
 
 It then prints ours / SB3, the limit the training loop works against (the smaller of sim-only and
@@ -70,9 +72,9 @@ TARGET_OVERHEAD = 0.15
 def parse_args() -> argparse.Namespace:
     p = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     p.add_argument("--task", default="PickCube-v1", help="ManiSkill task id")
-    p.add_argument("--steps", type=int, default=2000, help="timed env steps per row (all envs)")
+    p.add_argument("--steps", type=int, default=4000, help="timed env steps per row (all envs)")
     p.add_argument(
-        "--rounds", type=int, default=4, help="interleaved rounds the steps are split in"
+        "--rounds", type=int, default=8, help="interleaved rounds the steps are split in"
     )
     p.add_argument("--warmup", type=int, default=512, help="untimed env steps before timing")
     p.add_argument("--num-envs", type=int, default=2, help="CPU worker processes")
@@ -484,14 +486,19 @@ def summarize(stats: dict, sb3_desc: str | None) -> dict:
         "ours_fraction_of_limit": plain / limit,
         "serial_bound_steps_per_s": serial,
         "ours_fraction_of_serial_bound": plain / serial,
-        # (wall per env step of LGRL) / (wall per env step of plain TD3) - 1
+        # (wall per env step of LGRL) / (wall per env step of plain TD3) - 1: the median over the
+        # interleaved rounds is the headline (robust to a round hit by a load spike), the
+        # whole-run ratio is given beside it.
+        "lgrl_overhead_median": float(np.median(overhead_rounds)),
         "lgrl_overhead": plain / lgrl - 1.0,
         "lgrl_overhead_per_round": overhead_rounds.tolist(),
         "lgrl_overhead_target_max": TARGET_OVERHEAD,
     }
     if sb3_desc is not None:
         summary["ours_over_sb3"] = plain / sps("sb3_td3")
-        summary["ours_over_sb3_per_round"] = (rounds("ours_td3") / rounds("sb3_td3")).tolist()
+        ratio_rounds = rounds("ours_td3") / rounds("sb3_td3")
+        summary["ours_over_sb3_median"] = float(np.median(ratio_rounds))
+        summary["ours_over_sb3_per_round"] = ratio_rounds.tolist()
         summary["ours_over_sb3_target_min"] = TARGET_RATIO
         summary["sb3_vec_env"] = sb3_desc
     return summary
@@ -530,7 +537,8 @@ def print_table(r: dict) -> None:
     if "ours_over_sb3" in s:
         print(f"SB3 env: {s['sb3_vec_env']}")
         print(
-            f"ours TD3 / SB3 TD3:            {s['ours_over_sb3']:.2f}x "
+            f"ours TD3 / SB3 TD3:            {s['ours_over_sb3']:.2f}x whole run, "
+            f"{s['ours_over_sb3_median']:.2f}x median of rounds "
             f"({span(s['ours_over_sb3_per_round'])}; target >= {s['ours_over_sb3_target_min']})"
         )
     print(
@@ -542,7 +550,8 @@ def print_table(r: dict) -> None:
         f"ours TD3 reaches {100 * s['ours_fraction_of_serial_bound']:.1f} %"
     )
     print(
-        f"LGRL overhead per env step:    {100 * s['lgrl_overhead']:+.1f} % "
+        f"LGRL overhead per env step:    {100 * s['lgrl_overhead_median']:+.1f} % median of "
+        f"{len(s['lgrl_overhead_per_round'])} rounds, {100 * s['lgrl_overhead']:+.1f} % whole run "
         f"({span(s['lgrl_overhead_per_round'], pct=True)}; "
         f"target <= {100 * s['lgrl_overhead_target_max']:.0f} %)"
     )

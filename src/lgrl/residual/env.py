@@ -20,6 +20,7 @@ from typing import Literal
 
 import numpy as np
 import torch
+from numpy.typing import NDArray
 
 from lgrl.envs.batched import BatchedEnv, StepResult
 from lgrl.envs.state import TaskState
@@ -28,7 +29,7 @@ from lgrl.primitives.base import Phase
 from lgrl.primitives.executor import PlanExecutor
 from lgrl.residual.config import ResidualConfig
 from lgrl.residual.rewards import success_bonus, velocity_penalty
-from lgrl.rl.seeding import derive_seed
+from lgrl.rl.seeding import derive_seed, make_generator
 from lgrl.selector import AffordanceSelector
 
 ValueFn = Callable[[torch.Tensor], torch.Tensor]
@@ -83,7 +84,9 @@ class ResidualEnv(BatchedEnv):
         #: its uncertainty scores), ``argmax`` takes the critic's best, ``uniform`` draws each
         #: alternative with equal probability (the LLM-only baseline: no critic, no preference).
         self.selection: Selection = selection
-        self._uniform = torch.Generator().manual_seed(derive_seed(seed, "uniform-alternatives"))
+        # The selector's own stream: uniform draws stay those of a selector that never left its
+        # warm-up (p ∝ c), as LLM-only figures before the selection modes were measured with.
+        self._uniform = make_generator(derive_seed(seed, "selector"), "cpu")
         self.executor = PlanExecutor(
             plan,
             env.adapter,
@@ -138,7 +141,8 @@ class ResidualEnv(BatchedEnv):
             with torch.no_grad():
                 values = self.value_fn(torch.cat([raw, feats], dim=-1)).reshape(batch, m)
         if self.selection == "uniform":
-            return torch.randint(m, (batch,), generator=self._uniform).to(goals.device)
+            u = torch.rand(batch, generator=self._uniform, dtype=torch.float64)
+            return (u * m).long().clamp(max=m - 1).to(goals.device)
         return self.selector.select(primitive, values, training=self.selection == "train")
 
     # ----------------------------------------------------------------- env API
@@ -205,7 +209,7 @@ class ResidualEnv(BatchedEnv):
         remaining = self.max_episode_steps - self._elapsed
         return reward + success_bonus(state.success.to(self.device), remaining, cfg)
 
-    def render(self) -> np.ndarray:
+    def render(self) -> NDArray[np.uint8]:
         return self.inner.render()
 
     def close(self) -> None:
