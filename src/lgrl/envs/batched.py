@@ -23,11 +23,12 @@ import functools
 import logging
 from abc import ABC, abstractmethod
 from dataclasses import dataclass, field
-from typing import Any, Literal
+from typing import Any, Literal, Self, SupportsFloat, cast
 
 import gymnasium as gym
 import numpy as np
 import torch
+from numpy.typing import NDArray
 
 from lgrl.envs.adapters import TaskAdapter
 from lgrl.envs.registry import get_adapter, load_task_module, task_module_sources
@@ -134,43 +135,44 @@ class BatchedEnv(ABC):
         return self.step(self._pending_action)
 
     @abstractmethod
-    def render(self) -> np.ndarray:
+    def render(self) -> NDArray[np.uint8]:
         """RGB frames (num_envs, H, W, 3) uint8; needs ``render_mode='rgb_array'``."""
 
     @abstractmethod
     def close(self) -> None: ...
 
-    def __enter__(self) -> BatchedEnv:
+    def __enter__(self) -> Self:
         return self
 
     def __exit__(self, *exc: object) -> None:
         self.close()
 
 
-class _StateInInfo(gym.Wrapper):
+class _StateInInfo(gym.Wrapper[Any, Any, Any, Any]):
     """Worker-side wrapper: adds the packed task state to every ``info`` (reset and step)."""
 
-    def __init__(self, env: gym.Env, adapter: TaskAdapter):
+    def __init__(self, env: gym.Env[Any, Any], adapter: TaskAdapter):
         super().__init__(env)
         self.adapter = adapter
         self.layout = adapter.layout()
-        self.control_dt = 1.0 / float(env.unwrapped.control_freq)
+        base: Any = env.unwrapped  # ManiSkill's BaseEnv (untyped)
+        self.control_dt = 1.0 / float(base.control_freq)
 
-    def _with_state(self, info: dict) -> dict:
+    def _with_state(self, info: dict[str, Any]) -> dict[str, Any]:
         state = self.adapter.read_state(self.env.unwrapped, info)
         info[STATE_INFO_KEY] = self.layout.pack(state)[0].numpy()
         return info
 
-    def reset(self, **kwargs: Any):
+    def reset(self, **kwargs: Any) -> tuple[Any, dict[str, Any]]:
         obs, info = self.env.reset(**kwargs)
         return obs, self._with_state(info)
 
-    def step(self, action: Any):
+    def step(self, action: Any) -> tuple[Any, SupportsFloat, bool, bool, dict[str, Any]]:
         obs, reward, terminated, truncated, info = self.env.step(action)
         return obs, reward, terminated, truncated, self._with_state(info)
 
 
-def _make_cpu_worker(spec: EnvSpec) -> gym.Env:
+def _make_cpu_worker(spec: EnvSpec) -> gym.Env[Any, Any]:
     import mani_skill.envs  # noqa: F401  (registers the ManiSkill tasks in this process)
     from mani_skill.utils.wrappers.gymnasium import CPUGymWrapper
 
@@ -200,7 +202,9 @@ class CpuBatchedEnv(BatchedEnv):
             else gym.vector.SyncVectorEnv(fns)
         )
         self._layout = self.adapter.layout()
-        self.obs_dim = int(np.prod(self._vec.single_observation_space.shape))
+        obs_shape = self._vec.single_observation_space.shape
+        assert obs_shape is not None, "ManiSkill's state observation space has a shape"
+        self.obs_dim = int(np.prod(obs_shape))
         self.control_dt = float(self._vec.get_attr("control_dt")[0])
 
     def _states(self, infos: Any) -> TaskState:
@@ -243,11 +247,11 @@ class CpuBatchedEnv(BatchedEnv):
             final_state=final_state,
         )
 
-    def render(self) -> np.ndarray:
+    def render(self) -> NDArray[np.uint8]:
         return np.stack(self._vec.call("render"))
 
     def close(self) -> None:
-        self._vec.close()
+        self._vec.close()  # type: ignore[no-untyped-call]  # gymnasium leaves close() unannotated
 
 
 class GpuBatchedEnv(BatchedEnv):
@@ -263,20 +267,24 @@ class GpuBatchedEnv(BatchedEnv):
             sim_backend="gpu",
             **spec.gym_kwargs(self.adapter, cpu=False),
         )
-        self._base = self._env.unwrapped
-        self.obs_dim = int(np.prod(self._base.single_observation_space.shape))
-        self.control_dt = 1.0 / float(self._base.control_freq)
+        base: Any = self._env.unwrapped  # ManiSkill's BaseEnv (untyped)
+        self._base = base
+        self.obs_dim = int(np.prod(base.single_observation_space.shape))
+        self.control_dt = 1.0 / float(base.control_freq)
 
     def reset(self, seed: int | None = None) -> tuple[torch.Tensor, TaskState]:
         obs, info = self._env.reset(seed=seed)
         return obs.float(), self.adapter.read_state(self._base, info)
 
     def step(self, action: torch.Tensor) -> StepResult:
-        obs, reward, terminated, truncated, info = self._env.step(action.to(self.device))
-        terminated = torch.as_tensor(terminated, device=self.device).bool().reshape(-1)
+        # ManiSkill's GPU env returns batched tensors where gymnasium's types say scalars.
+        obs, reward, term, trunc, info = cast(
+            tuple[Any, Any, Any, Any, dict[str, Any]], self._env.step(action.to(self.device))
+        )
+        terminated = torch.as_tensor(term, device=self.device).bool().reshape(-1)
         if self.spec.ignore_terminations:
             terminated = torch.zeros_like(terminated)
-        truncated = torch.as_tensor(truncated, device=self.device).bool().reshape(-1)
+        truncated = torch.as_tensor(trunc, device=self.device).bool().reshape(-1)
         truncated = truncated.expand_as(terminated)
         obs = obs.float()
         state = self.adapter.read_state(self._base, info)
@@ -289,11 +297,13 @@ class GpuBatchedEnv(BatchedEnv):
             state = self.adapter.read_state(self._base)
         return StepResult(obs, reward.float(), terminated, truncated, state, final_obs, final_state)
 
-    def render(self) -> np.ndarray:
-        return self._env.render().cpu().numpy()
+    def render(self) -> NDArray[np.uint8]:
+        # ManiSkill renders the whole batch as one (N, H, W, 3) uint8 tensor.
+        frames: NDArray[np.uint8] = cast(torch.Tensor, self._env.render()).cpu().numpy()
+        return frames
 
     def close(self) -> None:
-        self._env.close()
+        self._env.close()  # type: ignore[no-untyped-call]  # gymnasium leaves close() unannotated
 
 
 def make_env(

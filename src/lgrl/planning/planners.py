@@ -76,8 +76,11 @@ class LLMPlanner:
                 {"description": d, "spec": self.affordance(scene, context, call, d)}
                 for d in descriptions
             ]
+            # The step model types its alternatives (e.g. PickAlternative): let it validate them.
             step_type = primitive_of(call).step_model
-            steps.append(step_type(**call.model_dump(), alternatives=alternatives))
+            steps.append(
+                step_type.model_validate({**call.model_dump(), "alternatives": alternatives})
+            )
         return Plan(
             task=scene.task_id,
             instruction=instruction,
@@ -86,15 +89,16 @@ class LLMPlanner:
         )
 
     def provenance(self) -> Provenance:
-        return Provenance(
-            source="llm",
-            model=self.model,
-            date=datetime.now(UTC).date().isoformat(),
-            temperature=self.temperature,
-            prompts={
+        # Provenance allows extra keys; these two are recorded for LLM plans only.
+        extra: dict[str, Any] = {
+            "temperature": self.temperature,
+            "prompts": {
                 **{name: load_prompt(file).version for name, file in PROMPTS.items()},
                 **{name: p.affordance_prompt().version for name, p in primitives().items()},
             },
+        }
+        return Provenance(
+            source="llm", model=self.model, date=datetime.now(UTC).date().isoformat(), **extra
         )
 
     def task_plan(self, scene: SceneDescription, context: _Context) -> list[PrimitiveCall]:

@@ -54,9 +54,10 @@ def axis_problems(
     if ref == DEFAULT_AXIS:
         return [] if allow_default else [f"{where}: DEFAULT is not allowed here"]
     if ref in WORLD_AXES:
-        return (
-            [] if allow_world else [f"{where}: {ref} is a world axis; name an axis of {owners[0]}"]
-        )
+        if allow_world:
+            return []
+        owner = owners[0] if owners else "an object"
+        return [f"{where}: {ref} is a world axis; name an axis of {owner}"]
     obj, _, axis = ref.partition(".")
     if not axis:
         return [

@@ -9,7 +9,7 @@ belongs to its primitive (:mod:`lgrl.primitives`); these models dispatch on the 
 
 from __future__ import annotations
 
-from typing import Annotated, Any, Literal
+from typing import Annotated, Any, Final, Literal
 
 from pydantic import (
     BaseModel,
@@ -21,7 +21,7 @@ from pydantic import (
     field_validator,
 )
 
-PLAN_FORMAT = 1
+PLAN_FORMAT: Final = 1
 MAX_PRIMITIVES = 8
 MAX_ALTERNATIVES = 4
 

@@ -37,8 +37,8 @@ def render_scene(scene: SceneDescription) -> str:
             lines.append("  axes: none")
     lines += ["", "World axes (fixed):"]
     for name, vec in WORLD_AXES.items():
-        words = _WORLD_AXIS_WORDS.get(name)
-        lines.append(f"    {name}: {vec}" + (f", {words}" if words else ""))
+        meaning = _WORLD_AXIS_WORDS.get(name)
+        lines.append(f"    {name}: {vec}" + (f", {meaning}" if meaning else ""))
     lines.append(f"    {DEFAULT_AXIS}: leave the choice of this axis to the controller")
     if scene.notes:
         lines += ["", "Notes:"] + [f"- {note}" for note in scene.notes]

@@ -36,7 +36,7 @@ def pose_error(
 
 
 def _limit_norm(v: torch.Tensor, limit: torch.Tensor | float) -> torch.Tensor:
-    norm = v.norm(dim=-1, keepdim=True).clamp_min(1e-9)
+    norm: torch.Tensor = v.norm(dim=-1, keepdim=True).clamp_min(1e-9)  # Tensor.norm is unannotated
     limit = torch.as_tensor(limit, dtype=v.dtype, device=v.device).reshape(-1, 1)
     return v * (limit / norm).clamp(max=1.0)
 

@@ -68,6 +68,8 @@ class PickAlternative(Alternative):
 
 class PickStep(PlanStep, PickCall):
     name: Literal["pick"]  # PlanStep's plain ``str`` would shadow the call's tag
+    # Narrows PlanStep's list[Alternative] (list is invariant, so mypy calls it an incompatible
+    # override); pydantic validates the alternatives with this field.
     alternatives: list[PickAlternative] = Field(min_length=1, max_length=MAX_ALTERNATIVES)  # type: ignore[assignment]
 
 

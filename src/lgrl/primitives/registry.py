@@ -6,13 +6,15 @@ The built-in ``pick`` and ``transport`` register on first use; a user's primitiv
 
 from __future__ import annotations
 
+import types
 from functools import cache
 from typing import Annotated, Any, Union
 
 from pydantic import Field, TypeAdapter
 
 from lgrl.errors import LgrlError
-from lgrl.primitives.base import PlanStep, Primitive, PrimitiveCall
+from lgrl.planning.schemas import PlanStep, PrimitiveCall
+from lgrl.primitives.base import Primitive
 
 _PRIMITIVES: dict[str, Primitive[Any, Any, Any]] = {}
 _BUILTINS_LOADED = False
@@ -63,7 +65,12 @@ def _adapters() -> tuple[TypeAdapter[list[PrimitiveCall]], TypeAdapter[list[Plan
     """Discriminated unions over the registered primitives' call and step schemas."""
     calls = tuple(p.call_model for p in _PRIMITIVES.values())
     steps = tuple(p.step_model for p in _PRIMITIVES.values())
-    return TypeAdapter(list[_tagged(calls)]), TypeAdapter(list[_tagged(steps)])  # type: ignore[valid-type]
+    return TypeAdapter(_list_of(calls)), TypeAdapter(_list_of(steps))
+
+
+def _list_of(types_: tuple[type[Any], ...]) -> Any:
+    """``list[schema]`` of :func:`_tagged`, built at run time (so typed as ``Any``)."""
+    return types.GenericAlias(list, (_tagged(types_),))
 
 
 def _tagged(types: tuple[type[Any], ...]) -> Any:

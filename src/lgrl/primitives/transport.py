@@ -52,7 +52,7 @@ from lgrl.planning.schemas import (
     Strict,
 )
 from lgrl.planning.templates import PromptTemplate, load_prompt
-from lgrl.primitives.base import Candidates, Phase, PhaseRow, Primitive, StepContext
+from lgrl.primitives.base import Candidates, Phase, PhaseRow, Primitive, Speed, StepContext
 from lgrl.primitives.registry import register_primitive
 from lgrl.residual.rewards import RewardConfig, pose_errors, transport_reward
 from lgrl.robot import RobotDescription
@@ -104,6 +104,8 @@ class TransportAlternative(Alternative):
 
 class TransportStep(PlanStep, TransportCall):
     name: Literal["transport"]  # PlanStep's plain ``str`` would shadow the call's tag
+    # Narrows PlanStep's list[Alternative] (list is invariant, so mypy calls it an incompatible
+    # override); pydantic validates the alternatives with this field.
     alternatives: list[TransportAlternative] = Field(min_length=1, max_length=MAX_ALTERNATIVES)  # type: ignore[assignment]
 
 
@@ -244,14 +246,15 @@ class Transport(Primitive[TransportStep, TransportSpec, TransportParams]):
     def phase_rows(
         self, step: TransportStep, params: TransportParams, robot: RobotDescription
     ) -> dict[Phase, PhaseRow]:
-        pre, speed = {
+        approach: dict[TransportMode, tuple[float, Speed]] = {
             TransportMode.INSERT: (params.pre_insert_distance, "insert"),
             TransportMode.PLACE: (params.pre_place_distance, "fine"),
             TransportMode.DEFAULT: (0.0, "free"),
-        }[step.mode]
+        }
+        pre, speed = approach[step.mode]
         return {
             Phase.PRE: PhaseRow(pre, robot.gripper_closed),
-            Phase.APPROACH: PhaseRow(0.0, robot.gripper_closed, speed),  # type: ignore[arg-type]
+            Phase.APPROACH: PhaseRow(0.0, robot.gripper_closed, speed),
             Phase.GRIP: PhaseRow(0.0, robot.gripper_open),
             Phase.LIFT: PhaseRow(params.retreat_distance, robot.gripper_open),
         }

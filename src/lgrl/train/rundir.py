@@ -61,7 +61,10 @@ class RunDir:
                 f"{self.root} has no checkpoint ({self.checkpoint} is missing); train first"
             )
         try:
-            return torch.load(self.checkpoint, map_location="cpu", weights_only=True)
+            checkpoint: dict[str, Any] = torch.load(
+                self.checkpoint, map_location="cpu", weights_only=True
+            )
+            return checkpoint
         except Exception as err:
             raise RunDirError(
                 f"checkpoint {self.checkpoint} is corrupt ({type(err).__name__}); delete it to start over"

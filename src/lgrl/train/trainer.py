@@ -25,6 +25,7 @@ from lgrl.envs.batched import BatchedEnv, StepResult, make_env
 from lgrl.envs.registry import get_adapter, load_task_module
 from lgrl.errors import InvalidOptionError
 from lgrl.fileio import atomic_torch_save, atomic_write_text
+from lgrl.planning.schemas import Plan
 from lgrl.planning.store import load_plan, plan_to_json
 from lgrl.report.plots import plot_selector, plot_success
 from lgrl.report.video import write_mp4
@@ -174,7 +175,7 @@ class Trainer:
         eval_env: ResidualEnv,
         agent: Agent,
         selector: AffordanceSelector,
-        plan,
+        plan: Plan,
     ) -> TrainResult:
         cfg = self.config
         progress = self._restore(agent, selector) if self.resume else _Progress()
@@ -182,7 +183,7 @@ class Trainer:
             progress.llm_only = self._llm_only_success(plan)
         writer = SummaryWriter(str(self.run_dir.tensorboard))
         start_wall, start_step = time.perf_counter(), progress.step
-        recent: deque = deque(maxlen=50)
+        recent: deque[float] = deque(maxlen=50)
         obs, _ = env.reset(seed=cfg.seed + progress.step)
         ever = torch.zeros(env.num_envs, dtype=torch.bool)
         next_eval = (
@@ -252,7 +253,7 @@ class Trainer:
         )
         return progress
 
-    def _llm_only_success(self, plan) -> float:
+    def _llm_only_success(self, plan: Plan) -> float:
         """The base policy's success on the periodic-evaluation budget: the plot's dashed line."""
         cfg = self.config
         with make_eval_env(
@@ -266,7 +267,7 @@ class Trainer:
         agent: Agent,
         selector: AffordanceSelector,
         progress: _Progress,
-        recent: deque,
+        recent: deque[float],
         sps: float,
         final: bool,
     ) -> dict[str, float]:
@@ -302,7 +303,7 @@ class Trainer:
         )
 
     def _finish(
-        self, eval_env: ResidualEnv, agent: Agent, plan, progress: _Progress, wall: float
+        self, eval_env: ResidualEnv, agent: Agent, plan: Plan, progress: _Progress, wall: float
     ) -> TrainResult:
         cfg, rd = self.config, self.run_dir
         title = f"LGRL-{cfg.algo.upper()} on {cfg.task} (seed {cfg.seed})"
@@ -330,5 +331,5 @@ class Trainer:
         return result
 
 
-def _mean(values: deque) -> float:
+def _mean(values: deque[float]) -> float:
     return float(sum(values) / len(values)) if values else 0.0

@@ -94,7 +94,7 @@ class TaskAdapter(ABC):
         fields += [(f"grasped/{name}", (1,)) for name in self.graspable]
         return StateLayout(tuple(fields) + self.extra_fields())
 
-    def read_state(self, env: Any, info: dict | None = None) -> TaskState:
+    def read_state(self, env: Any, info: dict[str, Any] | None = None) -> TaskState:
         """Batched task state of the unwrapped ManiSkill env ``env``.
 
         ``info`` is the step's info dict when available: its ``success`` saves a second
