@@ -12,7 +12,7 @@ from lgrl.errors import UnknownTaskError
 from lgrl.llm.jsonparse import NoJSONError, extract_json
 from lgrl.planning import PlanFileError, load_plan, plan_to_json
 from lgrl.planning.scene_check import plan_problems, task_plan_problems
-from lgrl.planning.schemas import ModalityAnswer, TaskPlanAnswer, describe_validation_error
+from lgrl.planning.schemas import ModalityAnswer, Plan, TaskPlanAnswer, describe_validation_error
 from lgrl.planning.store import scene_for_task, shipped_plan_path
 from lgrl.primitives.pick import Pick, PickCall, PickSpec
 from lgrl.primitives.transport import Transport, TransportCall, TransportMode, TransportSpec
@@ -223,9 +223,11 @@ def test_shipped_plans_validate_and_round_trip(task_id):
     assert plan.task == task_id
     assert plan.provenance.source == "reference" and plan.provenance.author == "lgrl developers"
     assert plan_problems(scene_for_task(task_id), plan) == []
-    assert (
-        plan_to_json(plan) == shipped_plan_path(task_id).read_text()
-    )  # the planners' exact format
+    # The planners' exact format: a stored plan reads back equal, and the built-in tasks' files
+    # are byte for byte what saving gives (a task file may hold its plan as a dict instead).
+    assert Plan.model_validate_json(plan_to_json(plan)) == plan
+    if shipped_plan_path(task_id).exists():
+        assert plan_to_json(plan) == shipped_plan_path(task_id).read_text()
 
 
 def test_shipped_plan_contents():

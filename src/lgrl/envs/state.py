@@ -76,12 +76,3 @@ class TaskState(dict[str, torch.Tensor]):
     def index(self, rows: torch.Tensor) -> TaskState:
         """The state of a subset of envs (rows: indices or a boolean mask)."""
         return TaskState({k: v[rows] for k, v in self.items()})
-
-    def where(self, mask: torch.Tensor, other: TaskState) -> TaskState:
-        """Per env: this state where ``mask`` is True, else ``other``'s."""
-        return TaskState(
-            {
-                k: torch.where(mask.view(-1, *([1] * (v.dim() - 1))), v, other[k])
-                for k, v in self.items()
-            }
-        )

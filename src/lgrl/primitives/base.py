@@ -105,6 +105,8 @@ class StepContext:
     #: tracking and before the transitions (:meth:`measure`).
     distance: Tensor = dataclasses.field(init=False)
     angle: Tensor = dataclasses.field(init=False)
+    #: The position (N, 3) and rotation-vector (N, 3) errors they were measured from.
+    error: tuple[Tensor, Tensor] = dataclasses.field(init=False)
     #: Filled by the primitives: the next phase of each env, and which envs finished their step.
     next_phase: Tensor = dataclasses.field(init=False)
     done: Tensor = dataclasses.field(init=False)
@@ -114,8 +116,8 @@ class StepContext:
         self.done = torch.zeros_like(self.phase, dtype=torch.bool)
 
     def measure(self, target: Tensor) -> None:
-        pos_err, rot_err = pose_error(self.tcp, target)
-        self.distance, self.angle = pos_err.norm(dim=-1), rot_err.norm(dim=-1)
+        self.error = pose_error(self.tcp, target)
+        self.distance, self.angle = self.error[0].norm(dim=-1), self.error[1].norm(dim=-1)
 
     def reached(self, position: float, rotation: float) -> Tensor:
         return (self.distance < position) & (self.angle < rotation)
@@ -250,5 +252,5 @@ class Primitive(ABC, Generic[StepT, SpecT, ParamsT]):
         slots: Mapping[str, Tensor],
         config: RewardConfig,
     ) -> Tensor:
-        """Intrinsic reward (B,) of the B envs of ``state`` that run ``step`` (rows of ``goal``
-        and ``slots`` match them)."""
+        """Intrinsic reward (N,) of ``step`` for every env of ``state`` (the executor keeps the
+        rows of the envs that run it: computing all rows is cheaper than selecting them)."""

@@ -69,6 +69,7 @@ class PlanExecutor:
         overrides = self.config.primitive_params
         self.params = [p.make_params(overrides.get(p.name, {})) for p in self.primitives]
         self.num_primitives = len(self.steps)
+        self._objects = [s.object for s in self.steps]
         self.num_alternatives = [len(s.alternatives) for s in self.steps]
         n, d = num_envs, self.device
         self.primitive = torch.zeros(n, dtype=torch.long, device=d)
@@ -115,7 +116,8 @@ class PlanExecutor:
         for j, (primitive, step, params) in enumerate(self._bound()):
             primitive.track(step, ctx, self.primitive == j, params)
         self._refresh_targets()
-        if self._advance(state, ctx):
+        changed = self._advance(state, ctx)
+        if changed:
             self._refresh_targets()
         current = self.primitive.clamp(max=self.num_primitives - 1)
         speed_class = torch.where(self.finished, 0, self._tables["speed"][current, self.phase])
@@ -132,6 +134,8 @@ class PlanExecutor:
             self.gripper_goal,
             speeds,
             approach_axis=axis,
+            # Unchanged phases keep the targets the transitions were measured against.
+            error=None if changed else ctx.error,
         )
         self.phase_steps += 1
         return action
@@ -145,14 +149,10 @@ class PlanExecutor:
         current = self.primitive.clamp(max=self.num_primitives - 1)
         reward = torch.zeros(self.num_envs, device=self.device)
         for j, (primitive, step, _) in enumerate(self._bound()):
-            mask = current == j
-            if not mask.any():
-                continue
-            rows = mask.to(state.tcp_pose.device)
-            slots = {k: v[mask] for k, v in self.slots.items()}
-            reward[mask] = primitive.reward(
-                step, state.index(rows), self.goal[mask], slots, config
-            ).to(self.device)
+            here = current == j
+            if here.any():
+                value = primitive.reward(step, state, self.goal, self.slots, config)
+                reward = torch.where(here, value.to(self.device), reward)
         return reward
 
     # ------------------------------------------------------------------ internals
@@ -162,13 +162,10 @@ class PlanExecutor:
     def _object_positions(self, state: TaskState) -> torch.Tensor:
         """Position (N, 3) of the object the current step manipulates (last one when done)."""
         out = torch.zeros(self.num_envs, 3, device=self.device)
-        current = self.primitive.clamp(max=self.num_primitives - 1)
-        for j, step in enumerate(self.steps):
-            mask = current == j
-            if mask.any():
-                out[mask] = state.object_pose(step.object)[mask.to(state.tcp_pose.device), :3].to(
-                    self.device
-                )
+        current = self.primitive.clamp(max=self.num_primitives - 1).unsqueeze(-1)
+        for j, name in enumerate(self._objects):
+            position = state.object_pose(name)[:, :3].to(self.device)
+            out = torch.where(current == j, position, out)
         return out
 
     def _context(self, state: TaskState) -> StepContext:

@@ -49,15 +49,18 @@ def pd_action(
     gripper: torch.Tensor,
     speed_limit: torch.Tensor | float,
     approach_axis: torch.Tensor | None = None,
+    error: tuple[torch.Tensor, torch.Tensor] | None = None,
 ) -> torch.Tensor:
     """(N, 7) action driving the TCP towards ``target_pose``; direction is kept when saturating.
+
+    ``error``: :func:`pose_error` of ``tcp_pose`` to ``target_pose`` when the caller has it already.
 
     With ``approach_axis`` (N, 3 unit vectors; zero rows = none), ``speed_limit`` caps only the
     motion along the axis and the error across it is corrected at full speed: a slow guarded
     approach (grasp, place, insertion) would otherwise scale the small lateral correction down with
     the large axial one, and the arm drifts off the line (3 mm is a peg's clearance).
     """
-    pos_err, rot_err = pose_error(tcp_pose, target_pose)
+    pos_err, rot_err = error if error is not None else pose_error(tcp_pose, target_pose)
     linear = _limit_norm(gains.kp_position * pos_err, speed_limit)
     if approach_axis is not None:
         axial = (pos_err * approach_axis).sum(-1, keepdim=True) * approach_axis

@@ -52,7 +52,11 @@ def plot_selector(rows: list[dict[str, float]], path: Path, title: str) -> Path 
     if not primitives:
         return None
     fig, axes = plt.subplots(len(primitives), 3, figsize=(12, 3.2 * len(primitives)), squeeze=False)
-    labels = {"p": "selection probability p", "v": "value V (centred)", "c": "uncertainty c"}
+    labels = {
+        "p": "selection probability p",
+        "v": "critic value V (mean over selections)",
+        "c": "uncertainty c",
+    }
     for row_axes, j in zip(axes, primitives, strict=True):
         for ax, kind in zip(row_axes, "pvc", strict=True):
             for i, points in sorted(series.get((j, kind), {}).items()):
