@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import re
+import textwrap
 from pathlib import Path
 
 import matplotlib
@@ -36,10 +37,17 @@ def plot_success(
     return _save(fig, path)
 
 
-def plot_selector(rows: list[dict[str, float]], path: Path, title: str) -> Path | None:
+def plot_selector(
+    rows: list[dict[str, float]],
+    path: Path,
+    title: str,
+    names: list[tuple[str, list[str]]] | None = None,
+) -> Path | None:
     """Per-alternative selection probability p, value V and uncertainty c over training (Fig. 5).
 
-    Only primitives with more than one alternative are drawn; returns None when there are none.
+    ``names``: per primitive, its call (``pick(Peg)``) and its alternatives' descriptions, which
+    title the rows and label the curves. Only primitives with more than one alternative are drawn;
+    returns None when there are none.
     """
     series: dict[tuple[int, str], dict[int, list[tuple[float, float]]]] = {}
     for row in rows:
@@ -51,21 +59,32 @@ def plot_selector(rows: list[dict[str, float]], path: Path, title: str) -> Path 
     primitives = sorted({j for (j, _), alts in series.items() if len(alts) > 1})
     if not primitives:
         return None
-    fig, axes = plt.subplots(len(primitives), 3, figsize=(12, 3.2 * len(primitives)), squeeze=False)
+    fig, axes = plt.subplots(
+        len(primitives), 3, figsize=(13, 3.4 * len(primitives) + 0.6), squeeze=False
+    )
     labels = {
         "p": "selection probability p",
         "v": "critic value V (mean over selections)",
         "c": "uncertainty c",
     }
     for row_axes, j in zip(axes, primitives, strict=True):
+        call, descriptions = names[j] if names and j < len(names) else (f"primitive {j}", [])
         for ax, kind in zip(row_axes, "pvc", strict=True):
             for i, points in sorted(series.get((j, kind), {}).items()):
-                ax.plot([s for s, _ in points], [v for _, v in points], label=f"alternative {i}")
-            ax.set(xlabel="environment steps", ylabel=labels[kind], title=f"primitive {j}")
+                label = _wrap(descriptions[i]) if i < len(descriptions) else f"alternative {i}"
+                ax.plot([s for s, _ in points], [v for _, v in points], label=label)
+            ax.set(xlabel="environment steps", ylabel=labels[kind], title=f"step {j + 1}: {call}")
+            if kind == "p":
+                ax.set_ylim(-0.02, 1.02)
             ax.grid(alpha=0.3)
-            ax.legend()
+        row_axes[0].legend(fontsize="small")
     fig.suptitle(title)
     return _save(fig, path)
+
+
+def _wrap(text: str, width: int = 38) -> str:
+    """A description on lines of at most ``width`` characters, for a legend."""
+    return "\n".join(textwrap.wrap(text, width)) or text
 
 
 def _save(fig: Figure, path: Path) -> Path:

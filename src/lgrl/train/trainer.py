@@ -309,7 +309,8 @@ class Trainer:
         title = f"LGRL-{cfg.algo.upper()} on {cfg.task} (seed {cfg.seed})"
         rows, llm_only = progress.rows, float(progress.llm_only or 0.0)
         plot = plot_success(rows, llm_only, rd.plots / "success.png", title)
-        plot_selector(rows, rd.plots / "affordances.png", title)
+        names = [(s.signature(), [a.description for a in s.alternatives]) for s in plan.primitives]
+        plot_selector(rows, rd.plots / "affordances.png", title, names)
         if cfg.video_episodes > 0:
             with make_eval_env(
                 cfg.task, plan, self.episode_steps, self.residual, agent, render=True, seed=cfg.seed
