@@ -201,11 +201,12 @@ class ResidualEnv(BatchedEnv):
 
     def _reward(self, out: StepResult) -> torch.Tensor:
         """Intrinsic reward of the step that was acting, on the state the step reached, plus the
-        velocity penalty and the success bonus."""
+        velocity penalty, the task's external penalties and the success bonus."""
         cfg = self.config.reward
         state = out.final_state
         reward = self.executor.reward(state, cfg)
         reward += velocity_penalty(state["arm_qvel"].to(self.device), cfg)
+        reward += self.adapter.external_reward(state).to(self.device)
         remaining = self.max_episode_steps - self._elapsed
         return reward + success_bonus(state.success.to(self.device), remaining, cfg)
 

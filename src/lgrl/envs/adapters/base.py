@@ -66,6 +66,14 @@ class TaskAdapter(ABC):
         data: dict[str, Any] = json.loads(path.read_text(encoding="utf-8"))
         return data
 
+    def external_reward(self, state: TaskState) -> torch.Tensor:
+        """(N,) reward the task adds on top of LGRL's intrinsic rewards, e.g. penalties for
+        collisions or for breaking a constraint the planner is not told about (SPEC §2).
+
+        Computed from the task state (add what it needs with :meth:`extra_fields`); default 0.
+        """
+        return torch.zeros(state.num_envs, device=state.tcp_pose.device)
+
     @cached_property
     def graspable(self) -> tuple[str, ...]:
         """Objects the gripper may close on (from the scene's roles): the state has their flag."""
