@@ -4,7 +4,16 @@ from __future__ import annotations
 
 import argparse
 import json
+from collections.abc import Callable
 from pathlib import Path
+from typing import TYPE_CHECKING
+
+if TYPE_CHECKING:  # torch loads only when a command runs, not for --help
+    from lgrl.rl.base import Agent
+    from lgrl.train.config import TrainConfig
+
+#: Builds a run's agent once the env's observation size is known.
+AgentFactory = Callable[[int], "Agent"]
 
 
 def register(
@@ -53,22 +62,27 @@ def run(args: argparse.Namespace) -> int:
     from lgrl.report.video import write_mp4
     from lgrl.train.evaluate import attach_agent, evaluate, make_eval_env
 
-    adapter = get_adapter(args.task)
     if args.episodes < 1:
         raise InvalidOptionError(f"--episodes must be >= 1, got {args.episodes}")
-    profile = adapter.profile()
-    agent, residual, steps, plan_source = None, profile.residual, args.episode_steps, args.plan
+    factory: AgentFactory | None = None
+    config: TrainConfig | None = None
+    plan_source: str | None = args.plan
     if args.policy != "base":
         if args.plan:
             raise InvalidOptionError("--plan goes with --policy base; a run uses its own plan")
-        agent, config, plan_source = _load_run(Path(args.policy), args.task)
+        # Before the task lookup: a run reloads the task modules it was trained with.
+        factory, config, plan_source = _load_run(Path(args.policy), args.task)
+    profile = get_adapter(args.task).profile()
+    residual, steps = profile.residual, args.episode_steps
+    if config is not None:
         residual, steps = config.residual or residual, steps or config.episode_steps
     steps = steps or profile.episode_steps
     plan = load_plan(plan_source or args.task, expected_task=args.task)
     fixed = parse_alternatives(args.alternative, [len(p.alternatives) for p in plan.primitives])
+    agent: Agent | None = None
     with make_eval_env(args.task, plan, steps, residual, None, seed=args.seed) as env:
-        if agent is not None:
-            agent = agent(env.obs_dim)
+        if factory is not None:
+            agent = factory(env.obs_dim)
             attach_agent(env, agent)
         env.fixed_alternatives = fixed
         result = evaluate(env, agent, args.episodes, seed=args.seed)
@@ -113,7 +127,7 @@ def parse_alternatives(specs: list[str], num_alternatives: list[int]) -> dict[in
     return fixed
 
 
-def _load_run(root: Path, task: str):
+def _load_run(root: Path, task: str) -> tuple[AgentFactory, TrainConfig, str]:
     """(agent factory taking obs_dim, config, plan path) of a run directory; one-line errors."""
     import torch
 
@@ -146,7 +160,7 @@ def _load_run(root: Path, task: str):
     if not run_dir.plan.exists():
         raise RunDirError(f"{root} is not a run directory: plan.json is missing")
 
-    def factory(obs_dim: int):
+    def factory(obs_dim: int) -> Agent:
         action_dim = get_adapter(config.task).robot.action_dim
         agent = build_agent(config, obs_dim, action_dim, torch.device("cpu"))
         agent.load_state_dict(checkpoint["agent"])

@@ -13,7 +13,7 @@ import argparse
 import importlib
 import sys
 
-from lgrl.errors import LgrlError
+from lgrl.errors import LgrlError, UnknownTaskError
 
 COMMAND_MODULES = ("doctor", "tasks", "rollout", "plan", "train", "eval")
 
@@ -56,7 +56,10 @@ def main(argv: list[str] | None = None) -> int:
                 load_task_module(source)
         return int(args.func(args) or 0)
     except LgrlError as err:
-        print(f"lgrl {args.command}: error: {err}", file=sys.stderr)
+        hint = ""
+        if isinstance(err, UnknownTaskError) and not args.task_module:
+            hint = " (a task defined in a file needs --task-module FILE)"
+        print(f"lgrl {args.command}: error: {err}{hint}", file=sys.stderr)
         return err.exit_code
     except KeyboardInterrupt:
         print(f"lgrl {args.command}: interrupted", file=sys.stderr)

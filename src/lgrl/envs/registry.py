@@ -19,6 +19,8 @@ import hashlib
 import importlib
 import importlib.util
 import sys
+from collections.abc import Iterator
+from contextlib import contextmanager
 from importlib.metadata import entry_points
 from pathlib import Path
 from typing import TYPE_CHECKING
@@ -33,8 +35,8 @@ ENTRY_POINT_GROUP = "lgrl.tasks"
 _ADAPTERS: dict[str, type[TaskAdapter]] = {}
 #: Task ids in registration order.
 _TASK_IDS: list[str] = []
-#: Task files loaded with --task-module, as absolute paths, in load order.
-_TASK_FILES: list[str] = []
+#: Task modules loaded with --task-module (files as absolute paths, or module names), in load order.
+_TASK_SOURCES: list[str] = []
 _DISCOVERED = False
 
 
@@ -51,7 +53,11 @@ def register_adapter(cls: type[TaskAdapter]) -> type[TaskAdapter]:
 
 
 def _discover() -> None:
-    """Register the built-in tasks and import every ``lgrl.tasks`` entry point, once."""
+    """Register the built-in tasks and import every ``lgrl.tasks`` entry point, once.
+
+    A task registered before this runs (a module imported directly, e.g. a task file run as a
+    script) keeps its adapter: the built-ins never replace one of the same id.
+    """
     global _DISCOVERED
     if _DISCOVERED:
         return
@@ -59,7 +65,8 @@ def _discover() -> None:
     from lgrl.envs.adapters import PegInsertionSideAdapter, PickCubeAdapter, StackCubeAdapter
 
     for cls in (PickCubeAdapter, StackCubeAdapter, PegInsertionSideAdapter):
-        register_adapter(cls)
+        if cls.task_id not in _ADAPTERS:
+            register_adapter(cls)
     for entry in entry_points(group=ENTRY_POINT_GROUP):
         try:
             entry.load()
@@ -89,23 +96,47 @@ def load_task_module(source: str) -> None:
     """Import a task module: a ``.py`` file path, or an importable module name.
 
     A file is imported under a name derived from its absolute path, so loading it twice (the CLI,
-    then a worker) runs it once per process.
+    then a worker) runs it once per process. A module that fails to import registers nothing:
+    the tasks it registered before failing are removed again.
     """
     _discover()
     path = Path(source)
-    if source.endswith(".py") or path.exists():
-        resolved = str(path.resolve())
-        if resolved in _TASK_FILES:
-            return
-        if not path.is_file():
-            raise TaskModuleError(f"task module {source} does not exist")
-        digest = hashlib.sha256(resolved.encode()).hexdigest()[:12]
-        name = f"lgrl_user_task_{path.stem}_{digest}"
-        spec = importlib.util.spec_from_file_location(name, resolved)
-        if spec is None or spec.loader is None:
-            raise TaskModuleError(f"task module {source} cannot be imported as Python")
-        module = importlib.util.module_from_spec(spec)
-        sys.modules[name] = module
+    if source.endswith(".py") or path.is_file():
+        _load_task_file(source, path)
+        return
+    if source in _TASK_SOURCES:
+        return
+    with _registrations_undone_on_error():
+        try:
+            importlib.import_module(source)
+        except ImportError as err:
+            hint = f" ({source} is a directory: name a .py file)" if path.is_dir() else ""
+            raise TaskModuleError(
+                f"task module {source!r} cannot be imported: {err}{hint}"
+            ) from err
+        except Exception as err:
+            raise TaskModuleError(
+                f"task module {source!r} failed to import: {type(err).__name__}: {err}"
+            ) from err
+    _TASK_SOURCES.append(source)
+
+
+def _load_task_file(source: str, path: Path) -> None:
+    resolved = str(path.resolve())
+    if resolved in _TASK_SOURCES:
+        return
+    if not path.exists():
+        raise TaskModuleError(f"task module {source} does not exist")
+    if not path.is_file():
+        raise TaskModuleError(f"task module {source} is not a file")
+    digest = hashlib.sha256(resolved.encode()).hexdigest()[:12]
+    name = f"lgrl_user_task_{path.stem}_{digest}"
+    spec = importlib.util.spec_from_file_location(name, resolved)
+    if spec is None or spec.loader is None:
+        raise TaskModuleError(f"task module {source} cannot be imported as Python")
+    module = importlib.util.module_from_spec(spec)
+    sys.modules[name] = module
+    with _registrations_undone_on_error():
         try:
             spec.loader.exec_module(module)
         except Exception as err:
@@ -113,14 +144,23 @@ def load_task_module(source: str) -> None:
             raise TaskModuleError(
                 f"task module {source} failed to import: {type(err).__name__}: {err}"
             ) from err
-        _TASK_FILES.append(resolved)
-        return
+    _TASK_SOURCES.append(resolved)
+
+
+@contextmanager
+def _registrations_undone_on_error() -> Iterator[None]:
+    """Restore the adapter table if the body raises (a half-imported module's tasks go)."""
+    adapters, ids = dict(_ADAPTERS), list(_TASK_IDS)
     try:
-        importlib.import_module(source)
-    except ImportError as err:
-        raise TaskModuleError(f"task module {source!r} cannot be imported: {err}") from err
+        yield
+    except BaseException:
+        _ADAPTERS.clear()
+        _ADAPTERS.update(adapters)
+        _TASK_IDS[:] = ids
+        raise
 
 
 def task_module_sources() -> tuple[str, ...]:
-    """The task files loaded in this process (to load again in worker processes)."""
-    return tuple(_TASK_FILES)
+    """The task modules loaded in this process (files and module names), to load again in worker
+    processes."""
+    return tuple(_TASK_SOURCES)
