@@ -5,9 +5,11 @@ them)."""
 from __future__ import annotations
 
 import json
+import os
 import subprocess
 import sys
 import time
+from pathlib import Path
 
 import pytest
 
@@ -75,3 +77,38 @@ def test_print_start_up_times(capsys: pytest.CaptureFixture[str]) -> None:
         print()
         for command, seconds in times.items():
             print(f"  lgrl {command:<14} {seconds:.2f} s (best of 3)")
+
+
+def test_a_current_task_listing_imports_no_torch_and_a_changed_task_file_refreshes_it(
+    tmp_path: Path,
+) -> None:
+    """``lgrl tasks`` caches its listing keyed by the files tasks are defined in."""
+    from test_user_tasks import TASK_FILE, TASK_ID
+
+    task = tmp_path / "cached_task.py"
+    task.write_text(TASK_FILE, encoding="utf-8")
+    env = {**os.environ, "LGRL_CACHE_DIR": str(tmp_path / "cache")}
+    code = (
+        "import sys, contextlib, io, json\n"
+        "from lgrl.cli.main import main\n"
+        "out = io.StringIO()\n"
+        "with contextlib.redirect_stdout(out):\n"
+        f"    assert main(['tasks', '--json', '--task-module', {str(task)!r}]) == 0\n"
+        "ids = [e['id'] for e in json.loads(out.getvalue())]\n"
+        "print(json.dumps({'ids': ids, 'torch': 'torch' in sys.modules}))\n"
+    )
+
+    def listing() -> dict[str, object]:
+        proc = subprocess.run(
+            [sys.executable, "-c", code], capture_output=True, text=True, timeout=300, env=env
+        )
+        assert proc.returncode == 0, proc.stderr
+        found: dict[str, object] = json.loads(proc.stdout.strip().splitlines()[-1])
+        return found
+
+    cold, warm = listing(), listing()
+    assert TASK_ID in cold["ids"] and cold["torch"]  # type: ignore[operator]
+    assert warm == {"ids": cold["ids"], "torch": False}
+    renamed = TASK_ID.replace("-v1", "Renamed-v1")
+    task.write_text(TASK_FILE.replace(TASK_ID, renamed), encoding="utf-8")
+    assert renamed in listing()["ids"]  # type: ignore[operator]

@@ -49,7 +49,7 @@ def main(argv: list[str] | None = None) -> int:
     parser = build_parser()
     args = parser.parse_args(argv)
     try:
-        if args.task_module:
+        if args.task_module and not getattr(args, "loads_task_modules", False):
             from lgrl.envs.registry import load_task_module
 
             for source in args.task_module:

@@ -4,9 +4,6 @@ from __future__ import annotations
 
 import argparse
 import json
-import sys
-from pathlib import Path
-from typing import Any
 
 
 def register(
@@ -23,34 +20,19 @@ def register(
         "from lgrl, from installed packages ('lgrl.tasks' entry points) and from --task-module.",
     )
     p.add_argument("--json", action="store_true", help="print a JSON list")
-    p.set_defaults(func=run)
-
-
-def task_entries() -> list[dict[str, Any]]:
-    from lgrl.envs.registry import get_adapter, task_ids
-
-    entries = []
-    for task_id in task_ids():
-        adapter = get_adapter(task_id)
-        entry = adapter.scene().to_dict()
-        entry["maniskill_id"] = adapter.maniskill_id
-        entry["maniskill_episode_steps"] = adapter.default_episode_steps
-        entry["episode_steps"] = adapter.profile().episode_steps
-        entry["module"] = type(adapter).__module__
-        entry["source"] = _source_file(type(adapter).__module__)
-        entries.append(entry)
-    return entries
-
-
-def _source_file(module: str) -> str | None:
-    """The file a task's adapter is defined in (a task file's module name is made up)."""
-    found = sys.modules.get(module)
-    path = getattr(found, "__file__", None)
-    return str(Path(path).resolve()) if path else None
+    p.add_argument(
+        "--refresh",
+        action="store_true",
+        help="rebuild the cached listing (it is rebuilt by itself when a task's file changes)",
+    )
+    # The listing loads --task-module files itself, and only when its cache is out of date.
+    p.set_defaults(func=run, loads_task_modules=True)
 
 
 def run(args: argparse.Namespace) -> int:
-    entries = task_entries()
+    from lgrl.envs.catalog import task_entries
+
+    entries = task_entries(args.task_module, refresh=args.refresh)
     if args.json:
         print(json.dumps(entries, indent=2))
         return 0
