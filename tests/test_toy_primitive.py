@@ -225,14 +225,12 @@ class Push(Primitive[PushStep, PushSpec, PushParams]):
 @pytest.fixture
 def push_registered() -> Iterator[Push]:
     """``push`` registered for one test; the registry is restored afterwards."""
-    saved = primitives()  # loads the built-ins first
+    assert "push" not in primitives()
     register_primitive(Push)
     try:
         yield registry.get_primitive("push")
     finally:
-        registry._PRIMITIVES.clear()
-        registry._PRIMITIVES.update(saved)
-        registry._adapters.cache_clear()
+        registry.unregister_primitive("push")
 
 
 def push_plan(**changes: Any) -> dict[str, Any]:

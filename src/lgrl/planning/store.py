@@ -76,13 +76,15 @@ def load_plan(
     scene: SceneDescription | None = None,
     expected_task: str | None = None,
 ) -> Plan:
-    """A validated plan from a file path, or the shipped plan of a task id.
+    """A validated plan from a file path, or the shipped plan of a task id (a name that is
+    neither path-like nor an existing file).
 
     ``expected_task``: the task the caller runs; a plan made for another task is refused, naming
     both (before the scene checks, whose messages would be confusing for the wrong scene).
     """
     text = os.fspath(task_or_path)
-    if isinstance(task_or_path, os.PathLike) or text.endswith(".json") or os.sep in text:
+    as_path = isinstance(task_or_path, os.PathLike) or text.endswith(".json") or os.sep in text
+    if as_path or Path(text).is_file():
         data, source = _read_plan_file(Path(text)), f"plan file {text}"
     else:
         data, source = _shipped_plan_data(text), f"the shipped plan of {text}"

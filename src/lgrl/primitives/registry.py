@@ -40,6 +40,14 @@ def register_primitive(cls: type[Primitive[Any, Any, Any]]) -> type[Primitive[An
     return cls
 
 
+def unregister_primitive(name: str) -> None:
+    """Remove a primitive (e.g. one a test registered); unknown names are an error."""
+    _load_builtins()
+    get_primitive(name)
+    del _PRIMITIVES[name]
+    _adapters.cache_clear()
+
+
 def primitives() -> dict[str, Primitive[Any, Any, Any]]:
     """Every registered primitive by name, in registration order."""
     _load_builtins()
