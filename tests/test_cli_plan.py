@@ -39,6 +39,30 @@ def test_json_shows_two_pick_alternatives_for_the_peg(capsys):
     assert "LLM calls: 0" in out.err
 
 
+def test_table_one_lists_every_task_with_its_alternatives(capsys):
+    assert main(["plan", "--all", "--table", "--json"]) == 0
+    rows = json.loads(capsys.readouterr().out)
+    peg = [r for r in rows if r["task"] == "PegInsertionSide-v1"]
+    assert [(r["primitive"], len(r["alternatives"])) for r in peg] == [
+        ("pick(Peg)", 2),
+        ("transport(Peg, Hole, mode=INSERT)", 1),
+    ]
+    assert {"PickCube-v1", "StackCube-v1", "TakeLidOffSaucepan-v1"} <= {r["task"] for r in rows}
+    assert main(["plan", "--all", "--table"]) == 0
+    text = capsys.readouterr().out
+    assert text.startswith("task") and "b) grasp the peg from above close to its end" in text
+
+
+@pytest.mark.parametrize(
+    ("argv", "words"),
+    [([], "a task id or --all"), (["PickCube-v1", "--all"], "not both"),
+     (["--all", "--out", "x.json"], "--all goes without")],
+)  # fmt: skip
+def test_plan_all_refuses_impossible_combinations(argv, words, capsys):
+    assert main(["plan", *argv]) == 2
+    assert words in capsys.readouterr().err
+
+
 def test_readable_output(capsys):
     assert main(["plan", "StackCube-v1"]) == 0
     out = capsys.readouterr().out

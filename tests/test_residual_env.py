@@ -31,13 +31,16 @@ def test_zero_residual_applies_the_base_action_and_observation_layout() -> None:
 
 
 def test_the_critic_chooses_the_pick_alternative() -> None:
-    """With a value function that prefers grasping near the peg's end, evaluation picks it."""
+    """With a value function that prefers grasping near the peg's end, evaluation picks it (once
+    both grasps have training outcomes that the evaluation rule accepts)."""
     plan = load_plan("PegInsertionSide-v1")
     descriptions = [a.description for a in plan.primitives[0].alternatives]
     assert len(descriptions) == 2
     inner = make_env("PegInsertionSide-v1", 1, max_episode_steps=75)
-    selector = AffordanceSelector([2, 1], SelectorConfig(warmup_episodes=0))
-    with ResidualEnv(inner, plan, selector=selector, selection="argmax") as env:
+    selector = AffordanceSelector([2, 1], SelectorConfig(warmup_episodes=0, eval_min_episodes=1))
+    # Both grasps ended a training episode with success: the evaluation rule trusts the critic.
+    selector.record_outcomes(torch.tensor([[0, 0], [1, 0]]), torch.tensor([True, True]))
+    with ResidualEnv(inner, plan, selector=selector, selection="evaluate") as env:
         obs_dim = inner.obs_dim
         _, state = env.reset(seed=0)
         end = env.adapter.frames(state)["Peg"].keypoint_world("near_end")

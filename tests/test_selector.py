@@ -190,3 +190,54 @@ def test_bad_inputs_are_refused() -> None:
         sel.select(1, torch.zeros(4, 2))
     with pytest.raises(ValueError):
         SelectorConfig(c_min=0.0)
+
+
+def _outcomes(sel: AffordanceSelector, alternative: int, successes: list[bool]) -> None:
+    chosen = torch.full((len(successes), 1), alternative)
+    sel.record_outcomes(chosen, torch.tensor(successes))
+
+
+def test_evaluation_draws_uniformly_until_every_alternative_has_outcomes() -> None:
+    """An untrained critic that prefers alternative 1 cannot make evaluation pick it every time."""
+    sel = trained([2], eval_min_episodes=5)
+    values = torch.tensor([[0.0, 5.0]]).expand(400, 2)
+    uniform = torch.Generator().manual_seed(0)
+    _outcomes(sel, 0, [True] * 5)  # alternative 1 has no outcomes yet
+    assert not sel.trusted(0)
+    picks = sel.select_for_evaluation(0, values, uniform)
+    assert 0.4 < picks.float().mean() < 0.6
+    c_before = sel.c[0].clone()
+    _outcomes(sel, 1, [False] * 5)
+    assert sel.trusted(0) and torch.equal(sel.c[0], c_before)
+
+
+def test_trusted_evaluation_takes_the_critics_best_among_alternatives_that_work() -> None:
+    sel = trained([3], eval_min_episodes=4, eval_margin=0.1)
+    _outcomes(sel, 0, [True, True, True, False])  # 0.75
+    _outcomes(sel, 1, [False] * 4)  # 0.0: training showed it fails
+    _outcomes(sel, 2, [True, True, False, True])  # 0.75
+    uniform = torch.Generator().manual_seed(0)
+    # The critic's favourite is the failing alternative 1: excluded; 2 beats 0 among the rest.
+    values = torch.tensor([[0.0, 9.0, 1.0], [2.0, 9.0, 1.0]])
+    assert sel.select_for_evaluation(0, values, uniform).tolist() == [2, 0]
+    assert sel.outcome_rate[0].tolist() == pytest.approx([0.75, 0.0, 0.75])
+
+
+def test_recent_success_follows_a_window_of_episodes() -> None:
+    sel = trained([2], outcome_window=4)
+    _outcomes(sel, 0, [False] * 20 + [True] * 20)
+    assert sel.outcome_rate[0][0] > 0.99 and sel.outcome_count[0][0] == 40
+
+
+def test_outcomes_survive_a_checkpoint_and_old_checkpoints_load() -> None:
+    sel = trained([2])
+    _outcomes(sel, 1, [True, False])
+    state = sel.state_dict()
+    again = trained([2])
+    again.load_state_dict(state)
+    assert torch.equal(again.outcome_count[0], sel.outcome_count[0])
+    assert torch.equal(again.outcome_rate[0], sel.outcome_rate[0])
+    old = {k: v for k, v in state.items() if not k.startswith("outcome")}
+    fresh = trained([2])
+    fresh.load_state_dict(old)
+    assert fresh.outcome_count[0].tolist() == [0.0, 0.0]

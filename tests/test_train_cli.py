@@ -124,6 +124,21 @@ def test_eval_base_policy_with_one_fixed_alternative() -> None:
     assert proc.returncode == 0, proc.stderr
     summary = json.loads(proc.stdout)
     assert summary["alternatives"] == {"0": 1} and summary["episodes"] == 2
+    # Success per chosen alternative: all episodes took the pinned near-end grasp.
+    (row,) = summary["by_alternative"]
+    assert (row["primitive"], row["alternative"], row["episodes"]) == (0, 1, 2)
+    assert row["description"].startswith("grasp the peg from above close to its end")
+    assert row["success_rate"] in (0.0, 0.5, 1.0)
+
+
+def test_eval_reports_success_per_alternative_drawn_uniformly() -> None:
+    proc = run_lgrl(
+        "eval", "PegInsertionSide-v1", "--policy", "base", "--episodes", "4", "--json"
+    )  # fmt: skip
+    assert proc.returncode == 0, proc.stderr
+    rows = json.loads(proc.stdout)["by_alternative"]
+    assert sum(r["episodes"] for r in rows) == 4 and {r["primitive"] for r in rows} == {0}
+    assert {r["alternative"] for r in rows} <= {0, 1}
 
 
 @pytest.mark.parametrize(

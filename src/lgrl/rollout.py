@@ -1,7 +1,7 @@
 """Run whole episodes of a batched env under a policy and collect per-episode outcomes.
 
 Shared by ``lgrl rollout`` and evaluation: a policy is any callable mapping (obs, state) to
-(num_envs, 7) actions. Episodes are counted as they finish in any env, so with N envs the last batch
+(num_envs, action_dim) actions. Episodes are counted as they finish in any env, so with N envs the last batch
 may overshoot; exactly ``episodes`` outcomes are returned.
 """
 
@@ -16,6 +16,7 @@ from numpy.typing import NDArray
 
 from lgrl.envs.batched import BatchedEnv
 from lgrl.envs.state import TaskState
+from lgrl.robot import PANDA
 
 Policy = Callable[[torch.Tensor, TaskState], torch.Tensor]
 
@@ -28,6 +29,9 @@ class RolloutResult:
     returns: list[float] = field(default_factory=list)
     lengths: list[int] = field(default_factory=list)
     frames: list[NDArray[np.uint8]] = field(default_factory=list)  # env 0's RGB (H, W, 3)
+    #: Per episode, the alternative each primitive took (envs that report ``info["chosen"]``,
+    #: i.e. the residual env; empty otherwise).
+    choices: list[tuple[int, ...]] = field(default_factory=list)
 
     @property
     def episodes(self) -> int:
@@ -45,11 +49,18 @@ class RolloutResult:
             "mean_length": float(np.mean(self.lengths)) if self.lengths else 0.0,
         }
 
+    def by_alternative(self, primitive: int) -> dict[int, tuple[int, float]]:
+        """Alternative of ``primitive`` -> (episodes that took it, their success rate)."""
+        out: dict[int, list[bool]] = {}
+        for chosen, success in zip(self.choices, self.successes, strict=True):
+            out.setdefault(chosen[primitive], []).append(success)
+        return {i: (len(v), float(np.mean(v))) for i, v in sorted(out.items())}
+
 
 def zero_policy(obs: torch.Tensor, state: TaskState) -> torch.Tensor:
     """Hold still with the gripper open."""
-    action = torch.zeros(obs.shape[0], 7, device=obs.device)
-    action[:, 6] = 1.0
+    action = torch.zeros(obs.shape[0], PANDA.action_dim, device=obs.device)
+    action[:, PANDA.gripper_index] = PANDA.gripper_open
     return action
 
 
@@ -57,7 +68,8 @@ def random_policy(seed: int = 0) -> Policy:
     generator = torch.Generator().manual_seed(seed)
 
     def act(obs: torch.Tensor, state: TaskState) -> torch.Tensor:
-        return (torch.rand(obs.shape[0], 7, generator=generator) * 2 - 1).to(obs.device)
+        action = torch.rand(obs.shape[0], PANDA.action_dim, generator=generator) * 2 - 1
+        return action.to(obs.device)
 
     return act
 
@@ -94,6 +106,8 @@ def run_episodes(
             result.successes.append(bool(ever_success[i]))
             result.returns.append(float(returns[i]))
             result.lengths.append(int(lengths[i]))
+            if "chosen" in step.info:
+                result.choices.append(tuple(int(c) for c in step.info["chosen"][i].tolist()))
             if on_episode:
                 on_episode(result)
         done = step.done.cpu()

@@ -46,6 +46,14 @@ class SelectorConfig:
     """finished episodes during which choices follow c only (the critic is still meaningless)"""
     value_clip: float = 1.0
     """centred values are clipped to [-value_clip, value_clip] before exp(beta * .)"""
+    eval_min_episodes: int = 20
+    """evaluation trusts the critic on a primitive only once each of its alternatives has ended
+    this many training episodes; until then it draws uniformly, as the LLM-only policy does"""
+    eval_margin: float = 0.1
+    """evaluation takes the critic's argmax among the alternatives whose recent training success
+    is within this of the best alternative's"""
+    outcome_window: int = 100
+    """recent training success per alternative averages over about this many episodes"""
 
     def __post_init__(self) -> None:
         if self.beta < 0 or not 0.0 <= self.alpha < 1.0:
@@ -54,6 +62,8 @@ class SelectorConfig:
             raise ValueError("need 0 < c_min <= c_init")
         if self.warmup_episodes < 0 or self.value_clip <= 0:
             raise ValueError("need warmup_episodes >= 0 and value_clip > 0")
+        if self.eval_min_episodes < 0 or self.eval_margin < 0 or self.outcome_window < 1:
+            raise ValueError("need eval_min_episodes >= 0, eval_margin >= 0, outcome_window >= 1")
 
 
 class AffordanceSelector:
@@ -79,6 +89,10 @@ class AffordanceSelector:
         self._sum_v = [torch.zeros(m, dtype=torch.float64) for m in num_alternatives]
         self._n_v = [torch.zeros(m, dtype=torch.float64) for m in num_alternatives]
         self._chosen = [torch.zeros(m, dtype=torch.float64) for m in num_alternatives]
+        #: Training episodes ended per alternative, and their recent success (running mean over
+        #: about ``outcome_window`` episodes): what evaluation checks the critic's choice against.
+        self.outcome_count = [torch.zeros(m, dtype=torch.float64) for m in num_alternatives]
+        self.outcome_rate = [torch.zeros(m, dtype=torch.float64) for m in num_alternatives]
 
     @property
     def warming_up(self) -> bool:
@@ -177,6 +191,48 @@ class AffordanceSelector:
         self._chosen[primitive] += counts.to(torch.float64)
         return choice
 
+    # Evaluation ----------------------------------------------------------------------------------
+
+    def record_outcomes(self, chosen: Tensor, success: Tensor) -> None:
+        """Training episodes that ended: the alternatives they took (B, P) and success (B,)."""
+        window = self.config.outcome_window
+        chosen, success = chosen.cpu().long(), success.cpu().to(torch.float64)
+        for j, m in enumerate(self.num_alternatives):
+            if m == 1:
+                continue
+            for i, s in zip(chosen[:, j].tolist(), success.tolist(), strict=True):
+                self.outcome_count[j][i] += 1.0
+                step = 1.0 / min(float(self.outcome_count[j][i]), float(window))
+                self.outcome_rate[j][i] += step * (s - self.outcome_rate[j][i])
+
+    def trusted(self, primitive: int) -> bool:
+        """Whether every alternative of ``primitive`` has enough training outcomes."""
+        counts = self.outcome_count[primitive]
+        return bool((counts >= self.config.eval_min_episodes).all())
+
+    def select_for_evaluation(
+        self, primitive: int, values: Tensor, uniform: torch.Generator
+    ) -> Tensor:
+        """The evaluation rule, (B,) long; no state changes.
+
+        Until :meth:`trusted`, each env draws an alternative uniformly (with ``uniform``), as the
+        LLM-only policy does, so an untrained critic cannot make evaluation worse than the base
+        policy. Then the critic's argmax among the alternatives whose recent training success is
+        within ``eval_margin`` of the best: the critic chooses among those that work, never one
+        the training episodes showed to fail.
+        """
+        m = self._check(primitive, values)
+        batch = values.shape[0]
+        if m == 1:
+            return torch.zeros(batch, dtype=torch.long, device=values.device)
+        if not self.trusted(primitive):
+            u = torch.rand(batch, generator=uniform, dtype=torch.float64)
+            return (u * m).long().clamp(max=m - 1).to(values.device)
+        rate = self.outcome_rate[primitive]
+        eligible = (rate >= rate.max() - self.config.eval_margin).to(values.device)
+        v = values.detach().to(torch.float64).nan_to_num(0.0, 0.0, 0.0)
+        return v.masked_fill(~eligible, -torch.inf).argmax(dim=-1)
+
     # Logging and checkpoints -----------------------------------------------------------------------
 
     def stats(self) -> dict[str, float]:
@@ -189,6 +245,7 @@ class AffordanceSelector:
         for j, m in enumerate(self.num_alternatives):
             if m == 1:
                 continue
+            out[f"selector/trusted{j}"] = float(self.trusted(j))
             picks = float(self._chosen[j].sum())
             nan = torch.full((m,), float("nan"), dtype=torch.float64)
             if picks > 0:
@@ -205,6 +262,7 @@ class AffordanceSelector:
                 out[f"selector/v{j}_{i}"] = float(v[i])
                 out[f"selector/chosen{j}_{i}"] = float(chosen[i])
                 out[f"selector/c{j}_{i}"] = float(self.c[j][i])
+                out[f"selector/success{j}_{i}"] = float(self.outcome_rate[j][i])
             for acc in (self._sum_p[j], self._sum_v[j], self._n_v[j], self._chosen[j]):
                 acc.zero_()
         return out
@@ -216,6 +274,8 @@ class AffordanceSelector:
             "c": [c.clone() for c in self.c],
             "episodes": self.episodes,
             "generator": generator_state(self._generator),
+            "outcome_count": [t.clone() for t in self.outcome_count],
+            "outcome_rate": [t.clone() for t in self.outcome_rate],
         }
 
     def load_state_dict(self, state: dict[str, Any]) -> None:
@@ -227,3 +287,7 @@ class AffordanceSelector:
         self.c = [c.detach().to("cpu", torch.float64).clone() for c in state["c"]]
         self.episodes = int(state["episodes"])
         set_generator_state(self._generator, state["generator"])
+        # Checkpoints from before outcomes were recorded start with none.
+        for name in ("outcome_count", "outcome_rate"):
+            if name in state:
+                setattr(self, name, [t.detach().to("cpu", torch.float64) for t in state[name]])

@@ -6,10 +6,12 @@ import argparse
 import json
 from collections.abc import Callable
 from pathlib import Path
-from typing import TYPE_CHECKING
+from typing import TYPE_CHECKING, Any
 
 if TYPE_CHECKING:  # torch loads only when a command runs, not for --help
+    from lgrl.planning.schemas import Plan
     from lgrl.rl.base import Agent
+    from lgrl.rollout import RolloutResult
     from lgrl.train.config import TrainConfig
 
 #: Builds a run's agent once the env's observation size is known.
@@ -24,9 +26,14 @@ def register(
         parents=[common],
         help="evaluate the LLM-only policy ('base') or a trained run directory",
         description="Deterministic evaluation. --policy base runs the plan's base policy with zero "
-        "residual (the LLM-only baseline), drawing each primitive's alternative uniformly; "
-        "--policy RUN_DIR loads a run's last checkpoint, whose critic takes the highest-valued "
-        "alternative (argmax).",
+        "residual (the LLM-only baseline), drawing each primitive's alternative uniformly. "
+        "--policy RUN_DIR loads a run's last checkpoint; its alternatives follow the evaluation "
+        "rule: uniform draws (as LLM-only) until every alternative of a primitive has ended "
+        "eval_min_episodes training episodes (the run's selector config, default 20), then the "
+        "critic's highest-valued alternative among those whose recent training success is within "
+        "eval_margin (default 0.1) of the best one. So an untrained critic cannot make evaluation "
+        "choose worse than the base policy, and a trained one never picks an alternative that "
+        "training showed to fail. --json reports success per chosen alternative.",
     )
     p.add_argument("task", help="task id (see 'lgrl tasks')")
     p.add_argument("--policy", required=True, help="'base' or a run directory from 'lgrl train'")
@@ -67,11 +74,12 @@ def run(args: argparse.Namespace) -> int:
     factory: AgentFactory | None = None
     config: TrainConfig | None = None
     plan_source: str | None = args.plan
+    selector_state: dict[str, Any] = {}
     if args.policy != "base":
         if args.plan:
             raise InvalidOptionError("--plan goes with --policy base; a run uses its own plan")
         # Before the task lookup: a run reloads the task modules it was trained with.
-        factory, config, plan_source = _load_run(Path(args.policy), args.task)
+        factory, config, plan_source, selector_state = _load_run(Path(args.policy), args.task)
     profile = get_adapter(args.task).profile()
     residual, steps = profile.residual, args.episode_steps
     if config is not None:
@@ -80,18 +88,27 @@ def run(args: argparse.Namespace) -> int:
     plan = load_plan(plan_source or args.task, expected_task=args.task)
     fixed = parse_alternatives(args.alternative, [len(p.alternatives) for p in plan.primitives])
     agent: Agent | None = None
+    selector = None
+    if config is not None:
+        from lgrl.selector import AffordanceSelector
+
+        selector = AffordanceSelector(
+            [len(p.alternatives) for p in plan.primitives], config.selector
+        )
+        selector.load_state_dict(selector_state)
     with make_eval_env(args.task, plan, steps, residual, None, seed=args.seed) as env:
         if factory is not None:
             agent = factory(env.obs_dim)
-            attach_agent(env, agent)
+            attach_agent(env, agent, selector)
         env.fixed_alternatives = fixed
         result = evaluate(env, agent, args.episodes, seed=args.seed)
     summary = {"task": args.task, "policy": args.policy, "episode_steps": steps, **result.to_dict()}
     if fixed:
         summary["alternatives"] = {str(j): i for j, i in fixed.items()}
+    summary["by_alternative"] = by_alternative(plan, result)
     if args.video:
         with make_eval_env(
-            args.task, plan, steps, residual, agent, render=True, seed=args.seed
+            args.task, plan, steps, residual, agent, render=True, seed=args.seed, selector=selector
         ) as env:
             env.fixed_alternatives = fixed
             frames = evaluate(env, agent, 1, seed=args.seed, record_frames=True).frames
@@ -102,7 +119,32 @@ def run(args: argparse.Namespace) -> int:
         print(
             f"{args.task} ({args.policy}): success {result.success_rate:.2f} over {result.episodes} episodes"
         )
+        for row in summary["by_alternative"]:
+            print(
+                f"  step {row['primitive'] + 1} {row['call']}: {row['description']!r} chosen in "
+                f"{row['episodes']} episodes, success {row['success_rate']:.2f}"
+            )
     return 0
+
+
+def by_alternative(plan: Plan, result: RolloutResult) -> list[dict[str, Any]]:
+    """Success per chosen alternative, for every primitive that has more than one."""
+    rows = []
+    for j, step in enumerate(plan.primitives):
+        if len(step.alternatives) < 2 or not result.choices:
+            continue
+        for i, (episodes, rate) in result.by_alternative(j).items():
+            rows.append(
+                {
+                    "primitive": j,
+                    "call": step.signature(),
+                    "alternative": i,
+                    "description": step.alternatives[i].description,
+                    "episodes": episodes,
+                    "success_rate": rate,
+                }
+            )
+    return rows
 
 
 def parse_alternatives(specs: list[str], num_alternatives: list[int]) -> dict[int, int]:
@@ -127,8 +169,9 @@ def parse_alternatives(specs: list[str], num_alternatives: list[int]) -> dict[in
     return fixed
 
 
-def _load_run(root: Path, task: str) -> tuple[AgentFactory, TrainConfig, str]:
-    """(agent factory taking obs_dim, config, plan path) of a run directory; one-line errors."""
+def _load_run(root: Path, task: str) -> tuple[AgentFactory, TrainConfig, str, dict[str, Any]]:
+    """(agent factory taking obs_dim, config, plan path, selector state) of a run directory;
+    one-line errors."""
     import torch
 
     from lgrl.envs.registry import get_adapter, load_task_module
@@ -166,4 +209,4 @@ def _load_run(root: Path, task: str) -> tuple[AgentFactory, TrainConfig, str]:
         agent.load_state_dict(checkpoint["agent"])
         return agent
 
-    return factory, config, str(run_dir.plan)
+    return factory, config, str(run_dir.plan), checkpoint["selector"]

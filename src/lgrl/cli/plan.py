@@ -12,7 +12,7 @@ import json
 import os
 import sys
 from pathlib import Path
-from typing import TYPE_CHECKING
+from typing import TYPE_CHECKING, Any
 
 from lgrl.errors import InvalidOptionError
 
@@ -40,7 +40,14 @@ def register(
             "LLM planners on an OpenAI-compatible server (--llm openai), cached on disk."
         ),
     )
-    p.add_argument("task", help="task id, e.g. PegInsertionSide-v1 (see `lgrl tasks`)")
+    p.add_argument("task", nargs="?", help="task id, e.g. PegInsertionSide-v1 (see `lgrl tasks`)")
+    p.add_argument("--all", action="store_true", help="every registered task, one after another")
+    p.add_argument(
+        "--table",
+        action="store_true",
+        help="print the LGRL paper's Table I instead of the plans: per task and primitive, how "
+        "many alternatives the plan offers and their descriptions",
+    )
     p.add_argument("--instruction", help="instruction for the planners (default: the task's own)")
     p.add_argument(
         "--llm",
@@ -86,26 +93,51 @@ def register(
 
 
 def run(args: argparse.Namespace) -> int:
+    from lgrl.envs.registry import task_ids
+    from lgrl.llm import CallStats
+
+    if bool(args.task) == bool(args.all):
+        raise InvalidOptionError("give a task id or --all (not both)")
+    if args.all and (args.plan or args.out or args.instruction):
+        raise InvalidOptionError("--all goes without --plan, --out and --instruction")
+    tasks = task_ids() if args.all else [args.task]
+    plans, stats = [], CallStats()
+    for task in tasks:
+        plan, made = make_plan(task, args)
+        plans.append(plan)
+        stats = CallStats(stats.calls + made.calls, stats.hits + made.hits)
+    if args.out:
+        from lgrl.planning.store import save_plan
+
+        save_plan(plans[0], args.out)
+    if args.table:
+        print_table(plans, args.json)
+    else:
+        report(plans, args.json)
+    notes = [f"LLM calls: {stats.calls} (cache hits: {stats.hits}, sent: {stats.sent})"]
+    if args.out:
+        notes.append(f"wrote {args.out}")
+    print("\n".join(notes), file=sys.stderr if args.json else sys.stdout)
+    return 0
+
+
+def make_plan(task: str, args: argparse.Namespace) -> tuple[Plan, CallStats]:
+    """The task's plan as the options say: stored (replay) or made by the LLM planners."""
     from lgrl.llm import CallStats
     from lgrl.planning.planners import LLMPlanner
     from lgrl.planning.store import load_plan, scene_for_task
 
-    scene = scene_for_task(args.task)
+    scene = scene_for_task(task)
     if args.llm == "replay":
         if args.instruction:
             raise InvalidOptionError(
                 "--instruction needs --llm openai; a stored plan keeps its own"
             )
-        plan = load_plan(args.plan or args.task, scene=scene, expected_task=args.task)
-        stats = CallStats()
-    else:
-        if args.plan:
-            raise InvalidOptionError("--plan needs --llm replay")
-        chat = build_chat(args)
-        plan = LLMPlanner(chat, model=args.model).plan(scene, args.instruction)
-        stats = chat.stats
-    report(plan, stats, args)
-    return 0
+        return load_plan(args.plan or task, scene=scene, expected_task=task), CallStats()
+    if args.plan:
+        raise InvalidOptionError("--plan needs --llm replay")
+    chat = build_chat(args)
+    return LLMPlanner(chat, model=args.model).plan(scene, args.instruction), chat.stats
 
 
 def build_chat(args: argparse.Namespace) -> CachedChat:
@@ -135,19 +167,45 @@ def build_chat(args: argparse.Namespace) -> CachedChat:
     return CachedChat(backend, cache, mode)
 
 
-def report(plan: Plan, stats: CallStats, args: argparse.Namespace) -> None:
-    """The plan on stdout (JSON or text); call counts go to stderr with --json to keep it pure."""
-    from lgrl.planning.store import save_plan
+def report(plans: list[Plan], as_json: bool) -> None:
+    """The plans on stdout, as JSON (one object, or a list with --all) or as text."""
     from lgrl.planning.text import render_plan
 
-    if args.out:
-        save_plan(plan, args.out)
-    notes = [f"LLM calls: {stats.calls} (cache hits: {stats.hits}, sent: {stats.sent})"]
-    if args.out:
-        notes.append(f"wrote {args.out}")
-    if args.json:
-        print(json.dumps(plan.to_json_dict(), indent=2, ensure_ascii=False))
-        print("\n".join(notes), file=sys.stderr)
+    if as_json:
+        data = [p.to_json_dict() for p in plans]
+        print(json.dumps(data if len(data) > 1 else data[0], indent=2, ensure_ascii=False))
     else:
-        print(render_plan(plan))
-        print("\n".join(notes))
+        print("\n\n".join(render_plan(p) for p in plans))
+
+
+def table_rows(plans: list[Plan]) -> list[dict[str, Any]]:
+    """Table I: one row per task and primitive, with its alternatives' descriptions."""
+    return [
+        {
+            "task": plan.task,
+            "step": j + 1,
+            "primitive": step.signature(),
+            "alternatives": [a.description for a in step.alternatives],
+        }
+        for plan in plans
+        for j, step in enumerate(plan.primitives)
+    ]
+
+
+def print_table(plans: list[Plan], as_json: bool) -> None:
+    rows = table_rows(plans)
+    if as_json:
+        print(json.dumps(rows, indent=2, ensure_ascii=False))
+        return
+    task_w = max(len("task"), *(len(r["task"]) for r in rows))
+    prim_w = max(len("primitive"), *(len(r["primitive"]) for r in rows))
+    print(f"{'task':<{task_w}}  {'primitive':<{prim_w}}  m  alternatives")
+    previous = ""
+    for row in rows:
+        task = row["task"] if row["task"] != previous else ""
+        previous = row["task"]
+        first, *rest = row["alternatives"]
+        count = len(row["alternatives"])
+        print(f"{task:<{task_w}}  {row['primitive']:<{prim_w}}  {count}  a) {first}")
+        for k, description in enumerate(rest, start=1):
+            print(f"{'':<{task_w}}  {'':<{prim_w}}     {chr(ord('a') + k)}) {description}")

@@ -11,6 +11,7 @@ modification time), the ``lgrl.tasks`` entry points with their modules' files, a
 
 from __future__ import annotations
 
+import contextlib
 import hashlib
 import importlib.util
 import json
@@ -106,8 +107,6 @@ def task_entries(task_modules: list[str], refresh: bool = False) -> list[dict[st
     for source in task_modules:
         load_task_module(source)
     entries = build_entries()
-    try:
+    with contextlib.suppress(OSError):  # a read-only home: the listing is right, only not cached
         atomic_write_text(path, json.dumps(entries))
-    except OSError:
-        pass  # a read-only home: the listing is still right, only not cached
     return entries

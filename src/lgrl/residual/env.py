@@ -33,7 +33,7 @@ from lgrl.rl.seeding import derive_seed, make_generator
 from lgrl.selector import AffordanceSelector
 
 ValueFn = Callable[[torch.Tensor], torch.Tensor]
-Selection = Literal["train", "argmax", "uniform"]
+Selection = Literal["train", "evaluate", "uniform"]
 NUM_PHASES = len(Phase)
 
 
@@ -81,7 +81,9 @@ class ResidualEnv(BatchedEnv):
         #: evaluate one affordance of the LLM-only policy on its own).
         self.fixed_alternatives: dict[int, int] = {}
         #: How alternatives are chosen: ``train`` samples from the selector (eq. 6-8, updating
-        #: its uncertainty scores), ``argmax`` takes the critic's best, ``uniform`` draws each
+        #: its uncertainty scores); ``evaluate`` applies the selector's evaluation rule (uniform
+        #: until the critic is trusted, then its argmax among alternatives that succeed in
+        #: training, see :meth:`AffordanceSelector.select_for_evaluation`); ``uniform`` draws each
         #: alternative with equal probability (the LLM-only baseline: no critic, no preference).
         self.selection: Selection = selection
         # The selector's own stream: uniform draws stay those of a selector that never left its
@@ -143,7 +145,9 @@ class ResidualEnv(BatchedEnv):
         if self.selection == "uniform":
             u = torch.rand(batch, generator=self._uniform, dtype=torch.float64)
             return (u * m).long().clamp(max=m - 1).to(goals.device)
-        return self.selector.select(primitive, values, training=self.selection == "train")
+        if self.selection == "evaluate":
+            return self.selector.select_for_evaluation(primitive, values, self._uniform)
+        return self.selector.select(primitive, values, training=True)
 
     # ----------------------------------------------------------------- env API
     def reset(self, seed: int | None = None) -> tuple[torch.Tensor, TaskState]:

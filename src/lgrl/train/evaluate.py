@@ -10,6 +10,7 @@ from lgrl.residual.config import ResidualConfig
 from lgrl.residual.env import ResidualEnv
 from lgrl.rl.base import Agent
 from lgrl.rollout import RolloutResult, run_episodes
+from lgrl.selector import AffordanceSelector
 
 
 def make_eval_env(
@@ -21,23 +22,30 @@ def make_eval_env(
     num_envs: int = 1,
     render: bool = False,
     seed: int = 0,
+    selector: AffordanceSelector | None = None,
 ) -> ResidualEnv:
-    """An env for evaluating ``agent``: its critic picks alternatives by argmax (eq. 6/7 at test
-    time). With ``agent=None`` (LLM-only) alternatives are drawn uniformly: the LLM states no
-    preference between them and nothing has been learned. ``attach_agent`` sets the agent later."""
+    """An env for evaluating ``agent`` with the selector's evaluation rule (``selector``: the
+    training run's; see :meth:`AffordanceSelector.select_for_evaluation`). With ``agent=None``
+    (LLM-only) alternatives are drawn uniformly: the LLM states no preference between them and
+    nothing has been learned. ``attach_agent`` sets the agent later."""
     base = make_env(
         task, num_envs, max_episode_steps=episode_steps, render_mode="rgb_array" if render else None
     )
     env = ResidualEnv(base, plan, residual, selection="uniform", seed=seed)
     if agent is not None:
-        attach_agent(env, agent)
+        attach_agent(env, agent, selector)
     return env
 
 
-def attach_agent(env: ResidualEnv, agent: Agent) -> None:
-    """Let ``agent``'s critic choose alternatives by argmax from now on."""
+def attach_agent(
+    env: ResidualEnv, agent: Agent, selector: AffordanceSelector | None = None
+) -> None:
+    """Let ``agent``'s critic choose alternatives from now on, by the evaluation rule of
+    ``selector`` (the training run's, which holds the outcomes the rule checks)."""
     env.value_fn = agent.value
-    env.selection = "argmax"
+    if selector is not None:
+        env.selector = selector
+    env.selection = "evaluate"
 
 
 def evaluate(

@@ -160,7 +160,13 @@ class Trainer:
         agent = build_agent(cfg, env.obs_dim, env.action_dim, env.device)
         env.value_fn = agent.value
         eval_env = make_eval_env(
-            cfg.task, plan, self.episode_steps, self.residual, agent, seed=cfg.seed
+            cfg.task,
+            plan,
+            self.episode_steps,
+            self.residual,
+            agent,
+            seed=cfg.seed,
+            selector=selector,
         )
         try:
             return self._loop(env, eval_env, agent, selector, plan)
@@ -226,6 +232,8 @@ class Trainer:
             done = out.done.cpu()
             for i in done.nonzero().reshape(-1).tolist():
                 recent.append(float(ever[i]))
+            if done.any():
+                selector.record_outcomes(out.info["chosen"][done], ever[done])
             progress.episodes += int(done.sum())
             ever[done] = False
             obs = out.obs
@@ -313,7 +321,14 @@ class Trainer:
         plot_selector(rows, rd.plots / "affordances.png", title, names)
         if cfg.video_episodes > 0:
             with make_eval_env(
-                cfg.task, plan, self.episode_steps, self.residual, agent, render=True, seed=cfg.seed
+                cfg.task,
+                plan,
+                self.episode_steps,
+                self.residual,
+                agent,
+                render=True,
+                seed=cfg.seed,
+                selector=eval_env.selector,
             ) as video_env:
                 frames = evaluate(
                     video_env, agent, cfg.video_episodes, seed=30_000, record_frames=True

@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import json
 from abc import ABC, abstractmethod
+from collections.abc import Mapping
 from functools import cached_property
 from importlib.resources import files
 from typing import Any, ClassVar
@@ -137,10 +138,11 @@ class TaskAdapter(ABC):
     def object_frame(
         self,
         pose: torch.Tensor,
-        keypoints: dict[str, torch.Tensor | tuple[float, float, float]],
-        axes: dict[str, tuple[float, float, float]],
+        keypoints: Mapping[str, torch.Tensor | tuple[float, float, float]],
+        axes: Mapping[str, torch.Tensor | tuple[float, float, float]],
     ) -> ObjectFrame:
-        """Build a frame, broadcasting constant local offsets/axes over the env dimension."""
+        """Build a frame, broadcasting constant local offsets/axes over the env dimension
+        (per-env ones are (N, 3) tensors; axes are unit vectors in the object's frame)."""
         n = pose.shape[0]
 
         def batched(v: torch.Tensor | tuple[float, float, float]) -> torch.Tensor:
