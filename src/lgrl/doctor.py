@@ -96,11 +96,13 @@ def measure_sps(
         for env in envs:
             env.reset(seed=0)
             for _ in range(20):  # warm-up: first steps pay for lazy initialisation
-                env.step(torch.rand(env.num_envs, 7, generator=generator) * 2 - 1)
+                env.step(torch.rand(env.num_envs, env.action_dim, generator=generator) * 2 - 1)
         for _ in range(rounds):
             for env, times in zip(envs, samples, strict=True):
                 count = max(1, steps // rounds // env.num_envs)
-                actions = torch.rand(count, env.num_envs, 7, generator=generator) * 2 - 1
+                actions = (
+                    torch.rand(count, env.num_envs, env.action_dim, generator=generator) * 2 - 1
+                )
                 start = time.perf_counter()
                 for action in actions:
                     env.step(action)
