@@ -45,7 +45,12 @@ class TaskModuleError(LgrlError, ImportError):
 
 
 def register_adapter(cls: type[TaskAdapter]) -> type[TaskAdapter]:
-    """Add a task's adapter class (usable as a class decorator); a later one replaces it."""
+    """Add a task's adapter class (usable as a class decorator); a later one replaces it.
+
+    Discovery runs first, so the built-in and installed tasks keep their places in the listing
+    whatever module registers first.
+    """
+    _discover()
     if cls.task_id not in _ADAPTERS:
         _TASK_IDS.append(cls.task_id)
     _ADAPTERS[cls.task_id] = cls
