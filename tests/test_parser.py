@@ -119,17 +119,22 @@ def test_pick_peg_end_vertical_along_major_axis(dtype, device):
     q = q[np.abs(np_matrix(q)[:, 2, 0]) < 0.9][:N]
     frame, p, rot, along = peg_frame(rng, dtype, device, q)
     tcp_q = random_quats(rng)
-    tcp = pose(rng.uniform(-0.3, 0.3, (N, 3)), tcp_q, dtype, device)
+    tcp_xyz = rng.uniform(-0.3, 0.3, (N, 3))
+    tcp = pose(tcp_xyz, tcp_q, dtype, device)
     spec = PickSpec(position="Peg.end", z_axis="ABSOLUTE_VERTICAL", x_axis="Peg.major_axis")
 
     goal = pick_goal(spec, {"Peg": frame}, tcp)
 
     assert goal.shape == (N, 7) and goal.dtype == dtype and goal.device.type == device
     tcp_rot = np_matrix(tcp_q)
-    z = signed_like(np.tile(UP, (N, 1)), tcp_rot[:, :, 2])
+    end = p - np.einsum("nij,nj->ni", rot, along)
+    up = np.tile(UP, (N, 1))
+    # The sign of the TCP's z, or towards the grasp point where vertical is nearly across it.
+    unclear = np.abs((up * tcp_rot[:, :, 2]).sum(-1, keepdims=True)) < 0.3
+    z = np.where(unclear, signed_like(up, end - tcp_xyz), signed_like(up, tcp_rot[:, :, 2]))
     major = rot[:, :, 0]
     x = signed_like(unit(major - (major * z).sum(-1, keepdims=True) * z), tcp_rot[:, :, 0])
-    assert_frame(goal, p - np.einsum("nij,nj->ni", rot, along), x, z)
+    assert_frame(goal, end, x, z)
 
 
 @pytest.mark.parametrize(("dtype", "device"), CASES)
@@ -142,6 +147,22 @@ def test_pick_gripper_pointing_down_gives_z_down(dtype, device):
     np.testing.assert_allclose(
         np_matrix(as_np(goal)[:, 3:])[:, :, 2], np.tile(-UP, (N, 1)), atol=TOL
     )
+
+
+@pytest.mark.parametrize(("dtype", "device"), CASES)
+def test_pick_horizontal_z_with_the_gripper_down_approaches_from_the_gripper_side(dtype, device):
+    """A world-horizontal approach axis is orthogonal to a gripper pointing down: its sign then
+    points from the TCP towards the grasp point, not wherever noise tips it."""
+    rng = np.random.default_rng(5)
+    frame, *_ = peg_frame(rng, dtype, device, yaw_quats(rng))
+    head = as_np(frame.keypoint_world("head"))
+    down = np.array([0.0, 1.0, 0.0, 0.0])
+    side = np.where(rng.random(N) < 0.5, -0.3, 0.3)  # the TCP 30 cm behind or before the head
+    tcp_xyz = head + np.stack([side, np.zeros(N), np.full(N, 0.1)], -1)
+    tcp = pose(tcp_xyz, np.tile(down, (N, 1)), dtype, device)
+    spec = PickSpec(position="Peg.head", z_axis="WORLD_X", x_axis="ABSOLUTE_VERTICAL")
+    z = np_matrix(as_np(pick_goal(spec, {"Peg": frame}, tcp))[:, 3:])[:, :, 2]
+    np.testing.assert_allclose(z, np.stack([-np.sign(side), 0 * side, 0 * side], -1), atol=TOL)
 
 
 @pytest.mark.parametrize(("dtype", "device"), CASES)

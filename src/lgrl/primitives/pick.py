@@ -7,7 +7,8 @@ fingers have held the part closed for ``hold_steps`` (a handle or knob on a part
 lifted freely); it starts over when the fingers close on nothing.
 
 Goal (``pick_goal``): position = the keypoint; z = the named axis with the sign closest to the
-current TCP z (``DEFAULT`` = straight down); x = the named axis made orthogonal to z, signed
+current TCP z, or, where the axis is nearly orthogonal to it (``|cos| < AMBIGUOUS_SIGN_COS``), the
+sign pointing from the TCP towards the keypoint (``DEFAULT`` = straight down); x = the named axis made orthogonal to z, signed
 towards the current TCP x (``DEFAULT`` or parallel to z: the object axis needing the least wrist
 rotation, see :mod:`lgrl.planning.parser`). Reward (eq. 9): -tanh of the TCP's pose error.
 """
@@ -48,6 +49,10 @@ from lgrl.residual.rewards import RewardConfig, pick_reward, pose_errors
 from lgrl.robot import RobotDescription
 
 Tensor = torch.Tensor
+
+#: Below this |cos| between a named z-axis and the TCP's z, the axis' sign is taken from the
+#: direction towards the grasp point instead of from the TCP's z.
+AMBIGUOUS_SIGN_COS = 0.3
 
 
 class PickCall(PrimitiveCall):
@@ -95,7 +100,12 @@ def pick_goal(spec: PickSpec, frames: ObjectFrames, tcp_pose: Tensor) -> Tensor:
     if spec.z_axis == DEFAULT_AXIS:
         z = const_vector((0.0, 0.0, -1.0), like)
     else:
-        z = sign_towards(normalize(world_axis(frames, spec.z_axis, like)), tcp_z)
+        axis = normalize(world_axis(frames, spec.z_axis, like))
+        # Nearly orthogonal to the gripper's current z (a horizontal axis, the gripper pointing
+        # down), the sign closest to it is noise: approach from where the gripper is instead.
+        unclear = (axis * tcp_z).sum(-1, keepdim=True).abs() < AMBIGUOUS_SIGN_COS
+        toward = sign_towards(axis, position - tcp_pose[..., :3])
+        z = torch.where(unclear, toward, sign_towards(axis, tcp_z))
     default_x = default_x_axis(frames, ref_object(spec.position), z, tcp_x)
     if spec.x_axis == DEFAULT_AXIS:
         x = default_x
