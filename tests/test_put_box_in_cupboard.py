@@ -1,0 +1,151 @@
+"""PutBoxInCupboard-v1: the task built from code, its adapter, its 2 x 2 plan and why only one
+combination of affordances works (side grasp + upright placement)."""
+
+from __future__ import annotations
+
+import statistics
+import time
+from collections.abc import Iterator
+
+import pytest
+import torch
+
+import lgrl.tasks.put_box_in_cupboard as task  # registers the env and its adapter
+from lgrl.envs.batched import make_env
+from lgrl.envs.registry import get_adapter, task_ids
+from lgrl.envs.scene import Role
+from lgrl.envs.state import TaskState
+from lgrl.planning.store import load_plan
+from lgrl.residual.env import ResidualEnv
+from lgrl.rollout import RolloutResult, run_episodes
+from lgrl.train.evaluate import evaluate, make_eval_env
+
+TASK = task.TASK_ID
+CORRECT = {0: task.SIDE_GRASP, 1: task.UPRIGHT_PLACEMENT}
+
+
+def test_registered_with_roles_and_a_two_by_two_plan() -> None:
+    assert TASK in task_ids()
+    adapter = get_adapter(TASK)
+    scene = adapter.scene()
+    assert scene.object("Box").role is Role.GRASPABLE
+    assert scene.object("Cupboard").role is Role.FIXED
+    plan = load_plan(TASK)
+    assert plan.provenance.source == "reference"
+    assert [(s.name, len(s.alternatives)) for s in plan.primitives] == [
+        ("pick", 2),
+        ("transport", 2),
+    ]
+    assert plan.primitives[1].mode.value == "PLACE"  # type: ignore[attr-defined]
+
+
+def test_the_planner_is_not_told_about_the_hidden_constraints() -> None:
+    text = str(get_adapter(TASK).scene().to_dict()).lower()
+    for word in ("tilt", "limit", "penalt", "collision", "contact", "degree"):
+        assert word not in text
+
+
+@pytest.fixture(scope="module")
+def eval_env() -> Iterator[ResidualEnv]:
+    profile = get_adapter(TASK).profile()
+    env = make_eval_env(TASK, load_plan(TASK), profile.episode_steps, profile.residual, None)
+    yield env
+    env.close()
+
+
+class _Recorder:
+    """A zero-residual policy that records the hidden-constraint fields of the task state."""
+
+    def __init__(self, action_dim: int) -> None:
+        self.action_dim = action_dim
+        self.max_tilt = 0.0
+        self.contact_steps = 0
+
+    def __call__(self, obs: torch.Tensor, state: TaskState) -> torch.Tensor:
+        self.max_tilt = max(self.max_tilt, float(state["box_tilt"].max()))
+        self.contact_steps += int(state["robot_cupboard_contact"].sum())
+        return torch.zeros(obs.shape[0], self.action_dim)
+
+
+def _pinned(
+    env: ResidualEnv, pick: int, place: int, episodes: int
+) -> tuple[RolloutResult, _Recorder]:
+    env.fixed_alternatives = {0: pick, 1: place}
+    recorder = _Recorder(env.action_dim)
+    try:
+        return run_episodes(env, recorder, episodes, seed=0), recorder
+    finally:
+        env.fixed_alternatives = {}
+
+
+@pytest.mark.sim
+def test_the_scripted_expert_side_grasp_and_upright_placement_succeeds(
+    eval_env: ResidualEnv,
+) -> None:
+    """The plan's base policy with the working affordances pinned puts the box in the cupboard."""
+    eval_env.fixed_alternatives = dict(CORRECT)
+    try:
+        result = evaluate(eval_env, None, episodes=3, seed=0)
+    finally:
+        eval_env.fixed_alternatives = {}
+    assert sum(result.successes) >= 2
+    assert min(result.returns) > 0.0  # no hidden penalty outweighs the intrinsic rewards
+
+
+@pytest.mark.sim
+def test_a_top_grasp_does_not_pass_the_opening(eval_env: ResidualEnv) -> None:
+    result, recorder = _pinned(eval_env, task.TOP_GRASP, task.UPRIGHT_PLACEMENT, episodes=2)
+    assert result.success_rate == 0.0
+    assert recorder.contact_steps > 0  # the hand runs into the cupboard's top
+    assert max(result.returns) < 0.0
+
+
+@pytest.mark.sim
+def test_a_lying_placement_breaks_the_tilt_limit(eval_env: ResidualEnv) -> None:
+    result, recorder = _pinned(eval_env, task.SIDE_GRASP, task.LYING_PLACEMENT, episodes=2)
+    assert result.success_rate == 0.0
+    assert recorder.max_tilt > task.PutBoxInCupboardEnv.tilt_limit
+    assert max(result.returns) < 0.0
+
+
+@pytest.mark.sim
+def test_resets_do_not_reconfigure_and_keypoints_follow_the_sim() -> None:
+    with make_env(TASK, 1, max_episode_steps=20) as env:
+        env.reset(seed=0)
+        times = []
+        for seed in range(1, 11):
+            start = time.perf_counter()
+            _, state = env.reset(seed=seed)
+            times.append(time.perf_counter() - start)
+        assert statistics.median(times) < 0.05
+        frames = env.adapter.frames(state)
+        box = state.object_pose("Box")[:, :3]
+        bottom = frames["Box"].keypoint_world("bottom")
+        top = frames["Box"].keypoint_world("top")
+        assert torch.allclose(bottom[:, 2], torch.zeros(1), atol=2e-3)  # standing on the table
+        assert torch.allclose(top[:, 2] - bottom[:, 2], torch.tensor([0.14]), atol=2e-3)
+        assert torch.allclose((top + bottom) / 2, box, atol=1e-4)
+        into = frames["Cupboard"].axis_world("insertion_axis")
+        opening = frames["Cupboard"].keypoint_world("opening")
+        inside = frames["Cupboard"].keypoint_world("inside")
+        assert torch.allclose(inside - opening, into * 0.07, atol=1e-4)
+        assert float(state["box_tilt"][0, 0]) < 0.01
+        assert float(state["robot_cupboard_contact"][0, 0]) == 0.0
+        assert float(state.success[0]) == 0.0
+
+
+@pytest.mark.sim
+def test_measure_llm_only_and_pinned_success(eval_env: ResidualEnv) -> None:
+    """Measured, not asserted: uniform alternatives (LLM-only; 1 of 4 combinations works, so
+    about 0.25 is expected) and the pinned working combination (what LGRL's critic can reach)."""
+    uniform = evaluate(eval_env, None, episodes=40, seed=1000)
+    eval_env.fixed_alternatives = dict(CORRECT)
+    try:
+        pinned = evaluate(eval_env, None, episodes=20, seed=2000)
+    finally:
+        eval_env.fixed_alternatives = {}
+    print(
+        f"\n{TASK}: LLM-only (uniform) success {uniform.success_rate:.2f} over "
+        f"{uniform.episodes} episodes; side grasp + upright placement pinned "
+        f"{pinned.success_rate:.2f} over {pinned.episodes} episodes"
+    )
