@@ -110,3 +110,13 @@ def test_quat_multiply_follows_hamilton_rules() -> None:
     assert torch.equal(quat_multiply(j, k), i) and torch.equal(quat_multiply(k, i), j)
     assert torch.equal(quat_multiply(i, i), -one) and torch.equal(quat_multiply(one, k), k)
     assert quat_multiply(torch.randn(3, 1, 4), torch.randn(1, 2, 4)).shape == (3, 2, 4)
+
+
+def test_yaw_to_quat_is_a_rotation_about_z_that_quat_to_yaw_inverts() -> None:
+    from lgrl.geometry import axis_angle_to_quat, quat_to_yaw, yaw_to_quat
+
+    yaw = torch.linspace(-3.1, 3.1, 25)
+    q = yaw_to_quat(yaw)
+    about_z = axis_angle_to_quat(torch.stack([0 * yaw, 0 * yaw, yaw], -1))
+    assert torch.allclose(q, about_z, atol=1e-6)
+    assert torch.allclose(quat_to_yaw(q), yaw, atol=1e-5)

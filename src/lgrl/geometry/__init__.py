@@ -16,6 +16,7 @@ from lgrl.geometry.se3 import (
     quat_to_matrix,
     quat_to_yaw,
     split_pose,
+    yaw_to_quat,
 )
 
 __all__ = [
@@ -34,4 +35,5 @@ __all__ = [
     "quat_to_matrix",
     "quat_to_yaw",
     "split_pose",
+    "yaw_to_quat",
 ]

@@ -181,6 +181,14 @@ def quat_to_yaw(q: Tensor) -> Tensor:
     return torch.atan2(x_axis[..., 1], x_axis[..., 0])
 
 
+def yaw_to_quat(yaw: Tensor) -> Tensor:
+    """Rotations (..., 4) about world z by ``yaw`` (...) radians; the inverse of
+    :func:`quat_to_yaw` for such rotations."""
+    half = 0.5 * yaw
+    zeros = torch.zeros_like(half)
+    return torch.stack([torch.cos(half), zeros, zeros, torch.sin(half)], dim=-1)
+
+
 def quat_from_frame_axes(z_axis: Tensor, x_hint: Tensor) -> Tensor:
     """Orientation whose z-axis is ``z_axis`` and whose x-axis is ``x_hint`` made orthogonal to it.
 

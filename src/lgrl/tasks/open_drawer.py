@@ -41,6 +41,7 @@ from lgrl.envs.adapters import TaskAdapter
 from lgrl.envs.profile import TaskProfile, profile_with
 from lgrl.envs.scene import Joint, ObjectFrames, Role, SceneDescription, SceneObject
 from lgrl.envs.state import TaskState
+from lgrl.geometry import yaw_to_quat
 
 Vec3 = tuple[float, float, float]
 
@@ -53,14 +54,6 @@ OPEN_MARGIN = 0.03
 #: The drawer's joint frame in the cabinet (and in the drawer): a half turn about z, so that the
 #: prismatic joint's axis (the joint frame's +x) is the cabinet's -x, out of its front face.
 _JOINT_FRAME = sapien.Pose(q=[0.0, 0.0, 0.0, 1.0])
-
-
-def _yaw_quaternions(yaw: torch.Tensor) -> torch.Tensor:
-    """(N,) yaw angles about world z -> (N, 4) wxyz quaternions."""
-    q = torch.zeros((yaw.shape[0], 4), device=yaw.device)
-    q[:, 0] = torch.cos(yaw / 2)
-    q[:, 3] = torch.sin(yaw / 2)
-    return q
 
 
 def _box(lo: Vec3, hi: Vec3) -> tuple[sapien.Pose, list[float]]:
@@ -279,7 +272,7 @@ class OpenDrawerEnv(BaseEnv):  # type: ignore[misc]  # BaseEnv is untyped
                 self.cabinet_spawn_center
             )
             yaw = (torch.rand(b) * 2 - 1) * self.cabinet_yaw_noise
-            self.cabinet.set_pose(Pose.create_from_pq(p=xyz, q=_yaw_quaternions(yaw)))
+            self.cabinet.set_pose(Pose.create_from_pq(p=xyz, q=yaw_to_quat(yaw)))
             self.cabinet.set_qpos(torch.zeros((b, 1)))
             self.cabinet.set_qvel(torch.zeros((b, 1)))
 

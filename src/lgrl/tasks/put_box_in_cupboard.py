@@ -38,16 +38,9 @@ from lgrl.envs.adapters import TaskAdapter
 from lgrl.envs.profile import TaskProfile, profile_with
 from lgrl.envs.scene import ObjectFrames, Role, SceneDescription, SceneObject
 from lgrl.envs.state import TaskState
+from lgrl.geometry import yaw_to_quat
 
 TASK_ID = "PutBoxInCupboard-v1"
-
-
-def _yaw_quaternions(yaw: torch.Tensor) -> torch.Tensor:
-    """(N,) yaw angles about world z -> (N, 4) wxyz quaternions."""
-    q = torch.zeros((yaw.shape[0], 4), device=yaw.device)
-    q[:, 0] = torch.cos(yaw / 2)
-    q[:, 3] = torch.sin(yaw / 2)
-    return q
 
 
 def _uniform(b: int, low: float, high: float) -> torch.Tensor:
@@ -215,7 +208,7 @@ class PutBoxInCupboardEnv(BaseEnv):  # type: ignore[misc]  # BaseEnv is untyped
             box_xyz[:, 1] = _uniform(b, *by)
             box_xyz[:, 2] = self.box_half_size[2]
             box_yaw = self.box_yaw + _uniform(b, -self.box_yaw_noise, self.box_yaw_noise)
-            self.box.set_pose(Pose.create_from_pq(p=box_xyz, q=_yaw_quaternions(box_yaw)))
+            self.box.set_pose(Pose.create_from_pq(p=box_xyz, q=yaw_to_quat(box_yaw)))
             self.box.set_linear_velocity(torch.zeros((b, 3)))
             self.box.set_angular_velocity(torch.zeros((b, 3)))
 
@@ -224,7 +217,7 @@ class PutBoxInCupboardEnv(BaseEnv):  # type: ignore[misc]  # BaseEnv is untyped
             shelf[:, 0] = _uniform(b, *cx)
             shelf[:, 1] = _uniform(b, *cy)
             shelf[:, 2] = self.shelf_height
-            cupboard_q = _yaw_quaternions(torch.full((b,), self.cupboard_yaw))
+            cupboard_q = yaw_to_quat(torch.full((b,), self.cupboard_yaw))
             self.cupboard.set_pose(Pose.create_from_pq(p=shelf, q=cupboard_q))
 
     # ------------------------------------------------------------------ measurements

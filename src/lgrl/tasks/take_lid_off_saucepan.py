@@ -33,17 +33,10 @@ from lgrl.envs.adapters import TaskAdapter
 from lgrl.envs.profile import TaskProfile
 from lgrl.envs.scene import ObjectFrames, Role, SceneDescription, SceneObject
 from lgrl.envs.state import TaskState
+from lgrl.geometry import yaw_to_quat
 
 # SAPIEN cylinders lie along their local x-axis; this rotation (90 deg about y) stands them up.
 _X_TO_Z = sapien.Pose(q=[math.cos(math.pi / 4), 0.0, math.sin(math.pi / 4), 0.0])
-
-
-def _yaw_quaternions(yaw: torch.Tensor) -> torch.Tensor:
-    """(N,) yaw angles about world z -> (N, 4) wxyz quaternions."""
-    q = torch.zeros((yaw.shape[0], 4), device=yaw.device)
-    q[:, 0] = torch.cos(yaw / 2)
-    q[:, 3] = torch.sin(yaw / 2)
-    return q
 
 
 @register_env("TakeLidOffSaucepan-v1", max_episode_steps=50)
@@ -205,12 +198,12 @@ class TakeLidOffSaucepanEnv(BaseEnv):  # type: ignore[misc]  # BaseEnv is untype
             xyz[:, 0] += self.pan_spawn_center[0]
             xyz[:, 1] += self.pan_spawn_center[1]
             pan_yaw = (torch.rand(b) * 2 - 1) * math.pi
-            self.saucepan.set_pose(Pose.create_from_pq(p=xyz, q=_yaw_quaternions(pan_yaw)))
+            self.saucepan.set_pose(Pose.create_from_pq(p=xyz, q=yaw_to_quat(pan_yaw)))
 
             lid_xyz = xyz.clone()
             lid_xyz[:, 2] = self.lid_rest_height
             lid_yaw = (torch.rand(b) * 2 - 1) * self.lid_yaw_noise
-            self.lid.set_pose(Pose.create_from_pq(p=lid_xyz, q=_yaw_quaternions(lid_yaw)))
+            self.lid.set_pose(Pose.create_from_pq(p=lid_xyz, q=yaw_to_quat(lid_yaw)))
             self.lid.set_linear_velocity(torch.zeros((b, 3)))
             self.lid.set_angular_velocity(torch.zeros((b, 3)))
 

@@ -35,7 +35,7 @@ from lgrl.envs.adapters import TaskAdapter
 from lgrl.envs.profile import TaskProfile, profile_with
 from lgrl.envs.scene import ObjectFrames, Role, SceneDescription, SceneObject
 from lgrl.envs.state import TaskState
-from lgrl.geometry import normalize, quat_apply, quat_conjugate
+from lgrl.geometry import normalize, quat_apply, quat_conjugate, yaw_to_quat
 
 # SAPIEN cylinders lie along their local x-axis; this rotation (90 deg about y) stands them up.
 _X_TO_Z = sapien.Pose(q=[math.cos(math.pi / 4), 0.0, math.sin(math.pi / 4), 0.0])
@@ -48,14 +48,6 @@ _ABOVE_OPENING = torch.tensor([0.0, 0.0, 0.06])
 #: it hits the limit over most of the spawn range).
 _SIDE_TILT_DEG = 25.0
 _SIDE_TILT = math.radians(_SIDE_TILT_DEG)
-
-
-def _yaw_quaternions(yaw: torch.Tensor) -> torch.Tensor:
-    """(N,) yaw angles about world z -> (N, 4) wxyz quaternions."""
-    q = torch.zeros((yaw.shape[0], 4), device=yaw.device)
-    q[:, 0] = torch.cos(yaw / 2)
-    q[:, 3] = torch.sin(yaw / 2)
-    return q
 
 
 @register_env("TakeUmbrellaOutOfUmbrellaStand-v1", max_episode_steps=60)
@@ -239,13 +231,13 @@ class TakeUmbrellaOutOfUmbrellaStandEnv(BaseEnv):  # type: ignore[misc]  # BaseE
             xyz[:, 0] += self.stand_spawn_center[0]
             xyz[:, 1] += self.stand_spawn_center[1]
             stand_yaw = (torch.rand(b) * 2 - 1) * (math.pi / 4)
-            self.stand.set_pose(Pose.create_from_pq(p=xyz, q=_yaw_quaternions(stand_yaw)))
+            self.stand.set_pose(Pose.create_from_pq(p=xyz, q=yaw_to_quat(stand_yaw)))
 
             umbrella_xyz = xyz.clone()
             umbrella_xyz[:, :2] += (torch.rand((b, 2)) * 2 - 1) * self.umbrella_xy_noise
             umbrella_xyz[:, 2] = self.floor_thickness + 1e-4
             yaw = (torch.rand(b) * 2 - 1) * math.pi
-            self.umbrella.set_pose(Pose.create_from_pq(p=umbrella_xyz, q=_yaw_quaternions(yaw)))
+            self.umbrella.set_pose(Pose.create_from_pq(p=umbrella_xyz, q=yaw_to_quat(yaw)))
             self.umbrella.set_linear_velocity(torch.zeros((b, 3)))
             self.umbrella.set_angular_velocity(torch.zeros((b, 3)))
 
