@@ -7,7 +7,8 @@
 Runs live under ``--runs`` (default ``runs/benchmark``): a finished run is read back, an interrupted
 one resumes from its checkpoint, so the script can be stopped and started again. Episode lengths
 are each task profile's: the LGRL reference's for PickCube 30, StackCube 40, PegInsertionSide 75
-control steps, because the figures are compared with the reference's; TakeLidOffSaucepan 50. One seed; figures on a shared 2-core machine are noisy.
+control steps, because the figures are compared with the reference's; the RLBench-analog tasks
+their own (TakeLidOffSaucepan 50, PutBoxInCupboard 150, TakeUmbrella 60, OpenDrawer 40). One seed; figures on a shared 2-core machine are noisy.
 """
 
 from __future__ import annotations
@@ -41,8 +42,19 @@ TRAIN_ROWS = (
     TrainRow("peg-td3", "PegInsertionSide-v1", "td3", 200_000, 0.0, 20_000),
     TrainRow("pick-ppo", "PickCube-v1", "ppo", 200_000, 0.90, 20_000),
     TrainRow("lid-td3", "TakeLidOffSaucepan-v1", "td3", 50_000, 0.90, 5_000),
+    TrainRow("box-td3", "PutBoxInCupboard-v1", "td3", 200_000, 0.80, 20_000),
+    TrainRow("umbrella-td3", "TakeUmbrellaOutOfUmbrellaStand-v1", "td3", 50_000, 0.80, 5_000),
+    TrainRow("drawer-td3", "OpenDrawer-v1", "td3", 30_000, 0.90, 5_000),
 )
-LLM_ONLY_TASKS = ("PickCube-v1", "StackCube-v1", "PegInsertionSide-v1", "TakeLidOffSaucepan-v1")
+LLM_ONLY_TASKS = (
+    "PickCube-v1",
+    "StackCube-v1",
+    "PegInsertionSide-v1",
+    "TakeLidOffSaucepan-v1",
+    "PutBoxInCupboard-v1",
+    "TakeUmbrellaOutOfUmbrellaStand-v1",
+    "OpenDrawer-v1",
+)
 
 
 def llm_only_success(task: str, episodes: int, seed: int) -> float:
