@@ -1,5 +1,5 @@
 #!/usr/bin/env bash
-# The test command: set up (idempotent), lint, format check, then the whole test suite.
+# The test command: set up (idempotent), lint, format check, type check, then the whole test suite.
 set -euo pipefail
 cd "$(dirname "$0")/.."
 bash scripts/setup.sh
