@@ -103,6 +103,14 @@ class Provenance(BaseModel):
     date: str | None = None
 
 
+#: Provenance of a plan the lgrl developers wrote by hand (shipped plans say so, never "llm").
+LGRL_REFERENCE_PROVENANCE: dict[str, str] = {
+    "source": "reference",
+    "author": "lgrl developers",
+    "note": "written by hand from the task's scene description; not LLM output",
+}
+
+
 class Plan(Strict):
     format: Literal[1] = PLAN_FORMAT
     task: Name

@@ -42,6 +42,7 @@ from lgrl.envs.profile import TaskProfile, profile_with
 from lgrl.envs.scene import Joint, ObjectFrames, Role, SceneDescription, SceneObject
 from lgrl.envs.state import TaskState
 from lgrl.geometry import yaw_to_quat
+from lgrl.planning.schemas import LGRL_REFERENCE_PROVENANCE
 
 Vec3 = tuple[float, float, float]
 
@@ -427,11 +428,7 @@ PLAN: dict[str, Any] = {
     "format": 1,
     "task": "OpenDrawer-v1",
     "instruction": "Open the drawer.",
-    "provenance": {
-        "source": "reference",
-        "author": "lgrl developers",
-        "note": "written by hand from the task's scene description; not LLM output",
-    },
+    "provenance": dict(LGRL_REFERENCE_PROVENANCE),
     "primitives": [
         {
             "name": "pick",

@@ -39,6 +39,7 @@ from lgrl.envs.profile import TaskProfile, profile_with
 from lgrl.envs.scene import ObjectFrames, Role, SceneDescription, SceneObject
 from lgrl.envs.state import TaskState
 from lgrl.geometry import yaw_to_quat
+from lgrl.planning.schemas import LGRL_REFERENCE_PROVENANCE
 
 TASK_ID = "PutBoxInCupboard-v1"
 
@@ -444,11 +445,7 @@ PLAN: dict[str, Any] = {
     "format": 1,
     "task": TASK_ID,
     "instruction": "Put the box in the cupboard.",
-    "provenance": {
-        "source": "reference",
-        "author": "lgrl developers",
-        "note": "written by hand from the task's scene description; not LLM output",
-    },
+    "provenance": dict(LGRL_REFERENCE_PROVENANCE),
     "primitives": [
         {
             "name": "pick",

@@ -34,6 +34,7 @@ from lgrl.envs.profile import TaskProfile
 from lgrl.envs.scene import ObjectFrames, Role, SceneDescription, SceneObject
 from lgrl.envs.state import TaskState
 from lgrl.geometry import yaw_to_quat
+from lgrl.planning.schemas import LGRL_REFERENCE_PROVENANCE
 
 # SAPIEN cylinders lie along their local x-axis; this rotation (90 deg about y) stands them up.
 _X_TO_Z = sapien.Pose(q=[math.cos(math.pi / 4), 0.0, math.sin(math.pi / 4), 0.0])
@@ -339,11 +340,7 @@ PLAN: dict[str, Any] = {
     "format": 1,
     "task": "TakeLidOffSaucepan-v1",
     "instruction": "Take the lid off the saucepan.",
-    "provenance": {
-        "source": "reference",
-        "author": "lgrl developers",
-        "note": "written by hand from the task's scene description; not LLM output",
-    },
+    "provenance": dict(LGRL_REFERENCE_PROVENANCE),
     "primitives": [
         {
             "name": "pick",
