@@ -151,3 +151,18 @@ def test_measure_llm_only_and_pinned_success(eval_env: ResidualEnv) -> None:
         f"{uniform.episodes} episodes; side grasp + upright placement pinned "
         f"{pinned.success_rate:.2f} over {pinned.episodes} episodes"
     )
+
+
+def test_its_long_horizon_sets_the_learners_discount() -> None:
+    from lgrl.errors import InvalidOptionError
+    from lgrl.train.config import TrainConfig
+
+    assert get_adapter(TASK).profile().discount == 0.99
+    resolved = TrainConfig(task=TASK).resolved()
+    assert (resolved.discount, resolved.td3.gamma, resolved.ppo.gamma) == (0.99, 0.99, 0.99)
+    assert TrainConfig(task=TASK, discount=0.9).resolved().td3.gamma == 0.9
+    # A task without one keeps each learner's own default.
+    pick = TrainConfig(task="PickCube-v1").resolved()
+    assert (pick.discount, pick.td3.gamma, pick.ppo.gamma) == (None, 0.95, 0.99)
+    with pytest.raises(InvalidOptionError, match="discount"):
+        TrainConfig(task=TASK, discount=1.5).resolved()

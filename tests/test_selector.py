@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import io
+import math
 
 import pytest
 import torch
@@ -18,24 +19,24 @@ def trained(num_alternatives: list[int], **overrides: float) -> AffordanceSelect
 def test_probabilities_match_eq6_hand_computed() -> None:
     sel = trained([2, 3])
     # Centred [0.5, -0.5] -> p0 = e^0.625 / (e^0.625 + e^-0.625) = sigmoid(1.25).
-    # Centred [1.5, -1.5] is clipped to [1, -1] -> sigmoid(2.5).
+    # Centred [1.5, -1.5] is clipped to [0.8, -0.8] -> sigmoid(2.0): the most one of two gets.
     values = torch.tensor([[1.0, 0.0], [3.0, 0.0], [10.0, 9.0]], dtype=torch.float64)
     p = sel.probabilities(0, values)
     expected = torch.tensor(
         [
             [0.7772998611746911, 0.2227001388253089],
-            [0.9241418199787566, 0.0758581800212434],
+            [0.8807970779778823, 0.11920292202211769],
             [0.7772998611746911, 0.2227001388253089],  # shift-invariant: only differences count
         ],
         dtype=torch.float64,
     )
     torch.testing.assert_close(p, expected)
-    # Three alternatives: mean 0.5, centred [1.5, -0.5, -1] -> clipped [1, -0.5, -1].
+    # Three alternatives: mean 0.5, centred [1.5, -0.5, -1] -> clipped [0.8, -0.5, -0.8].
     p3 = sel.probabilities(1, torch.tensor([[2.0, 0.0, -0.5]], dtype=torch.float64))
     torch.testing.assert_close(
         p3,
         torch.tensor(
-            [[0.8094282425293875, 0.12412984129644293, 0.06644191617416959]], dtype=torch.float64
+            [[0.750611584184323, 0.147804184469409, 0.10158423134626793]], dtype=torch.float64
         ),
     )
 
@@ -62,7 +63,8 @@ def test_warmup_chooses_by_c_only_then_values_count() -> None:
     assert sel.warming_up
     sel.episodes_finished(1)
     assert not sel.warming_up
-    assert sel.probabilities(0, values)[0, 0] > 0.75
+    # Centred ±5 clipped to ±0.8: p0 = 0.25 e^1 / (0.25 e^1 + 0.75 e^-1) = 1 / (1 + 3 e^-2).
+    assert float(sel.probabilities(0, values)[0, 0]) == pytest.approx(1 / (1 + 3 * math.exp(-2)))
 
 
 def test_invalid_alternatives_get_zero_probability_and_are_left_out_of_centring() -> None:
@@ -135,7 +137,7 @@ def test_stats_report_p_v_c_per_alternative() -> None:
     sel = trained([1, 2])
     sel.select(1, torch.tensor([[1.0, 0.0], [3.0, 0.0]]))
     stats = sel.stats()
-    assert stats["selector/p1_0"] == pytest.approx((0.7772998611746911 + 0.9241418199787566) / 2)
+    assert stats["selector/p1_0"] == pytest.approx((0.7772998611746911 + 0.8807970779778823) / 2)
     assert stats["selector/v1_0"] == pytest.approx(2.0)
     assert stats["selector/v1_1"] == pytest.approx(0.0)
     assert stats["selector/c1_0"] + stats["selector/c1_1"] == pytest.approx(

@@ -44,8 +44,10 @@ class SelectorConfig:
     """initial uncertainty score of every alternative"""
     warmup_episodes: int = 100
     """finished episodes during which choices follow c only (the critic is still meaningless)"""
-    value_clip: float = 1.0
-    """centred values are clipped to [-value_clip, value_clip] before exp(beta * .)"""
+    value_clip: float = 0.8
+    """centred values are clipped to [-value_clip, value_clip] before exp(beta * .): the odds of
+    any two alternatives stay within exp(2 * beta * value_clip) ≈ 7.4 (p ≤ 0.88 of two), so one the
+    critic only slightly disfavours, e.g. a grasp that works but takes longer, is still tried"""
     eval_min_episodes: int = 20
     """evaluation trusts the critic on a primitive only once each of its alternatives has ended
     this many training episodes; until then it draws uniformly, as the LLM-only policy does"""

@@ -39,6 +39,12 @@ def register(
     p.add_argument(
         "--learning-starts", type=int, default=None, help="TD3: env steps before updates"
     )
+    p.add_argument(
+        "--gamma",
+        type=float,
+        default=None,
+        help="discount (default: the task profile's, else TD3 0.95 / PPO 0.99)",
+    )
     p.add_argument("--save-buffer", action="store_true", help="checkpoint the replay buffer too")
     p.add_argument("--video-episodes", type=int, default=1)
     p.add_argument("--out", default=None, help="run directory (default: runs/TASK-ALGO-sSEED)")
@@ -79,6 +85,7 @@ def run(args: argparse.Namespace) -> int:
             checkpoint_every=args.checkpoint_every,
             save_buffer=args.save_buffer,
             video_episodes=args.video_episodes,
+            discount=args.gamma,
             task_modules=[
                 str(Path(m).resolve()) if m.endswith(".py") else m for m in args.task_module
             ],

@@ -23,14 +23,26 @@ class TaskProfile:
     #: λ and its shrink radius, rewards, executor tolerances, tracking fractions and primitive
     #: parameters (approach / pre-insert distances, insertion gates, ...).
     residual: ResidualConfig = field(default_factory=ResidualConfig)
+    #: The learner's discount γ, or None for the learner's own default (TD3 0.95, PPO 0.99). A
+    #: long task whose choices pay off many steps later needs a horizon 1 / (1 - γ) of that order:
+    #: with γ = 0.95 (about 20 steps) the critic scoring a grasp at the start of a 150-step episode
+    #: sees only the grasp's own reward, not whether the placement it leads to can succeed.
+    discount: float | None = None
+
+    def __post_init__(self) -> None:
+        if self.episode_steps < 1:
+            raise ValueError(f"episode_steps must be >= 1, got {self.episode_steps}")
+        if self.discount is not None and not 0.0 < self.discount < 1.0:
+            raise ValueError(f"discount must be in (0, 1), got {self.discount}")
 
 
 def profile_with(
     episode_steps: int,
     primitive_params: dict[str, dict[str, Any]] | None = None,
+    discount: float | None = None,
     **residual: Any,
 ) -> TaskProfile:
     """A profile over the defaults: ``primitive_params`` and ``ResidualConfig`` fields by name."""
     base = ResidualConfig(**residual)
     executor = dataclasses.replace(base.executor, primitive_params=dict(primitive_params or {}))
-    return TaskProfile(episode_steps, dataclasses.replace(base, executor=executor))
+    return TaskProfile(episode_steps, dataclasses.replace(base, executor=executor), discount)

@@ -355,12 +355,16 @@ class PutBoxInCupboardAdapter(TaskAdapter):
         return SceneDescription(self.task_id, self.instruction, (box, cupboard))
 
     def profile(self) -> TaskProfile:
+        # γ = 0.99: whether a grasp can pass the opening shows 60-100 steps after it is chosen,
+        # beyond the 20-step horizon of TD3's default 0.95 (there the critic preferred the top
+        # grasp, whose approach is shorter, and the selector's side-pick probability fell to 0.25).
         return profile_with(
             150,
             primitive_params={
                 "pick": {"pre_grasp_distance": 0.12},
                 "transport": {"pre_place_distance": 0.14},
             },
+            discount=0.99,
         )
 
     def extra_fields(self) -> tuple[tuple[str, tuple[int, ...]], ...]:

@@ -50,6 +50,9 @@ class TrainConfig:
     residual: ResidualConfig | None = None
     """The residual MDP (λ, rewards, executor); default = the task profile's. Saved resolved."""
     selector: SelectorConfig = field(default_factory=SelectorConfig)
+    discount: float | None = None
+    """The learner's discount γ; default: the task profile's, else the learner's own (TD3 0.95,
+    PPO 0.99). Resolved into ``td3.gamma`` / ``ppo.gamma``."""
     task_modules: list[str] = field(default_factory=list)
     """Task files (``--task-module``) the task comes from; loaded again on resume and eval."""
 
@@ -59,6 +62,7 @@ class TrainConfig:
     def resolved(self) -> TrainConfig:
         """A copy with every task-dependent default filled in from the task's profile."""
         from lgrl.envs.registry import get_adapter
+        from lgrl.errors import InvalidOptionError
 
         profile = get_adapter(self.task).profile()
         residual = self.residual
@@ -68,8 +72,20 @@ class TrainConfig:
                 # The reference's on-policy success bonus: 10 + 3 x remaining steps (SPEC §2).
                 bonus = RewardConfig(success_bonus=10.0, bonus_per_remaining_step=3.0)
                 residual = dataclasses.replace(residual, reward=bonus)
+        discount = self.discount if self.discount is not None else profile.discount
+        td3, ppo = self.td3, self.ppo
+        if discount is not None:
+            if not 0.0 < discount < 1.0:
+                raise InvalidOptionError(f"discount must be in (0, 1), got {discount}")
+            td3 = dataclasses.replace(td3, gamma=discount)
+            ppo = dataclasses.replace(ppo, gamma=discount)
         return dataclasses.replace(
-            self, residual=residual, episode_steps=self.episode_steps or profile.episode_steps
+            self,
+            residual=residual,
+            episode_steps=self.episode_steps or profile.episode_steps,
+            discount=discount,
+            td3=td3,
+            ppo=ppo,
         )
 
 
