@@ -160,6 +160,9 @@ def test_its_long_horizon_sets_the_learners_discount() -> None:
     assert get_adapter(TASK).profile().discount == 0.99
     resolved = TrainConfig(task=TASK).resolved()
     assert (resolved.discount, resolved.td3.gamma, resolved.ppo.gamma) == (0.99, 0.99, 0.99)
+    # Its bonus outweighs what holding the box short of the shelf earns over that horizon.
+    assert resolved.residual is not None
+    assert resolved.residual.reward.success_bonus > 2.0 / (1.0 - 0.99)
     assert TrainConfig(task=TASK, discount=0.9).resolved().td3.gamma == 0.9
     # A task without one keeps each learner's own default.
     pick = TrainConfig(task="PickCube-v1").resolved()

@@ -40,6 +40,7 @@ from lgrl.envs.scene import ObjectFrames, Role, SceneDescription, SceneObject
 from lgrl.envs.state import TaskState
 from lgrl.geometry import yaw_to_quat
 from lgrl.planning.schemas import LGRL_REFERENCE_PROVENANCE
+from lgrl.residual.rewards import RewardConfig
 
 TASK_ID = "PutBoxInCupboard-v1"
 
@@ -358,6 +359,10 @@ class PutBoxInCupboardAdapter(TaskAdapter):
         # γ = 0.99: whether a grasp can pass the opening shows 60-100 steps after it is chosen,
         # beyond the 20-step horizon of TD3's default 0.95 (there the critic preferred the top
         # grasp, whose approach is shorter, and the selector's side-pick probability fell to 0.25).
+        # The success bonus grows with the horizon: a transport pays up to 2 per step, so holding
+        # the box short of the shelf for ever is worth 2 / (1 - γ) = 200 at γ = 0.99, more than the
+        # default bonus of 100 (with γ = 0.95 it is worth 40). 500 keeps the reference's ratio,
+        # 100 : 40.
         return profile_with(
             150,
             primitive_params={
@@ -365,6 +370,7 @@ class PutBoxInCupboardAdapter(TaskAdapter):
                 "transport": {"pre_place_distance": 0.14},
             },
             discount=0.99,
+            reward=RewardConfig(success_bonus=500.0),
         )
 
     def extra_fields(self) -> tuple[tuple[str, tuple[int, ...]], ...]:
