@@ -7,10 +7,13 @@ Gradients still reach the zero layer (they depend on the hidden activations), so
 
 from __future__ import annotations
 
+import itertools
+import math
 from collections.abc import Sequence
 from typing import TYPE_CHECKING, TypeVar
 
 import torch
+import torch.nn.functional as F
 from torch import Tensor, nn
 from torch.distributions import Normal
 
@@ -186,3 +189,136 @@ def freeze_(module: _M) -> _M:
     for p in module.parameters():
         p.requires_grad_(False)
     return module
+
+
+LOG_STD_MIN, LOG_STD_MAX = -5.0, 2.0
+"""Range of the squashed-Gaussian actor's log-std: below -5 the log-probs (and the entropy term)
+blow up, above 2 the tanh squashing turns the policy into a bang-bang one."""
+
+
+class SquashedGaussianActor(nn.Module):
+    """SAC policy: a = tanh(u), u ~ N(mean(obs), std(obs)), mean and log-std heads on one trunk.
+
+    The log-std head's output is mapped smoothly into [LOG_STD_MIN, LOG_STD_MAX] (a hard clamp
+    would stop its gradient at the bounds); a raw output of 0 is std = exp(-1.5) = 0.22, close to
+    TD3's exploration noise, which is what the residual use wants at init. ``zero_init_mean``
+    zero-initialises the mean head, so the deterministic residual tanh(mean) is exactly 0 at init.
+    """
+
+    def __init__(
+        self,
+        obs_dim: int,
+        act_dim: int,
+        hidden_sizes: Sequence[int],
+        activation: str,
+        zero_init_mean: bool = True,
+    ):
+        super().__init__()
+        if not hidden_sizes:
+            raise ValueError("SquashedGaussianActor needs at least one hidden layer")
+        *inner, width = hidden_sizes
+        self.trunk = nn.Sequential(
+            mlp(obs_dim, width, inner, activation), ACTIVATIONS[activation]()
+        )
+        self.mean = nn.Linear(width, act_dim)
+        self.log_std = nn.Linear(width, act_dim)
+        if zero_init_mean:
+            nn.init.zeros_(self.mean.weight)
+            nn.init.zeros_(self.mean.bias)
+
+    def forward(self, obs: Tensor) -> tuple[Tensor, Tensor]:
+        """(mean, log_std) of the pre-squash Gaussian."""
+        hidden = self.trunk(obs)
+        raw: Tensor = self.log_std(hidden)
+        log_std = LOG_STD_MIN + 0.5 * (LOG_STD_MAX - LOG_STD_MIN) * (torch.tanh(raw) + 1.0)
+        mean: Tensor = self.mean(hidden)
+        return mean, log_std
+
+    if TYPE_CHECKING:
+
+        def __call__(self, obs: Tensor) -> tuple[Tensor, Tensor]: ...
+
+    def deterministic(self, obs: Tensor) -> Tensor:
+        """tanh(mean): the policy's mode-like action for evaluation and the selector's value."""
+        mean, _ = self(obs)
+        return torch.tanh(mean)
+
+    def sample(self, obs: Tensor, generator: torch.Generator) -> tuple[Tensor, Tensor]:
+        """A reparameterised sample a = tanh(mean + std * eps) and its log-density log pi(a|s).
+
+        The noise comes from ``generator`` (the agent's own stream), not torch's global RNG. The
+        tanh change of variables uses log(1 - tanh(u)^2) = 2 (log 2 - u - softplus(-2u)), which
+        stays finite where tanh(u) rounds to +-1.
+        """
+        mean, log_std = self(obs)
+        eps = torch.randn(mean.shape, generator=generator, device=mean.device, dtype=mean.dtype)
+        u = mean + log_std.exp() * eps
+        gaussian = -0.5 * eps.square() - log_std - 0.5 * math.log(2.0 * math.pi)
+        squash = 2.0 * (math.log(2.0) - u - F.softplus(-2.0 * u))
+        return torch.tanh(u), (gaussian - squash).sum(-1)
+
+
+class QEnsemble(nn.Module):
+    """``num_members`` independent Q(s, a) MLPs with stacked weights, one batched matmul per layer.
+
+    Stacked (E, in, out) weights rather than a ModuleList of MLPs: RLPD runs 10 critics at a high
+    update-to-data ratio, and one batched matmul per layer launches one kernel for all members
+    instead of E small ones, which is what a GPU run pays for (not measured here: no GPU); a
+    subset of members is plain indexing of the (E, B) output. On one CPU thread (batch 256,
+    256x256) it is as fast as the loop for E = 2 and ~20% slower for E = 10 (CPU bmm is slower
+    than mm). Each member is initialised like ``nn.Linear``
+    (U(-1/sqrt(fan_in), 1/sqrt(fan_in)) weights and biases), independently of the others.
+    ``layer_norm`` puts a LayerNorm (per-member affine) after every hidden linear layer, before
+    the activation, as RLPD does to keep an ensemble's extrapolated values bounded.
+    """
+
+    def __init__(
+        self,
+        obs_dim: int,
+        act_dim: int,
+        hidden_sizes: Sequence[int],
+        activation: str,
+        num_members: int,
+        layer_norm: bool = False,
+    ):
+        super().__init__()
+        if activation not in ACTIVATIONS:
+            raise ValueError(
+                f"unknown activation {activation!r}; choose from {sorted(ACTIVATIONS)}"
+            )
+        if num_members < 1:
+            raise ValueError(f"num_members must be >= 1, got {num_members}")
+        self.num_members = num_members
+        self.layer_norm = layer_norm
+        self.activation = ACTIVATIONS[activation]()
+        widths = [obs_dim + act_dim, *hidden_sizes, 1]
+        self.weights = nn.ParameterList()
+        self.biases = nn.ParameterList()
+        self.norm_scales = nn.ParameterList()
+        self.norm_shifts = nn.ParameterList()
+        for fan_in, fan_out in itertools.pairwise(widths):
+            bound = 1.0 / math.sqrt(fan_in)
+            weight = torch.empty(num_members, fan_in, fan_out).uniform_(-bound, bound)
+            bias = torch.empty(num_members, 1, fan_out).uniform_(-bound, bound)
+            self.weights.append(nn.Parameter(weight))
+            self.biases.append(nn.Parameter(bias))
+        if layer_norm:
+            for width in hidden_sizes:
+                self.norm_scales.append(nn.Parameter(torch.ones(num_members, 1, width)))
+                self.norm_shifts.append(nn.Parameter(torch.zeros(num_members, 1, width)))
+
+    def forward(self, obs: Tensor, action: Tensor) -> Tensor:
+        """(B, obs_dim), (B, act_dim) -> (E, B): every member's Q of the same batch."""
+        x = torch.cat([obs, action], dim=-1)  # (B, in); matmul broadcasts it over the members
+        last = len(self.weights) - 1
+        for i, (weight, bias) in enumerate(zip(self.weights, self.biases, strict=True)):
+            x = torch.matmul(x, weight) + bias
+            if i < last:
+                if self.layer_norm:
+                    x = F.layer_norm(x, x.shape[-1:]) * self.norm_scales[i] + self.norm_shifts[i]
+                x = self.activation(x)
+        return x.squeeze(-1)
+
+    if TYPE_CHECKING:
+
+        def __call__(self, obs: Tensor, action: Tensor) -> Tensor: ...

@@ -262,12 +262,14 @@ class Trainer:
         return progress
 
     def _llm_only_success(self, plan: Plan) -> float:
-        """The base policy's success on the periodic-evaluation budget: the plot's dashed line."""
+        """The base policy's success, the plot's dashed line: one number every evaluation point is
+        compared with, so it gets the final evaluation's (larger) budget."""
         cfg = self.config
         with make_eval_env(
             cfg.task, plan, self.episode_steps, self.residual, None, seed=cfg.seed
         ) as base_env:
-            return evaluate(base_env, None, cfg.eval_episodes, seed=10_000 + cfg.seed).success_rate
+            episodes = cfg.final_eval_episodes
+            return evaluate(base_env, None, episodes, seed=10_000 + cfg.seed).success_rate
 
     def _evaluate(
         self,
