@@ -14,7 +14,7 @@ from pathlib import Path
 import pytest
 
 from cli_helpers import LGRL
-from lgrl.cli.main import COMMAND_MODULES
+from lgrl.cli.main import command_modules
 
 HEAVY = ("torch", "openai", "mani_skill", "sapien", "numpy", "pydantic")
 
@@ -24,7 +24,7 @@ from lgrl.cli.main import build_parser
 
 parser = build_parser()
 helps = {{}}
-for command in [None, *{list(COMMAND_MODULES)!r}]:
+for command in [None, *{command_modules()!r}]:
     out = io.StringIO()
     with contextlib.redirect_stdout(out), contextlib.suppress(SystemExit):
         parser.parse_args(["--help"] if command is None else [command, "--help"])
@@ -42,8 +42,8 @@ def test_help_of_every_command_imports_nothing_heavy() -> None:
     found = json.loads(proc.stdout)
     assert found["heavy"] == []
     helps = found["helps"]
-    assert all(name in helps[""] for name in COMMAND_MODULES)
-    for command in COMMAND_MODULES:
+    assert all(name in helps[""] for name in command_modules())
+    for command in command_modules():
         assert helps[command].startswith(f"usage: lgrl {command}")
         assert "--task-module FILE" in helps[command], command
     assert "graspable" in helps["tasks"] and "goal marker" in helps["tasks"]

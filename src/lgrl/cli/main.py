@@ -1,7 +1,8 @@
 """Entry point of the ``lgrl`` console script.
 
-Each command lives in its own module exposing ``register(subparsers, common)``, which adds its
-parser (with the ``common`` options every command takes) and sets ``func``. Command modules import
+Each command lives in its own module of this package exposing ``register(subparsers, common)``,
+which adds its parser (with the ``common`` options every command takes) and sets ``func``; a new
+command is a new module, found here by listing the package. Command modules import
 nothing heavy at module level, so ``--help`` answers at once. Errors derived from
 :class:`lgrl.errors.LgrlError` are printed as one line and exit non-zero; anything else is a bug
 and keeps its traceback.
@@ -11,11 +12,22 @@ from __future__ import annotations
 
 import argparse
 import importlib
+import pkgutil
 import sys
+from pathlib import Path
 
 from lgrl.errors import LgrlError, UnknownTaskError
 
-COMMAND_MODULES = ("doctor", "tasks", "rollout", "plan", "train", "eval")
+#: The order ``--help`` lists commands in; commands not named here follow alphabetically.
+HELP_ORDER = ("doctor", "tasks", "rollout", "plan", "train", "eval")
+
+
+def command_modules() -> list[str]:
+    """Names of the command modules in this package (every module but this one)."""
+    here = [Path(__file__).parent.as_posix()]
+    names = [m.name for m in pkgutil.iter_modules(here) if m.name != "main" and m.name[0] != "_"]
+    rank = {name: i for i, name in enumerate(HELP_ORDER)}
+    return sorted(names, key=lambda name: (rank.get(name, len(rank)), name))
 
 
 def common_options() -> argparse.ArgumentParser:
@@ -40,7 +52,7 @@ def build_parser() -> argparse.ArgumentParser:
     )
     sub = parser.add_subparsers(dest="command", metavar="COMMAND", required=True)
     common = common_options()
-    for name in COMMAND_MODULES:
+    for name in command_modules():
         importlib.import_module(f"lgrl.cli.{name}").register(sub, common)
     return parser
 
