@@ -27,33 +27,13 @@ CACHE_MODES = ("use", "refresh", "off", "replay")
 API_KEY_ENV_VARS = ("LGRL_LLM_API_KEY", "OPENAI_API_KEY")
 
 
-def register(
-    subparsers: argparse._SubParsersAction[argparse.ArgumentParser],
-    common: argparse.ArgumentParser,
-) -> None:
-    p = subparsers.add_parser(
-        "plan",
-        parents=[common],
-        help="show a task's plan, or make one with an LLM",
-        description=(
-            "Show the stored plan of a task (--llm replay, no LLM call), or plan it with the three "
-            "LLM planners on an OpenAI-compatible server (--llm openai), cached on disk."
-        ),
-    )
-    p.add_argument("task", nargs="?", help="task id, e.g. PegInsertionSide-v1 (see `lgrl tasks`)")
-    p.add_argument("--all", action="store_true", help="every registered task, one after another")
-    p.add_argument(
-        "--table",
-        action="store_true",
-        help="print the LGRL paper's Table I instead of the plans: per task and primitive, how "
-        "many alternatives the plan offers and their descriptions",
-    )
-    p.add_argument("--instruction", help="instruction for the planners (default: the task's own)")
+def add_llm_options(p: argparse.ArgumentParser, llm_help: str) -> None:
+    """The options of every command that can ask an LLM: which one, where, and its cache."""
     p.add_argument(
         "--llm",
         choices=("replay", "openai"),
         default="replay",
-        help="replay: the stored plan, no LLM call (default); openai: plan with an OpenAI-compatible server",
+        help=llm_help,
     )
     p.add_argument(
         "--base-url",
@@ -82,6 +62,35 @@ def register(
     )
     p.add_argument(
         "--max-retries", type=int, default=3, help="retries of a failed request (default 3)"
+    )
+
+
+def register(
+    subparsers: argparse._SubParsersAction[argparse.ArgumentParser],
+    common: argparse.ArgumentParser,
+) -> None:
+    p = subparsers.add_parser(
+        "plan",
+        parents=[common],
+        help="show a task's plan, or make one with an LLM",
+        description=(
+            "Show the stored plan of a task (--llm replay, no LLM call), or plan it with the three "
+            "LLM planners on an OpenAI-compatible server (--llm openai), cached on disk."
+        ),
+    )
+    p.add_argument("task", nargs="?", help="task id, e.g. PegInsertionSide-v1 (see `lgrl tasks`)")
+    p.add_argument("--all", action="store_true", help="every registered task, one after another")
+    p.add_argument(
+        "--table",
+        action="store_true",
+        help="print the LGRL paper's Table I instead of the plans: per task and primitive, how "
+        "many alternatives the plan offers and their descriptions",
+    )
+    p.add_argument("--instruction", help="instruction for the planners (default: the task's own)")
+    add_llm_options(
+        p,
+        "replay: the stored plan, no LLM call (default); openai: plan with an "
+        "OpenAI-compatible server",
     )
     p.add_argument(
         "--plan", type=Path, metavar="FILE", help="with --llm replay: read this plan file"

@@ -5,6 +5,7 @@ from __future__ import annotations
 import argparse
 import json
 from pathlib import Path
+from typing import Literal
 
 
 def register(
@@ -13,12 +14,27 @@ def register(
     p = sub.add_parser(
         "train",
         parents=[common],
-        help="train an LGRL agent on a task",
-        description="Train a residual TD3/PPO agent over the LLM plan's base policy. The run "
-        "directory receives config, plan, metrics (CSV + TensorBoard), checkpoints, plots and a video.",
+        help="train an LGRL agent (or a baseline) on a task",
+        description="Train a residual TD3/PPO/SAC agent over the LLM plan's base policy (--method "
+        "lgrl), or a baseline's policy acting alone: sparse (the success reward only), dense "
+        "(ManiSkill's normalized dense reward, the 'oracle'), text2reward (an LLM-written reward "
+        "run in the sandbox), rlpd (SAC with 10 LayerNorm critics and half of every batch from "
+        "demonstrations). The run directory receives config, plan, metrics (CSV + TensorBoard), "
+        "checkpoints, plots and a video; every method's plot shows the LLM-only line.",
     )
     p.add_argument("task", help="task id (see 'lgrl tasks')")
-    p.add_argument("--algo", choices=("td3", "ppo"), default="td3")
+    p.add_argument(
+        "--method",
+        choices=("lgrl", "sparse", "dense", "text2reward", "rlpd"),
+        default="lgrl",
+        help="LGRL or a baseline (default: lgrl)",
+    )
+    p.add_argument(
+        "--algo",
+        choices=("td3", "ppo", "sac"),
+        default=None,
+        help="learner (default: td3; sac for rlpd)",
+    )
     p.add_argument(
         "--steps",
         type=int,
@@ -37,13 +53,28 @@ def register(
     p.add_argument("--final-eval-episodes", type=int, default=50)
     p.add_argument("--checkpoint-every", type=int, default=2_500)
     p.add_argument(
-        "--learning-starts", type=int, default=None, help="TD3: env steps before updates"
+        "--learning-starts",
+        type=int,
+        default=None,
+        help="TD3/SAC: transitions stored before the first update",
     )
     p.add_argument(
         "--gamma",
         type=float,
         default=None,
         help="discount (default: the task profile's, else TD3 0.95 / PPO 0.99)",
+    )
+    p.add_argument(
+        "--utd",
+        type=float,
+        default=None,
+        help="off-policy critic updates per collected transition (default: 1; rlpd: 4)",
+    )
+    p.add_argument("--demos", default=None, help="rlpd: demonstration file from 'lgrl demos'")
+    p.add_argument(
+        "--reward-file",
+        default=None,
+        help="text2reward: reward code file (default: the task's shipped reference reward)",
     )
     p.add_argument("--save-buffer", action="store_true", help="checkpoint the replay buffer too")
     p.add_argument("--video-episodes", type=int, default=1)
@@ -61,7 +92,9 @@ def run(args: argparse.Namespace) -> int:
     from lgrl.train.rundir import RunDir
     from lgrl.train.trainer import Trainer
 
-    out = Path(args.out or f"runs/{args.task}-{args.algo}-s{args.seed}")
+    algo: Literal["td3", "ppo", "sac"] = args.algo or ("sac" if args.method == "rlpd" else "td3")
+    name = algo if args.method == "lgrl" else f"{args.method}-{algo}"
+    out = Path(args.out or f"runs/{args.task}-{name}-s{args.seed}")
     run_dir = RunDir(out)
     if args.resume:
         config = config_from_dict(run_dir.read_json(run_dir.config))
@@ -72,7 +105,8 @@ def run(args: argparse.Namespace) -> int:
     else:
         config = TrainConfig(
             task=args.task,
-            algo=args.algo,
+            method=args.method,
+            algo=algo,
             total_steps=args.steps if args.steps is not None else 15_000,
             num_envs=args.num_envs,
             backend=args.backend,
@@ -86,18 +120,25 @@ def run(args: argparse.Namespace) -> int:
             save_buffer=args.save_buffer,
             video_episodes=args.video_episodes,
             discount=args.gamma,
+            utd_ratio=args.utd,
+            demos=args.demos,
+            reward_file=args.reward_file,
             task_modules=[
                 str(Path(m).resolve()) if m.endswith(".py") else m for m in args.task_module
             ],
         )
         if args.learning_starts is not None:
             config.td3.learning_starts = args.learning_starts
+            config.sac.learning_starts = args.learning_starts
     result = Trainer(config, run_dir, resume=args.resume).run()
     if args.json:
         print(json.dumps(result.to_dict()))
     else:
+        from lgrl.train.methods import get_method
+
+        label = get_method(config.method).run_label(config.algo)
         print(
-            f"{config.task} LGRL-{config.algo.upper()}: evaluation success {result.success_rate:.2f} "
+            f"{config.task} {label}: evaluation success {result.success_rate:.2f} "
             f"(LLM-only {result.llm_only_success:.2f}) after {result.steps} env steps"
         )
         print(f"plot: {result.plot}")

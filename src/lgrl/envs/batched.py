@@ -172,6 +172,40 @@ class _StateInInfo(gym.Wrapper[Any, Any, Any, Any]):
         return obs, reward, terminated, truncated, self._with_state(info)
 
 
+class EnvWrapper(BatchedEnv):
+    """A batched env over another one: same task, batch and timing; subclasses change a part."""
+
+    def __init__(self, env: BatchedEnv):
+        self.inner = env
+        self.spec = env.spec
+        self.adapter = env.adapter
+        self.num_envs = env.num_envs
+        self.device = env.device
+        self.max_episode_steps = env.max_episode_steps
+        self.control_dt = env.control_dt
+        self.action_dim = env.action_dim
+        self.obs_dim = env.obs_dim
+
+    def reset(self, seed: int | None = None) -> tuple[torch.Tensor, TaskState]:
+        return self.inner.reset(seed=seed)
+
+    def step(self, action: torch.Tensor) -> StepResult:
+        self.step_async(action)
+        return self.step_wait()
+
+    def step_async(self, action: torch.Tensor) -> None:
+        self.inner.step_async(action)
+
+    def step_wait(self) -> StepResult:
+        return self.inner.step_wait()
+
+    def render(self) -> NDArray[np.uint8]:
+        return self.inner.render()
+
+    def close(self) -> None:
+        self.inner.close()
+
+
 def _make_cpu_worker(spec: EnvSpec) -> gym.Env[Any, Any]:
     import mani_skill.envs  # noqa: F401  (registers the ManiSkill tasks in this process)
     from mani_skill.utils.wrappers.gymnasium import CPUGymWrapper

@@ -18,11 +18,9 @@ from __future__ import annotations
 from collections.abc import Callable
 from typing import Literal
 
-import numpy as np
 import torch
-from numpy.typing import NDArray
 
-from lgrl.envs.batched import BatchedEnv, StepResult
+from lgrl.envs.batched import BatchedEnv, EnvWrapper, StepResult
 from lgrl.envs.state import TaskState
 from lgrl.planning.schemas import Plan
 from lgrl.primitives.base import Phase
@@ -49,7 +47,7 @@ def residual_weights(
     return (config.residual_scale * fraction).unsqueeze(-1)
 
 
-class ResidualEnv(BatchedEnv):
+class ResidualEnv(EnvWrapper):
     """LGRL's MDP over a batched task env; see the module docstring."""
 
     def __init__(
@@ -62,14 +60,7 @@ class ResidualEnv(BatchedEnv):
         selection: Selection = "train",
         seed: int = 0,
     ):
-        self.inner = env
-        self.spec = env.spec
-        self.adapter = env.adapter
-        self.num_envs = env.num_envs
-        self.device = env.device
-        self.max_episode_steps = env.max_episode_steps
-        self.control_dt = env.control_dt
-        self.action_dim = env.action_dim
+        super().__init__(env)
         self.plan = plan
         self.config = config or env.adapter.profile().residual
         self.selector = selector or AffordanceSelector(
@@ -213,9 +204,3 @@ class ResidualEnv(BatchedEnv):
         reward += self.adapter.external_reward(state).to(self.device)
         remaining = self.max_episode_steps - self._elapsed
         return reward + success_bonus(state.success.to(self.device), remaining, cfg)
-
-    def render(self) -> NDArray[np.uint8]:
-        return self.inner.render()
-
-    def close(self) -> None:
-        self.inner.close()

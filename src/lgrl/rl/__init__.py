@@ -1,4 +1,4 @@
-"""Learning algorithms for the residual policy: TD3 and PPO behind one :class:`Agent` interface."""
+"""Learning algorithms: TD3, PPO and SAC behind one :class:`Agent` interface."""
 
 from __future__ import annotations
 
@@ -8,6 +8,7 @@ import torch
 
 from lgrl.rl.base import Agent
 from lgrl.rl.ppo import PPOAgent, PPOConfig
+from lgrl.rl.sac import SACAgent, SACConfig
 from lgrl.rl.td3 import TD3Agent, TD3Config
 
 
@@ -24,6 +25,7 @@ class AgentFactory(Protocol):
 AGENTS: dict[str, tuple[AgentFactory, type[object]]] = {
     "td3": (TD3Agent, TD3Config),
     "ppo": (PPOAgent, PPOConfig),
+    "sac": (SACAgent, SACConfig),
 }
 
 
@@ -34,7 +36,7 @@ def make_agent(
     config: object | None = None,
     device: torch.device | str = "cpu",
 ) -> Agent:
-    """Build the agent named ``algo`` ("td3" or "ppo") with ``config`` (its defaults if None)."""
+    """Build the agent named ``algo`` (a key of :data:`AGENTS`) with ``config`` (its defaults if None)."""
     if algo not in AGENTS:
         raise ValueError(f"unknown algorithm {algo!r}; choose from {sorted(AGENTS)}")
     agent_cls, config_cls = AGENTS[algo]
@@ -44,4 +46,14 @@ def make_agent(
     return agent_cls(obs_dim, act_dim, config, device)
 
 
-__all__ = ["AGENTS", "Agent", "PPOAgent", "PPOConfig", "TD3Agent", "TD3Config", "make_agent"]
+__all__ = [
+    "AGENTS",
+    "Agent",
+    "PPOAgent",
+    "PPOConfig",
+    "SACAgent",
+    "SACConfig",
+    "TD3Agent",
+    "TD3Config",
+    "make_agent",
+]

@@ -28,12 +28,10 @@ from typing import Any
 import torch
 from torch import Tensor
 
-from lgrl.rl.base import Agent
 from lgrl.rl.buffers import Batch, ReplayBuffer
 from lgrl.rl.networks import QEnsemble, SquashedGaussianActor, freeze_, soft_update_
+from lgrl.rl.off_policy import OffPolicyAgent
 from lgrl.rl.seeding import derive_seed, generator_state, seeded_torch, set_generator_state
-
-_EPS = 1e-9  # keeps 0.1 * 10 transitions = 0.9999999 from losing an update to float rounding
 
 
 @dataclass
@@ -131,10 +129,12 @@ class SACConfig:
         return round(self.batch_size * self.offline_ratio)
 
 
-class SACAgent(Agent):
+class SACAgent(OffPolicyAgent):
     """SAC on a residual (or whole) action in [-1, 1]; see the module docstring."""
 
     algo = "sac"
+
+    config: SACConfig
 
     def __init__(
         self,
@@ -235,42 +235,13 @@ class SACAgent(Agent):
 
     # Learning -------------------------------------------------------------------------------------
 
-    def observe(
-        self,
-        obs: Tensor,
-        action: Tensor,
-        reward: Tensor,
-        next_obs: Tensor,
-        terminated: Tensor,
-        truncated: Tensor,
-    ) -> None:
-        """Store N transitions; only ``terminated`` cuts the bootstrap (a time limit does not)."""
-        obs, action, reward, next_obs, terminated, _ = self._transition(
-            obs, action, reward, next_obs, terminated, truncated
-        )
-        self.buffer.add(obs, action, reward, next_obs, terminated)
-        if self.obs_norm is not None:
-            self.obs_norm.update(obs)
-        n = obs.shape[0]
-        self.num_transitions += n
-        if len(self.buffer) >= self.config.learning_starts:
-            self._update_credit += self.config.utd_ratio * n
-
-    def ready_to_update(self) -> bool:
-        """True once ``learning_starts`` transitions are stored and a whole update is due."""
-        warm = len(self.buffer) >= max(1, self.config.learning_starts)
-        return warm and self._update_credit + _EPS >= 1.0
-
     def update(self) -> dict[str, float]:
         """``max(1, floor(credit))`` critic updates (actor and alpha every ``policy_delay``-th)."""
-        if len(self.buffer) == 0:
-            raise RuntimeError("SAC.update() needs at least one observed transition")
         if self.config.offline_batch_size > 0 and self.offline_buffer is None:
             raise RuntimeError(
                 "offline_ratio > 0 but no offline buffer: call set_offline_buffer() first"
             )
-        steps = max(1, math.floor(self._update_credit + _EPS))
-        self._update_credit = max(0.0, self._update_credit - steps)
+        steps = self._take_due_updates()
         critic_stats, actor_stats = [], None
         for _ in range(steps):
             stats, actor = self._gradient_step()

@@ -7,11 +7,9 @@ policy plus small noise, never uniform random actions (SPEC §2, "Residual"). De
 reference's ManiSkill TD3 *(ref)*: discount 0.95, exploration noise 0.2, 10k learning starts,
 500k buffer, batch 256.
 
-Gradient-step accounting: ``observe`` adds ``utd_ratio`` update credits per transition once the
-buffer holds ``learning_starts`` transitions; ``update`` performs ``floor(credit)`` critic updates
-(at least 1) and keeps the fractional rest for the next call. With N envs and ``utd_ratio`` 1 that is
-N critic updates per env step; ``utd_ratio = 1 / N`` gives one per env step. The actor and the target
-networks are updated every ``policy_delay``-th critic update, counted across calls.
+Gradient steps per ``update`` follow the update-to-data accounting of
+:mod:`lgrl.rl.off_policy`. The actor and the target networks are updated every
+``policy_delay``-th critic update, counted across calls.
 """
 
 from __future__ import annotations
@@ -25,15 +23,13 @@ import torch
 import torch.nn.functional as F
 from torch import Tensor
 
-from lgrl.rl.base import Agent
 from lgrl.rl.buffers import ReplayBuffer
 from lgrl.rl.networks import DeterministicActor, TwinQ, freeze_, soft_update_
+from lgrl.rl.off_policy import OffPolicyAgent
 from lgrl.rl.seeding import (
     derive_seed,
     seeded_torch,
 )
-
-_EPS = 1e-9  # keeps 0.1 * 10 transitions = 0.9999999 from losing an update to float rounding
 
 
 @dataclass
@@ -100,10 +96,12 @@ class TD3Config:
             raise ValueError(f"tau must be in (0, 1], got {self.tau}")
 
 
-class TD3Agent(Agent):
+class TD3Agent(OffPolicyAgent):
     """TD3 on a residual action; see the module docstring for how updates are counted."""
 
     algo = "td3"
+
+    config: TD3Config
 
     def __init__(
         self,
@@ -155,38 +153,9 @@ class TD3Agent(Agent):
 
     # Learning -------------------------------------------------------------------------------------
 
-    def observe(
-        self,
-        obs: Tensor,
-        action: Tensor,
-        reward: Tensor,
-        next_obs: Tensor,
-        terminated: Tensor,
-        truncated: Tensor,
-    ) -> None:
-        """Store N transitions; only ``terminated`` cuts the bootstrap (a time limit does not)."""
-        obs, action, reward, next_obs, terminated, _ = self._transition(
-            obs, action, reward, next_obs, terminated, truncated
-        )
-        self.buffer.add(obs, action, reward, next_obs, terminated)
-        if self.obs_norm is not None:
-            self.obs_norm.update(obs)
-        n = obs.shape[0]
-        self.num_transitions += n
-        if len(self.buffer) >= self.config.learning_starts:
-            self._update_credit += self.config.utd_ratio * n
-
-    def ready_to_update(self) -> bool:
-        """True once ``learning_starts`` transitions are stored and a whole update is due."""
-        warm = len(self.buffer) >= max(1, self.config.learning_starts)
-        return warm and self._update_credit + _EPS >= 1.0
-
     def update(self) -> dict[str, float]:
         """``max(1, floor(credit))`` critic updates (the actor every ``policy_delay``-th)."""
-        if len(self.buffer) == 0:
-            raise RuntimeError("TD3.update() needs at least one observed transition")
-        steps = max(1, math.floor(self._update_credit + _EPS))
-        self._update_credit = max(0.0, self._update_credit - steps)
+        steps = self._take_due_updates()
         critic_losses, q1s, q2s, targets, actor_losses = [], [], [], [], []
         for _ in range(steps):
             critic_loss, q1, q2, target, actor_loss = self._gradient_step()

@@ -355,6 +355,9 @@ class PutBoxInCupboardAdapter(TaskAdapter):
         )
         return SceneDescription(self.task_id, self.instruction, (box, cupboard))
 
+    #: Not shown to a Text2Reward LLM either: the penalties are hidden from every planner.
+    reward_hidden_fields = ("box_tilt", "tilt_limit", "robot_cupboard_contact")
+
     def profile(self) -> TaskProfile:
         # γ = 0.99: whether a grasp can pass the opening shows 60-100 steps after it is chosen,
         # beyond the 20-step horizon of TD3's default 0.95 (there the critic preferred the top

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import torch
 
-from lgrl.envs.batched import make_env
+from lgrl.envs.batched import BatchedEnv, make_env
 from lgrl.planning.schemas import Plan
 from lgrl.residual.config import ResidualConfig
 from lgrl.residual.env import ResidualEnv
@@ -49,9 +49,10 @@ def attach_agent(
 
 
 def evaluate(
-    env: ResidualEnv, agent: Agent | None, episodes: int, seed: int, record_frames: bool = False
+    env: BatchedEnv, agent: Agent | None, episodes: int, seed: int, record_frames: bool = False
 ) -> RolloutResult:
-    """Run ``episodes`` deterministic episodes; zero residual when ``agent`` is None."""
+    """Run ``episodes`` deterministic episodes; zero residual when ``agent`` is None (on the
+    residual env: the LLM-only policy)."""
 
     def policy(obs: torch.Tensor, state: object) -> torch.Tensor:
         if agent is None:

@@ -1,7 +1,9 @@
 """The LGRL training loop (Algorithm 2 of the paper) with evaluation, checkpoints and reports.
 
-One loop serves TD3 and PPO: act -> step the residual env -> observe -> update when the agent is
-ready. The affordance selector runs inside the residual env whenever a primitive starts. Every
+One loop serves TD3, PPO and SAC, and LGRL as well as the baselines (:mod:`lgrl.train.methods`):
+act -> step the env -> observe -> update when the agent is ready. For LGRL the env is the residual
+env, inside which the affordance selector runs whenever a primitive starts; a baseline's policy acts
+on the task env directly, with its method's reward. Every
 ``eval_every`` env steps the policy is evaluated deterministically; every ``checkpoint_every`` the
 whole learner state is written atomically, so a killed run resumes from its last checkpoint with
 ``--resume`` (episodes in flight at the kill are restarted).
@@ -31,20 +33,23 @@ from lgrl.report.plots import plot_selector, plot_success
 from lgrl.report.video import write_mp4
 from lgrl.residual.config import ResidualConfig
 from lgrl.residual.env import ResidualEnv
+from lgrl.rl import AGENTS, make_agent
 from lgrl.rl.base import Agent
-from lgrl.rl.ppo import PPOAgent
+from lgrl.rl.ppo import PPOConfig
+from lgrl.rl.sac import SACConfig
 from lgrl.rl.seeding import capture_rng_state, restore_rng_state, seed_everything
-from lgrl.rl.td3 import TD3Agent
+from lgrl.rl.td3 import TD3Config
 from lgrl.selector import AffordanceSelector
 from lgrl.train.config import TrainConfig
 from lgrl.train.evaluate import evaluate, make_eval_env
+from lgrl.train.methods import get_method
 from lgrl.train.rundir import RunDir, RunDirError
 
 
 def validate(config: TrainConfig) -> None:
     get_adapter(config.task)
-    if config.algo not in ("td3", "ppo"):
-        raise InvalidOptionError(f"--algo must be td3 or ppo, got {config.algo!r}")
+    if config.algo not in AGENTS:
+        raise InvalidOptionError(f"--algo must be one of {', '.join(AGENTS)}, got {config.algo!r}")
     for name in ("total_steps", "num_envs", "eval_every", "eval_episodes", "checkpoint_every"):
         if getattr(config, name) < 1:
             raise InvalidOptionError(
@@ -54,9 +59,15 @@ def validate(config: TrainConfig) -> None:
 
 def build_agent(config: TrainConfig, obs_dim: int, act_dim: int, device: torch.device) -> Agent:
     """The configured learner, seeded by the run's seed."""
+    algo_config: TD3Config | PPOConfig | SACConfig
     if config.algo == "td3":
-        return TD3Agent(obs_dim, act_dim, dataclasses.replace(config.td3, seed=config.seed), device)
-    return PPOAgent(obs_dim, act_dim, dataclasses.replace(config.ppo, seed=config.seed), device)
+        algo_config = config.td3
+    elif config.algo == "ppo":
+        algo_config = config.ppo
+    else:
+        algo_config = config.sac
+    seeded = dataclasses.replace(algo_config, seed=config.seed)
+    return make_agent(config.algo, obs_dim, act_dim, seeded, device)
 
 
 def training_step(
@@ -114,6 +125,7 @@ class Trainer:
         self.adapter = get_adapter(config.task)
         self.episode_steps: int = self.config.episode_steps or self.adapter.profile().episode_steps
         self.residual: ResidualConfig = self.config.residual or self.adapter.profile().residual
+        self.method = get_method(self.config.method)
 
     # ------------------------------------------------------------------ setup
     def _prepare_run_dir(self) -> None:
@@ -152,35 +164,97 @@ class Trainer:
         plan = load_plan(cfg.plan or cfg.task, expected_task=cfg.task)
         if not self.resume:
             atomic_write_text(self.run_dir.plan, plan_to_json(plan))
-        base = make_env(cfg.task, cfg.num_envs, cfg.backend, max_episode_steps=self.episode_steps)
-        selector = AffordanceSelector(
-            [len(p.alternatives) for p in plan.primitives], cfg.selector, seed=cfg.seed
-        )
-        env = ResidualEnv(base, plan, self.residual, selector=selector, selection="train")
-        agent = build_agent(cfg, env.obs_dim, env.action_dim, env.device)
-        env.value_fn = agent.value
-        eval_env = make_eval_env(
+        base = make_env(
             cfg.task,
-            plan,
-            self.episode_steps,
-            self.residual,
-            agent,
-            seed=cfg.seed,
-            selector=selector,
+            cfg.num_envs,
+            cfg.backend,
+            max_episode_steps=self.episode_steps,
+            reward_mode=self.method.reward_mode,
         )
+        env: BatchedEnv = base
+        selector: AffordanceSelector | None = None
+        if self.method.residual:
+            selector = AffordanceSelector(
+                [len(p.alternatives) for p in plan.primitives], cfg.selector, seed=cfg.seed
+            )
+            env = ResidualEnv(base, plan, self.residual, selector=selector, selection="train")
+        elif self.method.name == "text2reward":
+            env = self._text2reward_env(base)
+        agent = build_agent(cfg, env.obs_dim, env.action_dim, env.device)
+        if isinstance(env, ResidualEnv):
+            env.value_fn = agent.value
+        if self.method.name == "rlpd":
+            self._attach_demos(agent, base.obs_dim)
+        eval_env = self._eval_env(plan, agent, selector)
         try:
             return self._loop(env, eval_env, agent, selector, plan)
         finally:
             env.close()
             eval_env.close()
 
+    def _eval_env(
+        self,
+        plan: Plan,
+        agent: Agent,
+        selector: AffordanceSelector | None,
+        render: bool = False,
+    ) -> BatchedEnv:
+        """One CPU env evaluating ``agent``: LGRL's residual env with the selector's evaluation
+        rule, or the bare task env for a baseline's policy."""
+        cfg = self.config
+        if self.method.residual:
+            return make_eval_env(
+                cfg.task,
+                plan,
+                self.episode_steps,
+                self.residual,
+                agent,
+                render=render,
+                seed=cfg.seed,
+                selector=selector,
+            )
+        return make_env(
+            cfg.task,
+            1,
+            max_episode_steps=self.episode_steps,
+            reward_mode=self.method.reward_mode,
+            render_mode="rgb_array" if render else None,
+        )
+
+    def _text2reward_env(self, base: BatchedEnv) -> BatchedEnv:
+        """The task env with its reward computed by the reward file, in the sandbox (the shipped
+        reference reward unless ``--reward-file``); the sandbox child closes with the env."""
+        from lgrl.envs.rewarded import RewardedEnv
+        from lgrl.text2reward import EnvAbstraction, RewardFunction, load_reward
+
+        code = load_reward(self.config.task, self.config.reward_file)
+        reward = RewardFunction(code.source, EnvAbstraction(base.adapter))
+        reward.start()  # a reward that cannot start fails here, before any training
+        return RewardedEnv(base, reward, on_close=reward.close)
+
+    def _attach_demos(self, agent: Agent, obs_dim: int) -> None:
+        """Give RLPD its offline half: the demonstrations, checked against this env."""
+        from lgrl.demos.buffer import demo_replay_buffer
+        from lgrl.demos.storage import load_demos
+        from lgrl.rl.sac import SACAgent
+
+        cfg = self.config
+        if cfg.demos is None:
+            raise InvalidOptionError(
+                f"--method rlpd needs --demos FILE; make one with "
+                f"`lgrl demos {cfg.task} --n 10 --out FILE`"
+            )
+        assert isinstance(agent, SACAgent)  # rlpd trains with sac only (TrainConfig.resolved)
+        demos = load_demos(cfg.demos, task=cfg.task, obs_dim=obs_dim, action_dim=agent.act_dim)
+        agent.set_offline_buffer(demo_replay_buffer(demos, "sparse", agent.device, cfg.seed))
+
     # ------------------------------------------------------------------ loop
     def _loop(
         self,
-        env: ResidualEnv,
-        eval_env: ResidualEnv,
+        env: BatchedEnv,
+        eval_env: BatchedEnv,
         agent: Agent,
-        selector: AffordanceSelector,
+        selector: AffordanceSelector | None,
         plan: Plan,
     ) -> TrainResult:
         cfg = self.config
@@ -202,11 +276,11 @@ class Trainer:
             total=cfg.total_steps,
             initial=start_step,
             unit="step",
-            desc=f"{cfg.task} {cfg.algo}",
+            desc=f"{cfg.task} {self.method.run_label(cfg.algo)}",
             dynamic_ncols=True,
         )
         train_metrics: dict[str, float] = {}
-        off_policy = cfg.algo == "td3"
+        off_policy = cfg.algo in ("td3", "sac")
         while True:
             if progress.step >= next_eval or progress.step >= cfg.total_steps:
                 final = progress.step >= cfg.total_steps
@@ -232,7 +306,7 @@ class Trainer:
             done = out.done.cpu()
             for i in done.nonzero().reshape(-1).tolist():
                 recent.append(float(ever[i]))
-            if done.any():
+            if selector is not None and done.any():
                 selector.record_outcomes(out.info["chosen"][done], ever[done])
             progress.episodes += int(done.sum())
             ever[done] = False
@@ -246,13 +320,14 @@ class Trainer:
         bar.close()
         self._checkpoint(agent, selector, progress)
         writer.close()
-        return self._finish(eval_env, agent, plan, progress, time.perf_counter() - start_wall)
+        return self._finish(selector, agent, plan, progress, time.perf_counter() - start_wall)
 
-    def _restore(self, agent: Agent, selector: AffordanceSelector) -> _Progress:
+    def _restore(self, agent: Agent, selector: AffordanceSelector | None) -> _Progress:
         """Load the learner, the selector and the RNG state of the checkpoint; its counters."""
         ckpt = self.run_dir.load_checkpoint()
         agent.load_state_dict(ckpt["agent"])
-        selector.load_state_dict(ckpt["selector"])
+        if selector is not None:
+            selector.load_state_dict(ckpt["selector"])
         restore_rng_state(ckpt["rng"])
         progress = _Progress(ckpt["step"], ckpt["episodes"], ckpt["rows"], ckpt["llm_only"])
         tqdm.write(
@@ -273,9 +348,9 @@ class Trainer:
 
     def _evaluate(
         self,
-        eval_env: ResidualEnv,
+        eval_env: BatchedEnv,
         agent: Agent,
-        selector: AffordanceSelector,
+        selector: AffordanceSelector | None,
         progress: _Progress,
         recent: deque[float],
         sps: float,
@@ -292,20 +367,22 @@ class Trainer:
             "episodes": progress.episodes,
             "train_success": _mean(recent),
             "sps": sps,
-            **selector.stats(),
+            **(selector.stats() if selector is not None else {}),
         }
         progress.rows.append(row)
         self.run_dir.write_metrics(progress.rows)
         return row
 
-    def _checkpoint(self, agent: Agent, selector: AffordanceSelector, progress: _Progress) -> None:
+    def _checkpoint(
+        self, agent: Agent, selector: AffordanceSelector | None, progress: _Progress
+    ) -> None:
         atomic_torch_save(
             self.run_dir.checkpoint,
             {
                 "step": progress.step,
                 "episodes": progress.episodes,
                 "agent": agent.state_dict(include_buffer=self.config.save_buffer),
-                "selector": selector.state_dict(),
+                "selector": selector.state_dict() if selector is not None else None,
                 "rng": capture_rng_state(),
                 "rows": progress.rows,
                 "llm_only": progress.llm_only,
@@ -313,25 +390,24 @@ class Trainer:
         )
 
     def _finish(
-        self, eval_env: ResidualEnv, agent: Agent, plan: Plan, progress: _Progress, wall: float
+        self,
+        selector: AffordanceSelector | None,
+        agent: Agent,
+        plan: Plan,
+        progress: _Progress,
+        wall: float,
     ) -> TrainResult:
         cfg, rd = self.config, self.run_dir
-        title = f"LGRL-{cfg.algo.upper()} on {cfg.task} (seed {cfg.seed})"
+        title = f"{self.method.run_label(cfg.algo)} on {cfg.task} (seed {cfg.seed})"
         rows, llm_only = progress.rows, float(progress.llm_only or 0.0)
         plot = plot_success(rows, llm_only, rd.plots / "success.png", title)
-        names = [(s.signature(), [a.description for a in s.alternatives]) for s in plan.primitives]
-        plot_selector(rows, rd.plots / "affordances.png", title, names)
+        if selector is not None:
+            names = [
+                (s.signature(), [a.description for a in s.alternatives]) for s in plan.primitives
+            ]
+            plot_selector(rows, rd.plots / "affordances.png", title, names)
         if cfg.video_episodes > 0:
-            with make_eval_env(
-                cfg.task,
-                plan,
-                self.episode_steps,
-                self.residual,
-                agent,
-                render=True,
-                seed=cfg.seed,
-                selector=eval_env.selector,
-            ) as video_env:
+            with self._eval_env(plan, agent, selector, render=True) as video_env:
                 frames = evaluate(
                     video_env, agent, cfg.video_episodes, seed=30_000, record_frames=True
                 ).frames

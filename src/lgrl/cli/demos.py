@@ -1,0 +1,76 @@
+"""``lgrl demos``: make motion-planning demonstrations for RLPD, stored as a checked ``.npz``."""
+
+from __future__ import annotations
+
+import argparse
+from pathlib import Path
+
+from lgrl.errors import InvalidOptionError
+
+
+def register(
+    sub: argparse._SubParsersAction[argparse.ArgumentParser], common: argparse.ArgumentParser
+) -> None:
+    p = sub.add_parser(
+        "demos",
+        parents=[common],
+        help="make successful demonstrations (for RLPD) with ManiSkill's motion planners",
+        description="Make N successful demonstrations of TASK: ManiSkill's motion-planning "
+        "solution plans each seeded episode in joint space, ManiSkill's converter turns it into "
+        "normalised pd_ee_delta_pose actions, and the project's env replays them from the same "
+        "seed and records what the agents see (state obs, sparse and dense reward). Only "
+        "episodes whose replay succeeds are kept; seeds S, S+1, ... are tried until N are. "
+        "Tasks with a solution: PickCube-v1, StackCube-v1, PegInsertionSide-v1.",
+    )
+    p.add_argument("task", help="task id (see 'lgrl tasks')")
+    p.add_argument("--n", type=int, required=True, metavar="N", help="demonstrations to keep")
+    p.add_argument("--seed", type=int, default=0, metavar="S", help="first episode seed")
+    p.add_argument(
+        "--out", type=Path, metavar="FILE", help="output .npz (default: demos/TASK-nN-sS.npz)"
+    )
+    p.add_argument(
+        "--max-attempts",
+        type=int,
+        metavar="M",
+        help="seeds to try at most before giving up (default: 4 N + 10)",
+    )
+    p.set_defaults(func=run)
+
+
+def run(args: argparse.Namespace) -> int:
+    if args.n < 1:
+        raise InvalidOptionError(f"--n must be >= 1, got {args.n}")
+    if args.max_attempts is not None and args.max_attempts < args.n:
+        raise InvalidOptionError(
+            f"--max-attempts ({args.max_attempts}) must be at least --n ({args.n})"
+        )
+    from tqdm import tqdm
+
+    from lgrl.demos.generate import Attempt, DemoGenerationError, generate_demos, solver_for
+    from lgrl.demos.storage import save_demos
+
+    solver_for(args.task)  # a one-line error before any env is built
+    out = args.out or Path("demos") / f"{args.task}-n{args.n}-s{args.seed}.npz"
+    with tqdm(total=args.n, desc=f"{args.task} demos", unit="demo") as bar:
+        attempted = 0
+
+        def progress(attempt: Attempt) -> None:
+            nonlocal attempted
+            attempted += 1
+            bar.set_postfix(attempted=attempted, refresh=False)
+            bar.update(attempt.outcome == "kept")
+
+        result = generate_demos(args.task, args.n, args.seed, args.max_attempts, progress)
+    if result.demos is None or result.kept < args.n:
+        failed = ", ".join(f"{k.replace('_', ' ')} {v}" for k, v in result.failures.items())
+        raise DemoGenerationError(
+            f"kept {result.kept} of {args.n} requested demos of {args.task} in "
+            f"{result.attempted} attempts ({failed}); nothing written: raise --max-attempts"
+        )
+    path = save_demos(out, result.demos)
+    per_demo = result.seconds / result.attempted
+    print(
+        f"{args.task}: kept {result.kept}/{result.attempted} attempted demos "
+        f"({len(result.demos)} transitions, {per_demo:.1f} s per attempt) -> {path}"
+    )
+    return 0

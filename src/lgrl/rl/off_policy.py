@@ -1,0 +1,68 @@
+"""What the off-policy agents (TD3, SAC) share: a replay buffer that ``observe`` fills, and the
+update-to-data accounting that decides how many gradient steps an ``update`` call takes.
+
+``observe`` adds ``utd_ratio`` update credits per transition once the buffer holds
+``learning_starts`` transitions; ``update`` takes ``max(1, floor(credit))`` steps and keeps the
+fractional rest for the next call. With N envs and ``utd_ratio`` 1 that is N critic updates per
+env step; ``utd_ratio = 1 / N`` gives one per env step.
+"""
+
+from __future__ import annotations
+
+import math
+from typing import Protocol
+
+from torch import Tensor
+
+from lgrl.rl.base import Agent
+from lgrl.rl.buffers import ReplayBuffer
+
+_EPS = 1e-9  # keeps 0.1 * 10 transitions = 0.9999999 from losing an update to float rounding
+
+
+class ReplayConfig(Protocol):
+    learning_starts: int
+    utd_ratio: float
+
+
+class OffPolicyAgent(Agent):
+    """An agent learning from a replay buffer at a configured update-to-data ratio."""
+
+    config: ReplayConfig
+    buffer: ReplayBuffer
+    num_transitions: int
+    _update_credit: float
+
+    def observe(
+        self,
+        obs: Tensor,
+        action: Tensor,
+        reward: Tensor,
+        next_obs: Tensor,
+        terminated: Tensor,
+        truncated: Tensor,
+    ) -> None:
+        """Store N transitions; only ``terminated`` cuts the bootstrap (a time limit does not)."""
+        obs, action, reward, next_obs, terminated, _ = self._transition(
+            obs, action, reward, next_obs, terminated, truncated
+        )
+        self.buffer.add(obs, action, reward, next_obs, terminated)
+        if self.obs_norm is not None:
+            self.obs_norm.update(obs)
+        n = obs.shape[0]
+        self.num_transitions += n
+        if len(self.buffer) >= self.config.learning_starts:
+            self._update_credit += self.config.utd_ratio * n
+
+    def ready_to_update(self) -> bool:
+        """True once ``learning_starts`` transitions are stored and a whole update is due."""
+        warm = len(self.buffer) >= max(1, self.config.learning_starts)
+        return warm and self._update_credit + _EPS >= 1.0
+
+    def _take_due_updates(self) -> int:
+        """How many gradient steps this ``update`` call takes (at least 1); spends their credit."""
+        if len(self.buffer) == 0:
+            raise RuntimeError(f"{self.algo}.update() needs at least one observed transition")
+        steps = max(1, math.floor(self._update_credit + _EPS))
+        self._update_credit = max(0.0, self._update_credit - steps)
+        return steps

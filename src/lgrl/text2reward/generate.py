@@ -1,0 +1,111 @@
+"""Text2Reward, zero-shot: an LLM writes the dense reward from the environment abstraction.
+
+Every answer is untrusted code. It must hold a code block defining ``compute_dense_reward(env,
+action)``, pass the sandbox's static check, and run once in the sandbox on a synthetic state with a
+finite (N,) result. On failure the LLM is re-asked with the one-line problem (``max_attempts`` in
+all), then a :class:`RewardGenerationError` names what was wrong. Calls go through any
+:class:`~lgrl.llm.ChatBackend`, normally a :class:`~lgrl.llm.CachedChat`, so answers are cached
+like the planners' and a re-run costs nothing.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from datetime import UTC, datetime
+
+from lgrl.llm.client import ChatBackend, ChatRequest
+from lgrl.sandbox import SandboxError, SandboxLimits
+from lgrl.text2reward.answer import NoCodeError, extract_code
+from lgrl.text2reward.errors import RewardGenerationError
+from lgrl.text2reward.fields import EnvAbstraction
+from lgrl.text2reward.function import check_reward_source
+from lgrl.text2reward.prompt import ZERO_SHOT, load_prompt, reask_messages, zero_shot_messages
+from lgrl.text2reward.trial import trial_run
+
+#: Sandbox failures that are the caller's, not the code's: re-asking cannot fix them.
+_NOT_THE_CODES = frozenset({"input", "closed"})
+
+
+@dataclass(frozen=True)
+class GeneratedReward:
+    """An accepted reward function and how it was made."""
+
+    task: str
+    source: str
+    model: str
+    prompt_version: str
+    attempts: int
+    date: str
+
+    def file_text(self) -> str:
+        """The reward file: a provenance header, then the code as the model wrote it."""
+        header = [
+            f"# Text2Reward zero-shot reward for {self.task}: MODEL OUTPUT, written by {self.model}",
+            f"# on {self.date} (prompt {self.prompt_version}, accepted at attempt {self.attempts}).",
+            "# It passed lgrl's sandbox checks; it runs only inside the sandbox.",
+            "# mypy: ignore-errors",
+        ]
+        return "\n".join(header) + "\n\n" + self.source
+
+
+@dataclass
+class RewardGenerator:
+    """Asks one chat backend for a task's reward function, with bounded re-asks."""
+
+    chat: ChatBackend
+    model: str
+    temperature: float = 0.0
+    max_tokens: int | None = 2048
+    max_attempts: int = 3
+    allow_torch: bool = True
+    limits: SandboxLimits | None = None
+
+    def generate(
+        self, abstraction: EnvAbstraction, instruction: str | None = None
+    ) -> GeneratedReward:
+        """A reward function for the task of ``abstraction`` that ran once in the sandbox."""
+        version = load_prompt(ZERO_SHOT).version
+        messages = zero_shot_messages(abstraction, instruction, self.allow_torch, self.limits)
+        problem = ""
+        for attempt in range(1, self.max_attempts + 1):
+            request = ChatRequest.build(
+                self.model,
+                messages,
+                temperature=self.temperature,
+                max_tokens=self.max_tokens,
+                prompt_version=version,
+            )
+            reply = self.chat.complete(request)
+            try:
+                source = self._accept(reply, abstraction)
+            except NoCodeError as err:
+                problem = str(err)
+            except SandboxError as err:
+                if err.reason in _NOT_THE_CODES:
+                    raise
+                problem = str(err)
+            else:
+                date = datetime.now(UTC).date().isoformat()
+                return GeneratedReward(
+                    abstraction.task_id, source, self.model, version, attempt, date
+                )
+            messages = [
+                *messages,
+                {"role": "assistant", "content": reply},
+                *reask_messages(problem),
+            ]
+        raise RewardGenerationError(
+            f"the Text2Reward generator for {abstraction.task_id} gave no usable reward in "
+            f"{self.max_attempts} attempt(s); last problem: {problem}"
+        )
+
+    def _accept(self, reply: str, abstraction: EnvAbstraction) -> str:
+        source = extract_code(reply)
+        checked = check_reward_source(source)
+        if checked.uses_torch and not self.allow_torch:
+            raise SandboxError(
+                "reward code imports torch, which this prompt does not allow (use numpy)",
+                reason="refused",
+            )
+        trial_run(source, abstraction, self.limits)
+        return source
