@@ -85,6 +85,8 @@ def run(args: argparse.Namespace) -> int:
     if config is not None:
         residual, steps = config.residual or residual, steps or config.episode_steps
     steps = steps or profile.episode_steps
+    if config is not None and factory is not None and config.method != "lgrl":
+        return _evaluate_policy_alone(args, factory, steps)
     plan = load_plan(plan_source or args.task, expected_task=args.task)
     fixed = parse_alternatives(args.alternative, [len(p.alternatives) for p in plan.primitives])
     agent: Agent | None = None
@@ -124,6 +126,32 @@ def run(args: argparse.Namespace) -> int:
                 f"  step {row['primitive'] + 1} {row['call']}: {row['description']!r} chosen in "
                 f"{row['episodes']} episodes, success {row['success_rate']:.2f}"
             )
+    return 0
+
+
+def _evaluate_policy_alone(args: argparse.Namespace, factory: AgentFactory, steps: int) -> int:
+    """A baseline's run (``--method`` other than lgrl): its policy acts on the task env alone."""
+    from lgrl.envs.batched import make_env
+    from lgrl.errors import InvalidOptionError
+    from lgrl.report.video import write_mp4
+    from lgrl.train.evaluate import evaluate
+
+    if args.alternative:
+        raise InvalidOptionError(f"{args.policy} is a baseline without a plan: drop --alternative")
+    with make_env(args.task, 1, max_episode_steps=steps) as env:
+        agent = factory(env.obs_dim)
+        result = evaluate(env, agent, args.episodes, seed=args.seed)
+    summary = {"task": args.task, "policy": args.policy, "episode_steps": steps, **result.to_dict()}
+    if args.video:
+        with make_env(args.task, 1, max_episode_steps=steps, render_mode="rgb_array") as env:
+            frames = evaluate(env, agent, 1, seed=args.seed, record_frames=True).frames
+        summary["video"] = str(write_mp4(frames, Path(args.video) / f"{args.task}-eval.mp4"))
+    if args.json:
+        print(json.dumps(summary))
+    else:
+        print(
+            f"{args.task} ({args.policy}): success {result.success_rate:.2f} over {result.episodes} episodes"
+        )
     return 0
 
 
