@@ -1,0 +1,140 @@
+"""Running a benchmark: RLPD's demonstrations, then every (task, method, seed) in order.
+
+Runs train one after another in this process with the ordinary trainer (each builds and closes its
+own simulator workers), so a benchmark is as resumable as a single ``lgrl train``: a run with
+``result.json`` is finished and skipped, a run with a checkpoint is resumed from it with the config
+it started with, anything else starts (over). Killing the benchmark and re-running the same
+command therefore continues where it stopped, losing at most one checkpoint interval.
+"""
+
+from __future__ import annotations
+
+import sys
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Literal
+
+from lgrl.bench.layout import BenchDir
+from lgrl.bench.spec import BenchSpec, MethodSpec, train_config
+from lgrl.train.config import TrainConfig
+from lgrl.train.rundir import RunDir
+
+State = Literal["done", "resume", "start"]
+
+
+@dataclass(frozen=True)
+class PlannedRun:
+    task: str
+    method: MethodSpec
+    seed: int
+    path: Path
+
+    @property
+    def state(self) -> State:
+        return run_state(RunDir(self.path))
+
+
+def run_state(run_dir: RunDir) -> State:
+    """Finished (``result.json``), resumable (a checkpoint) or to be started."""
+    if run_dir.result.exists():
+        return "done"
+    if run_dir.checkpoint.exists():
+        return "resume"
+    return "start"
+
+
+def planned_runs(spec: BenchSpec, bench: BenchDir) -> list[PlannedRun]:
+    """Every trained run, task by task, then method by method, then seed by seed: a task's
+    figure fills up before the next task starts."""
+    return [
+        PlannedRun(task, method, seed, bench.run(task, method.label, seed))
+        for task in spec.tasks
+        for method in spec.trained_methods
+        for seed in range(spec.seeds)
+    ]
+
+
+def _say(line: str) -> None:
+    """A line that does not break a tqdm bar (the trainer's) on stderr."""
+    from tqdm import tqdm
+
+    tqdm.write(line, file=sys.stderr)
+
+
+def make_demos(task: str, n: int, path: Path) -> Path:
+    """RLPD's demonstrations for ``task``, made with ``lgrl.demos`` from seeds 0, 1, ... and
+    written atomically (an interrupted generation leaves no file and is redone)."""
+    from tqdm import tqdm
+
+    from lgrl.demos.generate import Attempt, DemoGenerationError, generate_demos, solver_for
+    from lgrl.demos.storage import save_demos
+
+    solver_for(task)  # a one-line error for a task without a motion-planning solution
+    with tqdm(total=n, desc=f"{task} demos", unit="demo", dynamic_ncols=True) as bar:
+
+        def progress(attempt: Attempt) -> None:
+            bar.update(attempt.outcome == "kept")
+
+        result = generate_demos(task, n, seed=0, on_attempt=progress)
+    if result.demos is None or result.kept < n:
+        raise DemoGenerationError(
+            f"kept {result.kept} of {n} demos of {task} in {result.attempted} attempts; "
+            f"make them with `lgrl demos {task} --n {n} --max-attempts M --out {path}`"
+        )
+    return save_demos(path, result.demos)
+
+
+def ensure_demos(spec: BenchSpec, bench: BenchDir) -> dict[tuple[str, int], Path]:
+    """The demo file of every (task, count) RLPD needs, made where absent, before any training
+    (so a task without demos fails in minutes, not after hours of other runs)."""
+    files: dict[tuple[str, int], Path] = {}
+    for task in spec.tasks:
+        for method in spec.trained_methods:
+            if method.demos is None or (task, method.demos) in files:
+                continue
+            path = bench.demos(task, method.demos)
+            if not path.exists():
+                _say(f"making {method.demos} demonstrations of {task} for {method.label}: {path}")
+                make_demos(task, method.demos, path)
+            files[task, method.demos] = path
+    return files
+
+
+def train_run(config: TrainConfig, run_dir: RunDir, resume: bool) -> None:
+    """One run with the trainer (the benchmark's only access to training; tests replace it)."""
+    from lgrl.train.trainer import Trainer
+
+    Trainer(config, run_dir, resume=resume).run()
+
+
+def run_bench(
+    spec: BenchSpec,
+    bench: BenchDir,
+    task_modules: Sequence[str] = (),
+    after_run: Callable[[], object] | None = None,
+) -> dict[State, int]:
+    """Every planned run, skipping finished ones and resuming checkpointed ones; ``after_run`` is
+    called after each run that trained (the CLI refreshes the report there). Returns how many
+    runs were in each state when reached."""
+    from lgrl.train.config import config_from_dict
+
+    demos = ensure_demos(spec, bench)
+    runs = planned_runs(spec, bench)
+    counts: dict[State, int] = {"done": 0, "resume": 0, "start": 0}
+    for i, run in enumerate(runs, start=1):
+        run_dir, state = RunDir(run.path), run.state
+        counts[state] += 1
+        what = {"done": "finished, skipped", "resume": "resuming", "start": "starting"}[state]
+        _say(f"run {i}/{len(runs)}: {run.task} {run.method.label} seed {run.seed} ({what})")
+        if state == "done":
+            continue
+        if state == "resume":
+            config = config_from_dict(run_dir.read_json(run_dir.config))
+        else:
+            demo_file = demos.get((run.task, run.method.demos or 0))
+            config = train_config(spec, run.task, run.method, run.seed, demo_file, task_modules)
+        train_run(config, run_dir, state == "resume")
+        if after_run is not None:
+            after_run()
+    return counts

@@ -1,0 +1,314 @@
+"""What a sample-efficiency benchmark runs: method labels, validated settings, ``bench.json``.
+
+Method labels are the benchmark's names for what Fig. 3(a) compares, read off
+:data:`lgrl.train.methods.METHODS` rather than listed here, so a method added there is
+benchmarkable at once: each method's plot label (``LGRL-{algo}``, ``{algo}-sparse``, ...) in lower
+case, with every algorithm it trains with, gives ``lgrl-td3``, ``lgrl-sac``, ``td3-sparse``,
+``sac-dense``, ``text2reward-td3``, ... RLPD is named by its demonstrations instead of its (only)
+algorithm: ``rlpd-10`` is RLPD (SAC) on 10 demonstrations. ``llm-only`` trains nothing: it is the
+LLM-only success every run measures anyway.
+
+The settings are recorded in ``bench.json`` when a benchmark starts; re-running the same command
+continues it, and a command with other settings is refused rather than mixing two experiments in
+one figure.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+from collections.abc import Sequence
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any, Literal, cast
+
+from lgrl.bench.layout import BenchDir
+from lgrl.errors import InvalidOptionError, UnknownTaskError
+from lgrl.fileio import atomic_write_text
+from lgrl.train.config import TrainConfig
+
+LLM_ONLY = "llm-only"
+#: The experiment's default tasks and methods: the paper's Fig. 3(a).
+DEFAULT_TASKS = ("PickCube-v1", "StackCube-v1")
+DEFAULT_METHODS = (
+    LLM_ONLY,
+    "lgrl-td3",
+    "td3-sparse",
+    "td3-dense",
+    "text2reward-td3",
+    "rlpd-10",
+    "rlpd-100",
+)
+#: Evaluations per run when ``--eval-every`` is not given: every tenth of the task's steps.
+DEFAULT_EVALUATIONS = 10
+EXPERIMENT = "sample-efficiency"
+_ALGOS = ("td3", "ppo", "sac")
+
+
+@dataclass(frozen=True)
+class MethodSpec:
+    """One benchmarked method: its label and what it trains as (nothing for ``llm-only``)."""
+
+    label: str
+    #: A name of ``lgrl.train.methods.METHODS``, or ``llm-only``.
+    method: str
+    algo: str | None = None
+    #: RLPD's number of demonstrations.
+    demos: int | None = None
+
+    @property
+    def trained(self) -> bool:
+        return self.method != LLM_ONLY
+
+    @property
+    def display(self) -> str:
+        """The name plots use: the method's own label (``LGRL-TD3``), RLPD with its demos."""
+        from lgrl.train.methods import get_method
+
+        if not self.trained:
+            return "LLM-only"
+        label = get_method(self.method).run_label(self.algo or "")
+        return f"{label} ({self.demos} demos)" if self.demos is not None else label
+
+
+def _trained_labels() -> dict[str, tuple[str, str]]:
+    """Label -> (method, algo) for every method but RLPD, from ``METHODS``."""
+    from lgrl.train.methods import METHODS
+
+    labels: dict[str, tuple[str, str]] = {}
+    for method in METHODS.values():
+        if method.name == "rlpd":
+            continue
+        for algo in method.algos:
+            labels[method.run_label(algo).lower()] = (method.name, algo)
+    return labels
+
+
+def valid_methods() -> list[str]:
+    """Every label ``--methods`` accepts, for the error that lists them."""
+    return [LLM_ONLY, *_trained_labels(), "rlpd-N (N demonstrations, e.g. rlpd-10)"]
+
+
+def parse_method(text: str) -> MethodSpec:
+    """A label as typed (any case; ``sparse-td3`` is read as ``td3-sparse``) -> its spec."""
+    label = text.strip().lower()
+    if label == LLM_ONLY:
+        return MethodSpec(LLM_ONLY, LLM_ONLY)
+    head, _, tail = label.partition("-")
+    if head == "rlpd":
+        if tail.isdigit() and int(tail) >= 1:
+            return MethodSpec(f"rlpd-{int(tail)}", "rlpd", "sac", int(tail))
+        raise InvalidOptionError(
+            f"method {text!r}: RLPD is named by its number of demonstrations, e.g. rlpd-10"
+        )
+    labels = _trained_labels()
+    for candidate in (label, f"{tail}-{head}"):
+        if candidate in labels:
+            method, algo = labels[candidate]
+            return MethodSpec(candidate, method, algo)
+    raise InvalidOptionError(f"unknown method {text!r}; valid: {', '.join(valid_methods())}")
+
+
+@dataclass(frozen=True)
+class BenchSpec:
+    """The settings of one benchmark: what ``bench.json`` records and re-runs must match."""
+
+    tasks: list[str]
+    #: Canonical labels, in the order given (the table's rows, the legend's entries).
+    methods: list[str]
+    #: Env steps per run, by task.
+    steps: dict[str, int]
+    seeds: int
+    #: Env steps between evaluations, by task.
+    eval_every: dict[str, int]
+    eval_episodes: int
+    final_eval_episodes: int
+    #: RLPD's update-to-data ratio, recorded as the number used (default
+    #: ``lgrl.train.methods.RLPD_UTD``), so the report states it and a changed default cannot
+    #: change a benchmark half-way.
+    rlpd_utd: float
+    num_envs: int
+
+    @property
+    def method_specs(self) -> list[MethodSpec]:
+        return [parse_method(m) for m in self.methods]
+
+    @property
+    def trained_methods(self) -> list[MethodSpec]:
+        return [m for m in self.method_specs if m.trained]
+
+    def to_dict(self) -> dict[str, Any]:
+        return dataclasses.asdict(self)
+
+    @classmethod
+    def from_dict(cls, data: dict[str, Any]) -> BenchSpec:
+        fields = {f.name for f in dataclasses.fields(cls)}
+        if set(data) != fields:
+            raise InvalidOptionError(
+                f"bench.json settings have keys {sorted(data)}, expected {sorted(fields)}"
+            )
+        return cls(**data)
+
+
+def _check_task(task: str) -> None:
+    from lgrl.envs.registry import get_adapter
+
+    try:
+        get_adapter(task)
+    except UnknownTaskError as err:
+        raise InvalidOptionError(
+            f"{err} (a task defined in a file needs --task-module FILE)"
+        ) from None
+
+
+def _at_least(name: str, value: float, low: float) -> None:
+    if value < low:
+        raise InvalidOptionError(f"{name} must be >= {low:g}, got {value:g}")
+
+
+def parse_steps_per_task(items: Sequence[str], tasks: Sequence[str]) -> dict[str, int]:
+    """``TASK=N`` items -> {task: N}, for tasks of the benchmark only."""
+    steps: dict[str, int] = {}
+    for item in items:
+        task, sep, value = item.partition("=")
+        if not sep or not value.strip().lstrip("-").isdigit():
+            raise InvalidOptionError(f"--steps-per-task takes TASK=N, got {item!r}")
+        if task not in tasks:
+            raise InvalidOptionError(
+                f"--steps-per-task names {task!r}, which is not in --tasks ({', '.join(tasks)})"
+            )
+        steps[task] = int(value)
+        _at_least(f"--steps-per-task {task}", steps[task], 1)
+    return steps
+
+
+def build_spec(
+    *,
+    tasks: Sequence[str] | None,
+    methods: Sequence[str] | None,
+    steps: int,
+    steps_per_task: Sequence[str] = (),
+    seeds: int = 1,
+    eval_every: int | None = None,
+    eval_episodes: int = 20,
+    final_eval_episodes: int = 50,
+    rlpd_utd: float | None = None,
+    num_envs: int = 2,
+) -> BenchSpec:
+    """Validated settings from the command line's values (None: the experiment's default)."""
+    task_list = list(dict.fromkeys(tasks or DEFAULT_TASKS))
+    for task in task_list:
+        _check_task(task)
+    specs = [parse_method(m) for m in (methods or DEFAULT_METHODS)]
+    labels = list(dict.fromkeys(m.label for m in specs))
+    if not any(m.trained for m in specs):
+        raise InvalidOptionError(
+            "llm-only is measured by the trained runs; add a trained method to --methods"
+        )
+    _at_least("--steps", steps, 1)
+    _at_least("--seeds", seeds, 1)
+    _at_least("--eval-episodes", eval_episodes, 1)
+    _at_least("--final-eval-episodes", final_eval_episodes, 1)
+    _at_least("--num-envs", num_envs, 1)
+    if eval_every is not None:
+        _at_least("--eval-every", eval_every, 1)
+    if rlpd_utd is not None and rlpd_utd <= 0:
+        raise InvalidOptionError(f"--utd must be > 0, got {rlpd_utd:g}")
+    from lgrl.train.methods import RLPD_UTD
+
+    per_task = {task: steps for task in task_list}
+    per_task.update(parse_steps_per_task(steps_per_task, task_list))
+    return BenchSpec(
+        tasks=task_list,
+        methods=labels,
+        steps=per_task,
+        seeds=seeds,
+        eval_every={
+            task: eval_every or max(1, n // DEFAULT_EVALUATIONS) for task, n in per_task.items()
+        },
+        eval_episodes=eval_episodes,
+        final_eval_episodes=final_eval_episodes,
+        rlpd_utd=float(RLPD_UTD if rlpd_utd is None else rlpd_utd),
+        num_envs=num_envs,
+    )
+
+
+def load_recorded(bench: BenchDir) -> BenchSpec:
+    """The settings ``bench.json`` recorded; a one-line error when there is none."""
+    if not bench.settings.exists():
+        raise InvalidOptionError(
+            f"{bench.root} holds no benchmark ({bench.settings.name} is missing); "
+            "start one with --tasks/--methods/--steps/--seeds"
+        )
+    try:
+        data = json.loads(bench.settings.read_text(encoding="utf-8"))
+        return BenchSpec.from_dict(data["settings"])
+    except (json.JSONDecodeError, KeyError, TypeError) as err:
+        raise InvalidOptionError(
+            f"{bench.settings} is corrupt ({type(err).__name__}); delete it to start over"
+        ) from None
+
+
+def _differences(recorded: BenchSpec, spec: BenchSpec) -> list[str]:
+    there, here = recorded.to_dict(), spec.to_dict()
+    return [f"{key} {there[key]} there, {here[key]} now" for key in here if there[key] != here[key]]
+
+
+def check_recorded(bench: BenchDir, spec: BenchSpec) -> None:
+    """Refuse settings other than the ones ``bench.json`` recorded: one figure, one experiment."""
+    differences = _differences(load_recorded(bench), spec)
+    if differences:
+        raise InvalidOptionError(
+            f"{bench.root} holds a benchmark with other settings ({'; '.join(differences)}); "
+            "re-run it with its own options or choose another --out"
+        )
+
+
+def record_or_check(bench: BenchDir, spec: BenchSpec) -> None:
+    """Write ``bench.json`` for a new benchmark; for an existing one, refuse other settings and
+    an existing folder that is not a benchmark (its files would be mixed into the report)."""
+    if bench.settings.exists():
+        check_recorded(bench, spec)
+        return
+    if bench.root.exists() and any(bench.root.iterdir()):
+        raise InvalidOptionError(
+            f"--out {bench.root} exists and is not a benchmark folder (no bench.json); "
+            "choose a new or empty folder"
+        )
+    from lgrl import provenance
+
+    record = {"experiment": EXPERIMENT, "settings": spec.to_dict(), "started": provenance.collect()}
+    atomic_write_text(bench.settings, json.dumps(record, indent=2, default=str) + "\n")
+
+
+def train_config(
+    spec: BenchSpec,
+    task: str,
+    method: MethodSpec,
+    seed: int,
+    demos: Path | None = None,
+    task_modules: Sequence[str] = (),
+) -> TrainConfig:
+    """The run's config: the benchmark's budget and evaluation schedule, a checkpoint at every
+    evaluation (an interrupted run loses at most one interval), no video (the figure needs none)."""
+    if not method.trained or method.algo not in _ALGOS:
+        raise ValueError(f"{method.label} is not trained")
+    if method.demos is not None and demos is None:
+        raise ValueError(f"{method.label} needs its demonstrations file")
+    every = spec.eval_every[task]
+    return TrainConfig(
+        task=task,
+        method=method.method,
+        algo=cast(Literal["td3", "ppo", "sac"], method.algo),
+        total_steps=spec.steps[task],
+        num_envs=spec.num_envs,
+        seed=seed,
+        eval_every=every,
+        eval_episodes=spec.eval_episodes,
+        final_eval_episodes=spec.final_eval_episodes,
+        checkpoint_every=every,
+        video_episodes=0,
+        utd_ratio=spec.rlpd_utd if method.method == "rlpd" else None,
+        demos=str(demos.resolve()) if demos is not None else None,
+        task_modules=list(task_modules),
+    )

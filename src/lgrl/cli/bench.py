@@ -1,0 +1,151 @@
+"""``lgrl bench``: the paper's comparison experiments; today ``sample-efficiency`` (Fig. 3(a))."""
+
+from __future__ import annotations
+
+import argparse
+from pathlib import Path
+
+#: The options that make up a benchmark's settings (compared with DIR/bench.json).
+SETTINGS = (
+    "tasks",
+    "methods",
+    "steps",
+    "steps_per_task",
+    "seeds",
+    "eval_every",
+    "eval_episodes",
+    "final_eval_episodes",
+    "utd",
+    "num_envs",
+)
+
+
+def register(
+    sub: argparse._SubParsersAction[argparse.ArgumentParser], common: argparse.ArgumentParser
+) -> None:
+    p = sub.add_parser(
+        "bench",
+        help="run a comparison experiment of the paper (sample efficiency, Fig. 3(a))",
+        description="Comparison experiments: every (task, method, seed) trains into its own run "
+        "directory under --out with the same trainer as 'lgrl train'; an interrupted benchmark "
+        "continues when the same command is run again, and the report (CSV, Markdown table, "
+        "figure) is regenerated from the run directories.",
+    )
+    experiments = p.add_subparsers(dest="experiment", metavar="EXPERIMENT", required=True)
+    se = experiments.add_parser(
+        "sample-efficiency",
+        parents=[common],
+        help="success vs env steps per method and task (Fig. 3(a))",
+        description="Train each method on each task for --steps env steps with --seeds seeds "
+        "(0..K-1), one after another in this process, into DIR/runs/TASK/METHOD/sSEED, then "
+        "write DIR/curves.csv (task, method, seed, step, success_rate), DIR/table.md (success "
+        "at 25/50/75/100% of the steps, env steps to reach 0.8, LLM-only, env steps/s; means "
+        "over seeds) and DIR/sample_efficiency.png (a panel per task, mean with min-max band, "
+        "LLM-only dashed). Methods: llm-only (not trained: the base policy's success every run "
+        "measures), lgrl-ALGO, ALGO-sparse, ALGO-dense, text2reward-ALGO with ALGO td3, ppo or "
+        "sac, and rlpd-N (RLPD, i.e. SAC with 10 LayerNorm critics and half-demo batches, on N "
+        "motion-planned demonstrations made once per task into DIR/demos/). Re-running the "
+        "same command skips finished runs and resumes checkpointed ones; other settings on an "
+        "existing DIR are refused. With only --out, DIR's recorded settings are used.",
+    )
+    se.add_argument("--tasks", nargs="+", metavar="TASK", help="default: PickCube-v1 StackCube-v1")
+    se.add_argument(
+        "--methods",
+        nargs="+",
+        metavar="METHOD",
+        help="default: llm-only lgrl-td3 td3-sparse td3-dense text2reward-td3 rlpd-10 rlpd-100",
+    )
+    se.add_argument("--steps", type=int, metavar="N", help="env steps per run (required to start)")
+    se.add_argument(
+        "--steps-per-task",
+        nargs="+",
+        action="extend",
+        metavar="TASK=N",
+        help="env steps per run of TASK instead of --steps; repeatable",
+    )
+    se.add_argument("--seeds", type=int, metavar="K", help="seeds 0..K-1 per method (default: 1)")
+    se.add_argument("--out", required=True, metavar="DIR", help="the benchmark folder")
+    se.add_argument(
+        "--eval-every",
+        type=int,
+        metavar="E",
+        help="env steps between evaluations (default: a tenth of the task's steps)",
+    )
+    se.add_argument(
+        "--eval-episodes", type=int, metavar="N", help="episodes per evaluation (default: 20)"
+    )
+    se.add_argument(
+        "--final-eval-episodes",
+        type=int,
+        metavar="N",
+        help="episodes of a run's final evaluation and of its LLM-only figure (default: 50)",
+    )
+    se.add_argument(
+        "--utd",
+        type=float,
+        metavar="U",
+        help="RLPD's update-to-data ratio (default: 4, lgrl.train.methods.RLPD_UTD; the paper's "
+        "is 20); the other methods keep their learner's own (1)",
+    )
+    se.add_argument("--num-envs", type=int, metavar="N", help="parallel envs per run (default: 2)")
+    se.add_argument(
+        "--report-only",
+        action="store_true",
+        help="train nothing: regenerate curves.csv, table.md and the figure from DIR's runs",
+    )
+    se.set_defaults(func=run_sample_efficiency)
+
+
+def run_sample_efficiency(args: argparse.Namespace) -> int:
+    from lgrl.bench.layout import BenchDir
+    from lgrl.bench.results import write_report
+    from lgrl.bench.runner import run_bench
+    from lgrl.bench.spec import (
+        BenchSpec,
+        build_spec,
+        check_recorded,
+        load_recorded,
+        record_or_check,
+    )
+    from lgrl.errors import InvalidOptionError
+
+    bench = BenchDir(args.out)
+    spec: BenchSpec
+    if all(getattr(args, name) is None for name in SETTINGS):
+        spec = load_recorded(bench)  # continue (or report) with the recorded settings
+    else:
+        if args.steps is None:
+            raise InvalidOptionError(
+                "--steps is required to start a benchmark (give only --out to continue one)"
+            )
+        spec = build_spec(
+            tasks=args.tasks,
+            methods=args.methods,
+            steps=args.steps,
+            steps_per_task=args.steps_per_task or (),
+            seeds=1 if args.seeds is None else args.seeds,
+            eval_every=args.eval_every,
+            eval_episodes=20 if args.eval_episodes is None else args.eval_episodes,
+            final_eval_episodes=50
+            if args.final_eval_episodes is None
+            else args.final_eval_episodes,
+            rlpd_utd=args.utd,
+            num_envs=2 if args.num_envs is None else args.num_envs,
+        )
+        if args.report_only:
+            check_recorded(bench, spec)
+        else:
+            record_or_check(bench, spec)
+    if not args.report_only:
+        task_modules = [
+            str(Path(m).resolve()) if m.endswith(".py") else m for m in args.task_module
+        ]
+        counts = run_bench(spec, bench, task_modules, after_run=lambda: write_report(spec, bench))
+        print(
+            f"{sum(counts.values())} runs: {counts['done']} already finished, "
+            f"{counts['resume']} resumed, {counts['start']} started"
+        )
+    records = write_report(spec, bench)
+    print(bench.table.read_text(encoding="utf-8"), end="")
+    print(f"finished runs: {len(records)}; curves: {bench.curves}; plot: {bench.plot}")
+    return 0

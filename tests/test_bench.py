@@ -1,0 +1,383 @@
+"""``lgrl bench sample-efficiency``: method labels and bad input, the report from synthetic run
+directories (no training), skip/resume/start with the trainer replaced, and one tiny real bench."""
+
+from __future__ import annotations
+
+import csv
+import json
+from pathlib import Path
+
+import pytest
+
+from lgrl.bench import runner
+from lgrl.bench.layout import BenchDir
+from lgrl.bench.results import read_run, write_report
+from lgrl.bench.spec import BenchSpec, build_spec, parse_method, record_or_check, train_config
+from lgrl.cli.main import main
+from lgrl.errors import InvalidOptionError
+from lgrl.train.config import TrainConfig
+from lgrl.train.methods import RLPD_UTD
+from lgrl.train.rundir import RunDir
+
+PICK, STACK = "PickCube-v1", "StackCube-v1"
+
+
+# ---------------------------------------------------------------- labels, settings, bad input
+
+
+@pytest.mark.parametrize(
+    ("label", "method", "algo", "demos"),
+    [
+        ("lgrl-td3", "lgrl", "td3", None),
+        ("td3-sparse", "sparse", "td3", None),
+        ("td3-dense", "dense", "td3", None),
+        ("text2reward-td3", "text2reward", "td3", None),
+        ("sac-sparse", "sparse", "sac", None),
+        ("sac-dense", "dense", "sac", None),
+        ("lgrl-sac", "lgrl", "sac", None),
+        ("lgrl-ppo", "lgrl", "ppo", None),
+        ("rlpd-10", "rlpd", "sac", 10),
+        ("rlpd-100", "rlpd", "sac", 100),
+    ],
+)
+def test_labels_map_to_a_method_and_its_learner(
+    label: str, method: str, algo: str, demos: int | None
+) -> None:
+    spec = parse_method(label)
+    assert (spec.label, spec.method, spec.algo, spec.demos, spec.trained) == (
+        label,
+        method,
+        algo,
+        demos,
+        True,
+    )
+
+
+def test_labels_are_normalised_and_llm_only_is_not_trained() -> None:
+    assert parse_method("Sparse-TD3").label == "td3-sparse"
+    assert parse_method("RLPD-10").label == "rlpd-10"
+    assert not parse_method("llm-only").trained
+    assert parse_method("rlpd-10").display == "RLPD (10 demos)"
+    assert parse_method("lgrl-td3").display == "LGRL-TD3"
+
+
+def one_line(err: pytest.ExceptionInfo[InvalidOptionError]) -> str:
+    message = str(err.value)
+    assert message and "\n" not in message
+    return message
+
+
+@pytest.mark.parametrize(
+    ("label", "expected"),
+    [
+        ("oracle", "unknown method 'oracle'; valid: llm-only, lgrl-td3"),
+        ("lgrl-adam", "unknown method 'lgrl-adam'"),
+        ("rlpd-td3", "RLPD is named by its number of demonstrations, e.g. rlpd-10"),
+        ("rlpd-0", "RLPD is named by its number of demonstrations"),
+        ("rlpd", "RLPD is named by its number of demonstrations"),
+    ],
+)
+def test_an_unknown_method_is_refused_with_what_is_valid(label: str, expected: str) -> None:
+    with pytest.raises(InvalidOptionError) as err:
+        parse_method(label)
+    message = one_line(err)
+    assert expected in message
+    if "unknown" in expected:
+        assert "td3-sparse" in message and "rlpd-N" in message
+
+
+@pytest.mark.parametrize(
+    ("overrides", "expected"),
+    [
+        ({"tasks": ["NoSuchTask-v1"]}, "unknown task 'NoSuchTask-v1'"),
+        ({"steps": 0}, "--steps must be >= 1, got 0"),
+        ({"seeds": 0}, "--seeds must be >= 1"),
+        ({"eval_every": 0}, "--eval-every must be >= 1"),
+        ({"methods": ["llm-only"]}, "add a trained method"),
+        ({"steps_per_task": ["PickCube-v1"]}, "--steps-per-task takes TASK=N"),
+        ({"steps_per_task": ["PegInsertionSide-v1=5"]}, "which is not in --tasks"),
+        ({"steps_per_task": ["PickCube-v1=0"]}, "--steps-per-task PickCube-v1 must be >= 1"),
+        ({"rlpd_utd": 0.0}, "--utd must be > 0"),
+    ],
+)
+def test_bad_settings_are_one_line_errors(overrides: dict[str, object], expected: str) -> None:
+    settings: dict[str, object] = {"tasks": [PICK], "methods": ["lgrl-td3"], "steps": 100}
+    with pytest.raises(InvalidOptionError) as err:
+        build_spec(**{**settings, **overrides})  # type: ignore[arg-type]
+    assert expected in one_line(err)
+
+
+def test_defaults_are_fig_3a_with_an_evaluation_every_tenth_of_a_task(tmp_path: Path) -> None:
+    spec = build_spec(tasks=None, methods=None, steps=1000, steps_per_task=["StackCube-v1=3000"])
+    assert spec.tasks == [PICK, STACK]
+    assert spec.methods == [
+        "llm-only",
+        "lgrl-td3",
+        "td3-sparse",
+        "td3-dense",
+        "text2reward-td3",
+        "rlpd-10",
+        "rlpd-100",
+    ]
+    assert spec.steps == {PICK: 1000, STACK: 3000}
+    assert spec.eval_every == {PICK: 100, STACK: 300}
+    assert (spec.eval_episodes, spec.final_eval_episodes, spec.seeds) == (20, 50, 1)
+    assert spec.rlpd_utd == RLPD_UTD  # recorded as the number used, not as "the default"
+
+
+def test_each_run_trains_its_method_on_the_benchmark_schedule(tmp_path: Path) -> None:
+    methods = ["lgrl-td3", "td3-dense", "rlpd-10"]
+    spec = build_spec(tasks=[PICK], methods=methods, steps=500, rlpd_utd=8.0)
+    lgrl = train_config(spec, PICK, parse_method("lgrl-td3"), seed=3)
+    assert (lgrl.method, lgrl.algo, lgrl.seed, lgrl.total_steps) == ("lgrl", "td3", 3, 500)
+    assert (lgrl.eval_every, lgrl.checkpoint_every, lgrl.video_episodes) == (50, 50, 0)
+    assert lgrl.utd_ratio is None  # --utd is RLPD's
+    dense = train_config(spec, PICK, parse_method("td3-dense"), seed=0)
+    assert (dense.method, dense.algo) == ("dense", "td3")
+    demos = tmp_path / "d.npz"
+    rlpd = train_config(spec, PICK, parse_method("rlpd-10"), seed=0, demos=demos)
+    assert (rlpd.method, rlpd.algo, rlpd.utd_ratio, rlpd.demos) == ("rlpd", "sac", 8.0, str(demos))
+    assert rlpd.resolved().sac.utd_ratio == 8.0
+
+
+def test_other_settings_on_an_existing_benchmark_are_refused(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    bench = BenchDir(tmp_path / "b")
+    spec = build_spec(tasks=[PICK], methods=["lgrl-td3"], steps=100)
+    record_or_check(bench, spec)
+    recorded = json.loads(bench.settings.read_text())
+    assert recorded["experiment"] == "sample-efficiency"
+    assert recorded["settings"]["steps"] == {PICK: 100}
+    record_or_check(bench, spec)  # the same settings continue
+    argv = ["bench", "sample-efficiency", "--tasks", PICK, "--methods", "lgrl-td3"]
+    assert main([*argv, "--steps", "200", "--out", str(bench.root)]) == 2
+    err = capsys.readouterr().err.strip()
+    assert "\n" not in err and "holds a benchmark with other settings (steps" in err
+    (tmp_path / "other").mkdir()
+    (tmp_path / "other" / "notes.txt").write_text("mine")
+    assert main([*argv, "--steps", "100", "--out", str(tmp_path / "other")]) == 2
+    assert "is not a benchmark folder" in capsys.readouterr().err
+    assert main(["bench", "sample-efficiency", "--out", str(tmp_path / "none")]) == 2
+    assert "holds no benchmark" in capsys.readouterr().err
+    assert main([*argv, "--out", str(tmp_path / "x")]) == 2
+    assert "--steps is required" in capsys.readouterr().err
+
+
+# ---------------------------------------------------------------- report from synthetic runs
+
+
+def fake_run(
+    path: Path,
+    steps: list[int],
+    success: list[float],
+    llm_only: float,
+    sps: float,
+    finished: bool = True,
+) -> None:
+    """What the trainer leaves in a run directory, without training."""
+    run_dir = RunDir(path)
+    rows = [
+        {"step": s, "success_rate": v, "mean_return": 0.0, "sps": sps}
+        for s, v in zip(steps, success, strict=True)
+    ]
+    run_dir.write_metrics(rows)
+    if finished:
+        result = {"success_rate": success[-1], "llm_only_success": llm_only, "steps": steps[-1]}
+        run_dir.write_json(run_dir.result, {**result, "wall_s": steps[-1] / sps})
+
+
+def table_rows(text: str, task: str) -> dict[str, list[str]]:
+    """The method rows of ``task``'s table: label -> cells."""
+    section = text.split(f"## {task}")[1].split("\n## ")[0]
+    rows = [line for line in section.splitlines() if line.startswith("| ")]
+    cells = [[c.strip() for c in row.strip("|").split("|")] for row in rows]
+    return {row[0]: row[1:] for row in cells[1:]}
+
+
+@pytest.fixture
+def synthetic(tmp_path: Path) -> tuple[BenchSpec, BenchDir]:
+    """Two methods on PickCube, seeds 0 and 1: LGRL finished both, the sparse baseline only seed 0
+    (its seed 1 is still training with high, not-yet-final numbers); StackCube has no runs yet."""
+    spec = build_spec(
+        tasks=[PICK, STACK],
+        methods=["llm-only", "lgrl-td3", "td3-sparse"],
+        steps=100,
+        seeds=2,
+        eval_every=20,
+    )
+    bench = BenchDir(tmp_path / "bench")
+    record_or_check(bench, spec)
+    points = [0, 20, 40, 60, 80, 100]
+    # Seed 0 alone crosses 0.8 at step 40, the mean over seeds only at 60.
+    fake_run(bench.run(PICK, "lgrl-td3", 0), points, [0, 0.5, 0.9, 0.9, 1.0, 1.0], 0.6, 40.0)
+    fake_run(bench.run(PICK, "lgrl-td3", 1), points, [0, 0.3, 0.3, 0.8, 0.8, 0.9], 0.4, 60.0)
+    # The final evaluation one env step past the budget (2 envs, odd batch): it still counts.
+    sparse = [0, 20, 40, 60, 80, 101]
+    fake_run(bench.run(PICK, "td3-sparse", 0), sparse, [0, 0, 0.1, 0.1, 0.2, 0.3], 0.6, 100.0)
+    fake_run(bench.run(PICK, "td3-sparse", 1), points[:3], [1, 1, 1], 0.4, 100.0, finished=False)
+    return spec, bench
+
+
+def test_the_table_reads_budgets_threshold_llm_only_and_throughput(
+    synthetic: tuple[BenchSpec, BenchDir],
+) -> None:
+    spec, bench = synthetic
+    records = write_report(spec, bench)
+    assert [(r.method, r.seed) for r in records] == [
+        ("lgrl-td3", 0),
+        ("lgrl-td3", 1),
+        ("td3-sparse", 0),
+    ]
+    text = bench.table.read_text()
+    header = next(line for line in text.splitlines() if line.startswith("| method"))
+    assert "25 (25%) | 50 (50%) | 75 (75%) | 100 (100%) | steps to 0.8 | env steps/s" in header
+    pick = table_rows(text, PICK)
+    # Budgets 25/50/75 read the evaluations at 20/40/60; means over the two seeds.
+    assert pick["lgrl-td3"] == ["2", "0.40", "0.60", "0.85", "0.95", "60", "50"]
+    assert pick["td3-sparse"] == ["1/2", "0.00", "0.10", "0.10", "0.30", "not reached", "100"]
+    # LLM-only per seed (0.6 and 0.4, however many runs measured each), then over seeds.
+    assert pick["llm-only"] == ["2", "0.50", "0.50", "0.50", "0.50", "—", "—"]
+    stack = table_rows(text, STACK)
+    assert stack["lgrl-td3"] == ["0/2", "—", "—", "—", "—", "—", "—"]
+
+
+def test_curves_hold_every_evaluation_of_the_finished_runs_and_the_figure_is_drawn(
+    synthetic: tuple[BenchSpec, BenchDir],
+) -> None:
+    spec, bench = synthetic
+    write_report(spec, bench)
+    with bench.curves.open() as f:
+        rows = list(csv.DictReader(f))
+    assert list(rows[0]) == ["task", "method", "seed", "step", "success_rate"]
+    assert len(rows) == 18  # 3 finished runs x 6 evaluations; the unfinished run is left out
+    assert rows[9] == {
+        "task": PICK,
+        "method": "lgrl-td3",
+        "seed": "1",
+        "step": "60",
+        "success_rate": "0.8",
+    }
+    assert bench.plot.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+    assert bench.plot.stat().st_size > 20_000  # two panels with curves, bands and legends
+
+
+def test_a_repeated_final_evaluation_counts_once(tmp_path: Path) -> None:
+    """A run resumed from its final checkpoint evaluates its last step again."""
+    path = tmp_path / "run"
+    fake_run(path, [0, 50, 100, 100], [0.0, 0.5, 0.7, 0.9], 0.5, 10.0)
+    record = read_run(PICK, "lgrl-td3", 0, RunDir(path))
+    assert record is not None
+    assert (record.steps, record.success) == ([0, 50, 100], [0.0, 0.5, 0.9])
+
+
+def test_report_only_regenerates_from_the_run_directories(
+    synthetic: tuple[BenchSpec, BenchDir], capsys: pytest.CaptureFixture[str]
+) -> None:
+    _, bench = synthetic
+    assert main(["bench", "sample-efficiency", "--out", str(bench.root), "--report-only"]) == 0
+    out = capsys.readouterr().out
+    assert "| lgrl-td3 | 2 | 0.40 |" in out and "finished runs: 3" in out
+    assert bench.curves.exists() and bench.table.exists() and bench.plot.exists()
+
+
+# ---------------------------------------------------------------- skip, resume, start
+
+
+def test_finished_runs_are_skipped_checkpointed_ones_resumed_and_the_rest_started(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch, capsys: pytest.CaptureFixture[str]
+) -> None:
+    bench = BenchDir(tmp_path / "bench")
+    argv = ["bench", "sample-efficiency", "--tasks", PICK, "--methods", "llm-only", "lgrl-td3"]
+    argv += ["td3-sparse", "rlpd-10", "--steps", "100", "--seeds", "2", "--out", str(bench.root)]
+    spec = build_spec(
+        tasks=[PICK], methods=["llm-only", "lgrl-td3", "td3-sparse", "rlpd-10"], steps=100, seeds=2
+    )
+    record_or_check(bench, spec)
+    # lgrl-td3 seed 0 finished; seed 1 was killed after a checkpoint (its config says 7 episodes,
+    # which the resume must keep); the rest never started.
+    fake_run(bench.run(PICK, "lgrl-td3", 0), [0, 100], [0.2, 0.9], 0.5, 30.0)
+    killed = RunDir(bench.run(PICK, "lgrl-td3", 1))
+    started = train_config(spec, PICK, parse_method("lgrl-td3"), 1)
+    killed.write_json(killed.config, {**started.to_dict(), "eval_episodes": 7})
+    killed.checkpoint.parent.mkdir(parents=True)
+    killed.checkpoint.write_bytes(b"checkpoint")
+
+    made: list[tuple[str, int]] = []
+
+    def make_demos(task: str, n: int, path: Path) -> Path:
+        made.append((task, n))
+        path.parent.mkdir(parents=True, exist_ok=True)
+        path.write_bytes(b"demos")
+        return path
+
+    calls: list[tuple[str, str, int, bool, int, str | None]] = []
+
+    def train_run(config: TrainConfig, run_dir: RunDir, resume: bool) -> None:
+        calls.append(
+            (
+                run_dir.root.parent.name,
+                config.method,
+                config.seed,
+                resume,
+                config.eval_episodes,
+                config.demos,
+            )
+        )
+        fake_run(run_dir.root, [0, 100], [0.0, 0.5], 0.5, 30.0)
+
+    monkeypatch.setattr(runner, "make_demos", make_demos)
+    monkeypatch.setattr(runner, "train_run", train_run)
+    assert main(argv) == 0
+    demos = str(bench.demos(PICK, 10).resolve())
+    assert made == [(PICK, 10)]
+    assert calls == [
+        ("lgrl-td3", "lgrl", 1, True, 7, None),
+        ("td3-sparse", "sparse", 0, False, 20, None),
+        ("td3-sparse", "sparse", 1, False, 20, None),
+        ("rlpd-10", "rlpd", 0, False, 20, demos),
+        ("rlpd-10", "rlpd", 1, False, 20, demos),
+    ]
+    captured = capsys.readouterr()
+    assert "run 1/6: PickCube-v1 lgrl-td3 seed 0 (finished, skipped)" in captured.err
+    assert "run 2/6: PickCube-v1 lgrl-td3 seed 1 (resuming)" in captured.err
+    assert "run 6/6: PickCube-v1 rlpd-10 seed 1 (starting)" in captured.err
+    assert "6 runs: 1 already finished, 1 resumed, 4 started" in captured.out
+    assert "| rlpd-10 | 2 | 0.00 | 0.00 | 0.00 | 0.50 | not reached | 30 |" in captured.out
+    # Everything is finished now: the same command trains nothing and makes no demos.
+    calls.clear()
+    made.clear()
+    assert main(argv) == 0
+    assert (calls, made) == ([], [])
+    assert "6 runs: 6 already finished, 0 resumed, 0 started" in capsys.readouterr().out
+
+
+# ---------------------------------------------------------------- one real tiny bench
+
+
+@pytest.mark.sim
+def test_a_tiny_real_bench_trains_and_reports(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    out = tmp_path / "bench"
+    argv = ["bench", "sample-efficiency", "--tasks", PICK, "--methods", "llm-only", "lgrl-td3"]
+    argv += ["td3-sparse", "--steps", "60", "--eval-every", "60", "--eval-episodes", "1"]
+    argv += ["--final-eval-episodes", "1", "--seeds", "1", "--out", str(out)]
+    assert main(argv) == 0
+    bench = BenchDir(out)
+    for method in ("lgrl-td3", "td3-sparse"):
+        result = json.loads((bench.run(PICK, method, 0) / "result.json").read_text())
+        assert result["steps"] == 60
+    with bench.curves.open() as f:
+        rows = [(r["method"], r["step"]) for r in csv.DictReader(f)]
+    assert rows == [
+        ("lgrl-td3", "0"),
+        ("lgrl-td3", "60"),
+        ("td3-sparse", "0"),
+        ("td3-sparse", "60"),
+    ]
+    pick = table_rows(bench.table.read_text(), PICK)
+    assert set(pick) == {"llm-only", "lgrl-td3", "td3-sparse"}
+    assert pick["lgrl-td3"][0] == "1" and pick["llm-only"][1] in ("0.00", "1.00")
+    assert bench.plot.stat().st_size > 0
+    assert "run 2/2: PickCube-v1 td3-sparse seed 0 (starting)" in capsys.readouterr().err
