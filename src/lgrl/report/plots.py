@@ -10,19 +10,25 @@ import matplotlib
 
 matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
+from matplotlib.axes import Axes  # noqa: E402
 from matplotlib.figure import Figure  # noqa: E402
+from matplotlib.ticker import FuncFormatter, MaxNLocator  # noqa: E402
 
 _SELECTOR_KEY = re.compile(r"^selector/([pvc])(\d+)_(\d+)$")
 
 
 def plot_success(
-    rows: list[dict[str, float]], llm_only: float | None, path: Path, title: str
+    rows: list[dict[str, float]],
+    llm_only: float | None,
+    path: Path,
+    title: str,
+    label: str = "LGRL",
 ) -> Path:
     """Evaluation success vs env steps, with the LLM-only success as a dashed line."""
     fig, ax = plt.subplots(figsize=(6, 4))
     steps = [r["step"] for r in rows if "success_rate" in r]
     ax.plot(
-        steps, [r["success_rate"] for r in rows if "success_rate" in r], marker="o", label="LGRL"
+        steps, [r["success_rate"] for r in rows if "success_rate" in r], marker="o", label=label
     )
     if llm_only is not None:
         ax.axhline(llm_only, linestyle="--", color="gray", label=f"LLM-only ({llm_only:.2f})")
@@ -34,6 +40,7 @@ def plot_success(
     )
     ax.grid(alpha=0.3)
     ax.legend(loc="lower right")
+    steps_axis(ax)
     return _save(fig, path)
 
 
@@ -73,13 +80,28 @@ def plot_selector(
             for i, points in sorted(series.get((j, kind), {}).items()):
                 label = _wrap(descriptions[i]) if i < len(descriptions) else f"alternative {i}"
                 ax.plot([s for s, _ in points], [v for _, v in points], label=label)
-            ax.set(xlabel="environment steps", ylabel=labels[kind], title=f"step {j + 1}: {call}")
+            ax.set(xlabel="environment steps", ylabel=labels[kind])
             if kind == "p":
                 ax.set_ylim(-0.02, 1.02)
             ax.grid(alpha=0.3)
+            steps_axis(ax)
+        row_axes[0].set_title(f"step {j + 1}: {call}", loc="left")
         row_axes[0].legend(fontsize="small")
     fig.suptitle(title)
     return _save(fig, path)
+
+
+def steps_axis(ax: Axes) -> None:
+    """Env-step ticks that stay readable at any budget: at most 6, written 20k, 1.5M."""
+
+    def short(x: float, _: object) -> str:
+        for scale, suffix in ((1e6, "M"), (1e3, "k")):
+            if abs(x) >= scale:
+                return f"{x / scale:g}{suffix}"
+        return f"{x:g}"
+
+    ax.xaxis.set_major_locator(MaxNLocator(6))
+    ax.xaxis.set_major_formatter(FuncFormatter(short))
 
 
 def _wrap(text: str, width: int = 38) -> str:

@@ -400,7 +400,8 @@ class Trainer:
         cfg, rd = self.config, self.run_dir
         title = f"{self.method.run_label(cfg.algo)} on {cfg.task} (seed {cfg.seed})"
         rows, llm_only = progress.rows, float(progress.llm_only or 0.0)
-        plot = plot_success(rows, llm_only, rd.plots / "success.png", title)
+        label = self.method.run_label(cfg.algo)
+        plot = plot_success(rows, llm_only, rd.plots / "success.png", title, label)
         if selector is not None:
             names = [
                 (s.signature(), [a.description for a in s.alternatives]) for s in plan.primitives
