@@ -79,7 +79,8 @@ class ResidualEnv(EnvWrapper):
         self.selection: Selection = selection
         # The selector's own stream: uniform draws stay those of a selector that never left its
         # warm-up (p ∝ c), as LLM-only figures before the selection modes were measured with.
-        self._uniform = make_generator(derive_seed(seed, "selector"), "cpu")
+        self._draw_seed = derive_seed(seed, "selector")
+        self._uniform = make_generator(self._draw_seed, "cpu")
         self.executor = PlanExecutor(
             plan,
             env.adapter,
@@ -139,6 +140,12 @@ class ResidualEnv(EnvWrapper):
         if self.selection == "evaluate":
             return self.selector.select_for_evaluation(primitive, values, self._uniform)
         return self.selector.select(primitive, values, training=True)
+
+    def restart_draws(self) -> None:
+        """Start the uniform draws over alternatives afresh: two evaluations from the same reset
+        seed then see the same episodes with the same draws (common random numbers), so the
+        LLM-only policy and an evaluation that still draws uniformly score alike."""
+        self._uniform = make_generator(self._draw_seed, "cpu")
 
     # ----------------------------------------------------------------- env API
     def reset(self, seed: int | None = None) -> tuple[torch.Tensor, TaskState]:

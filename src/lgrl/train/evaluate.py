@@ -53,6 +53,8 @@ def evaluate(
 ) -> RolloutResult:
     """Run ``episodes`` deterministic episodes; zero residual when ``agent`` is None (on the
     residual env: the LLM-only policy)."""
+    if isinstance(env, ResidualEnv):
+        env.restart_draws()
 
     def policy(obs: torch.Tensor, state: object) -> torch.Tensor:
         if agent is None:

@@ -337,14 +337,19 @@ class Trainer:
         return progress
 
     def _llm_only_success(self, plan: Plan) -> float:
-        """The base policy's success, the plot's dashed line: one number every evaluation point is
-        compared with, so it gets the final evaluation's (larger) budget."""
+        """The base policy's success, the plot's dashed line, on the very episodes every periodic
+        evaluation runs (same reset seed, same draws over alternatives): a point below the line is
+        the policy's doing, not the episodes'."""
         cfg = self.config
         with make_eval_env(
             cfg.task, plan, self.episode_steps, self.residual, None, seed=cfg.seed
         ) as base_env:
-            episodes = cfg.final_eval_episodes
-            return evaluate(base_env, None, episodes, seed=10_000 + cfg.seed).success_rate
+            return evaluate(base_env, None, cfg.eval_episodes, seed=self._eval_seed).success_rate
+
+    @property
+    def _eval_seed(self) -> int:
+        """Reset seed of every evaluation: one fixed episode set, so points compare."""
+        return 20_000 + self.config.seed
 
     def _evaluate(
         self,
@@ -359,7 +364,7 @@ class Trainer:
         """One deterministic evaluation, appended to the rows and to metrics.csv."""
         cfg = self.config
         episodes = cfg.final_eval_episodes if final else cfg.eval_episodes
-        result = evaluate(eval_env, agent, episodes, seed=20_000 + progress.step)
+        result = evaluate(eval_env, agent, episodes, seed=self._eval_seed)
         row = {
             "step": progress.step,
             "success_rate": result.success_rate,
