@@ -5,6 +5,8 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
+from lgrl.cli.main import subcommand_task_module_option
+
 #: The options that make up a benchmark's settings (compared with DIR/bench.json).
 SETTINGS = (
     "tasks",
@@ -25,6 +27,7 @@ def register(
 ) -> None:
     p = sub.add_parser(
         "bench",
+        parents=[common],
         help="run a comparison experiment of the paper (sample efficiency, Fig. 3(a))",
         description="Comparison experiments: every (task, method, seed) trains into its own run "
         "directory under --out with the same trainer as 'lgrl train'; an interrupted benchmark "
@@ -34,7 +37,6 @@ def register(
     experiments = p.add_subparsers(dest="experiment", metavar="EXPERIMENT", required=True)
     se = experiments.add_parser(
         "sample-efficiency",
-        parents=[common],
         help="success vs env steps per method and task (Fig. 3(a))",
         description="Train each method on each task for --steps env steps with --seeds seeds "
         "(0..K-1), one after another in this process, into DIR/runs/TASK/METHOD/sSEED, then "
@@ -48,6 +50,7 @@ def register(
         "same command skips finished runs and resumes checkpointed ones; other settings on an "
         "existing DIR are refused. With only --out, DIR's recorded settings are used.",
     )
+    subcommand_task_module_option(se)
     se.add_argument("--tasks", nargs="+", metavar="TASK", help="default: PickCube-v1 StackCube-v1")
     se.add_argument(
         "--methods",

@@ -45,6 +45,21 @@ def common_options() -> argparse.ArgumentParser:
     return common
 
 
+def subcommand_task_module_option(p: argparse.ArgumentParser) -> None:
+    """``--task-module`` on a command's sub-command too (``lgrl reward check T --task-module F``).
+
+    Its own option rather than the shared one, with no default: a sub-command's defaults overwrite
+    what was parsed before it, which would drop ``lgrl reward --task-module F check T``'s value.
+    """
+    p.add_argument(
+        "--task-module",
+        action="append",
+        default=argparse.SUPPRESS,
+        metavar="FILE",
+        help="a Python file (or module name) defining a task; repeatable ",
+    )
+
+
 def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(
         prog="lgrl",

@@ -15,6 +15,7 @@ import sys
 from pathlib import Path
 from typing import TYPE_CHECKING
 
+from lgrl.cli.main import subcommand_task_module_option
 from lgrl.cli.plan import API_KEY_ENV_VARS, add_llm_options, build_chat
 from lgrl.errors import InvalidOptionError
 
@@ -33,22 +34,7 @@ def register(
     )
     actions = p.add_subparsers(dest="reward_command", metavar="ACTION", required=True)
     for add in (_register_check, _register_generate, _register_show):
-        _task_module_option(add(actions))
-
-
-def _task_module_option(p: argparse.ArgumentParser) -> None:
-    """``--task-module`` after ACTION too (``lgrl reward check T --task-module F``).
-
-    Its own option rather than the shared one, with no default: a sub-command's defaults overwrite
-    what was parsed before it, which would drop ``lgrl reward --task-module F check T``'s value.
-    """
-    p.add_argument(
-        "--task-module",
-        action="append",
-        default=argparse.SUPPRESS,
-        metavar="FILE",
-        help="a Python file (or module name) defining a task; repeatable (see `lgrl reward --help`)",
-    )
+        subcommand_task_module_option(add(actions))
 
 
 def _register_check(
