@@ -23,6 +23,22 @@ _EPS = 1e-9  # keeps 0.1 * 10 transitions = 0.9999999 from losing an update to f
 class ReplayConfig(Protocol):
     learning_starts: int
     utd_ratio: float
+    policy_delay: int
+    batch_size: int
+    buffer_size: int
+    tau: float
+
+
+def check_replay_config(c: ReplayConfig) -> None:
+    """The checks every off-policy config shares (called from its ``__post_init__``)."""
+    if c.policy_delay < 1 or c.batch_size < 1 or c.buffer_size < 1:
+        raise ValueError("policy_delay, batch_size and buffer_size must be >= 1")
+    if c.learning_starts > c.buffer_size:
+        raise ValueError("learning_starts cannot exceed buffer_size (it would never start)")
+    if c.utd_ratio <= 0:
+        raise ValueError(f"utd_ratio must be > 0, got {c.utd_ratio}")
+    if not 0.0 < c.tau <= 1.0:
+        raise ValueError(f"tau must be in (0, 1], got {c.tau}")
 
 
 class OffPolicyAgent(Agent):

@@ -30,7 +30,7 @@ from torch import Tensor
 
 from lgrl.rl.buffers import Batch, ReplayBuffer
 from lgrl.rl.networks import QEnsemble, SquashedGaussianActor, freeze_, soft_update_
-from lgrl.rl.off_policy import OffPolicyAgent
+from lgrl.rl.off_policy import OffPolicyAgent, check_replay_config
 from lgrl.rl.seeding import derive_seed, generator_state, seeded_torch, set_generator_state
 
 
@@ -103,14 +103,7 @@ class SACConfig:
     buffer sampling"""
 
     def __post_init__(self) -> None:
-        if self.policy_delay < 1 or self.batch_size < 1 or self.buffer_size < 1:
-            raise ValueError("policy_delay, batch_size and buffer_size must be >= 1")
-        if self.learning_starts > self.buffer_size:
-            raise ValueError("learning_starts cannot exceed buffer_size (it would never start)")
-        if self.utd_ratio <= 0:
-            raise ValueError(f"utd_ratio must be > 0, got {self.utd_ratio}")
-        if not 0.0 < self.tau <= 1.0:
-            raise ValueError(f"tau must be in (0, 1], got {self.tau}")
+        check_replay_config(self)
         if self.init_alpha <= 0:
             raise ValueError(f"init_alpha must be > 0, got {self.init_alpha}")
         if not 1 <= self.critic_subset <= self.num_critics:
