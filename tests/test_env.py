@@ -80,3 +80,22 @@ def test_peg_sizes_vary_and_a_seed_fixes_them_whatever_came_before() -> None:
         _, again = env.reset(seed=7)
         assert torch.equal(again["peg_half_size"], first)
         assert len(sizes) >= 3, sizes
+
+
+def test_episodes_after_a_seeded_reset_do_not_depend_on_what_came_before() -> None:
+    """Every episode of an evaluation, the auto-reset ones included, repeats from its seed:
+    without a scene rebuild PhysX's contact state from earlier episodes made the same actions
+    drift apart at the first grasp, and auto-resets drew poses from the global torch RNG."""
+    from lgrl.envs.registry import get_adapter
+    from lgrl.planning.store import load_plan
+    from lgrl.train.evaluate import evaluate, make_eval_env
+
+    profile = get_adapter("StackCube-v1").profile()
+    plan = load_plan("StackCube-v1", expected_task="StackCube-v1")
+    with make_eval_env("StackCube-v1", plan, 40, profile.residual, None) as env:
+        first = evaluate(env, None, 3, seed=5)
+        torch.manual_seed(123)  # anything else in the process that consumes the global RNG
+        evaluate(env, None, 2, seed=9)
+        again = evaluate(env, None, 3, seed=5)
+    assert first.returns == again.returns and first.lengths == again.lengths
+    assert len(set(first.returns)) == 3, "three different episodes"

@@ -64,3 +64,17 @@ def test_a_fixed_alternative_bypasses_the_selector() -> None:
             env.reset(seed=fixed)
             assert int(env.executor.chosen[0, 0]) == fixed
         assert all(torch.equal(a, b) for a, b in zip(c_before, env.selector.c, strict=True))
+
+
+def test_llm_only_episodes_take_each_pick_equally_often() -> None:
+    """Uniform choices are dealt per episode: 4 episodes of a 2-grasp plan take each grasp twice."""
+    plan = load_plan("PegInsertionSide-v1")
+    with ResidualEnv(make_env("PegInsertionSide-v1", 1, max_episode_steps=2), plan) as env:
+        env.selection = "uniform"
+        env.reset(seed=3)
+        picks = [int(env.executor.chosen[0, 0])]
+        for _ in range(3 * 2):
+            out = env.step(torch.zeros(1, 7))
+            if out.done.any():
+                picks.append(int(env.executor.chosen[0, 0]))
+        assert sorted(picks) == [0, 0, 1, 1]

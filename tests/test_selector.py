@@ -203,11 +203,10 @@ def test_evaluation_draws_uniformly_until_every_alternative_has_outcomes() -> No
     """An untrained critic that prefers alternative 1 cannot make evaluation pick it every time."""
     sel = trained([2], eval_min_episodes=5)
     values = torch.tensor([[0.0, 5.0]]).expand(400, 2)
-    uniform = torch.Generator().manual_seed(0)
+    drawn = torch.arange(400) % 2
     _outcomes(sel, 0, [True] * 5)  # alternative 1 has no outcomes yet
     assert not sel.trusted(0)
-    picks = sel.select_for_evaluation(0, values, uniform)
-    assert 0.4 < picks.float().mean() < 0.6
+    assert torch.equal(sel.select_for_evaluation(0, values, drawn), drawn)
     c_before = sel.c[0].clone()
     _outcomes(sel, 1, [False] * 5)
     assert sel.trusted(0) and torch.equal(sel.c[0], c_before)
@@ -218,10 +217,10 @@ def test_trusted_evaluation_takes_the_critics_best_among_alternatives_that_work(
     _outcomes(sel, 0, [True, True, True, False])  # 0.75
     _outcomes(sel, 1, [False] * 4)  # 0.0: training showed it fails
     _outcomes(sel, 2, [True, True, False, True])  # 0.75
-    uniform = torch.Generator().manual_seed(0)
     # The critic's favourite is the failing alternative 1: excluded; 2 beats 0 among the rest.
     values = torch.tensor([[0.0, 9.0, 1.0], [2.0, 9.0, 1.0]])
-    assert sel.select_for_evaluation(0, values, uniform).tolist() == [2, 0]
+    drawn = torch.tensor([1, 1])  # ignored once trusted
+    assert sel.select_for_evaluation(0, values, drawn).tolist() == [2, 0]
     assert sel.outcome_rate[0].tolist() == pytest.approx([0.75, 0.0, 0.75])
 
 

@@ -212,24 +212,21 @@ class AffordanceSelector:
         counts = self.outcome_count[primitive]
         return bool((counts >= self.config.eval_min_episodes).all())
 
-    def select_for_evaluation(
-        self, primitive: int, values: Tensor, uniform: torch.Generator
-    ) -> Tensor:
+    def select_for_evaluation(self, primitive: int, values: Tensor, drawn: Tensor) -> Tensor:
         """The evaluation rule, (B,) long; no state changes.
 
-        Until :meth:`trusted`, each env draws an alternative uniformly (with ``uniform``), as the
-        LLM-only policy does, so an untrained critic cannot make evaluation worse than the base
-        policy. Then the critic's argmax among the alternatives whose recent training success is
-        within ``eval_margin`` of the best: the critic chooses among those that work, never one
-        the training episodes showed to fail.
+        Until :meth:`trusted`, each env takes ``drawn``, its episode's uniform draw (as the
+        LLM-only policy does; see :class:`lgrl.residual.draws.BalancedDraws`), so an untrained
+        critic cannot make evaluation worse than the base policy. Then the critic's argmax among
+        the alternatives whose recent training success is within ``eval_margin`` of the best:
+        the critic chooses among those that work, never one the training episodes showed to fail.
         """
         m = self._check(primitive, values)
         batch = values.shape[0]
         if m == 1:
             return torch.zeros(batch, dtype=torch.long, device=values.device)
         if not self.trusted(primitive):
-            u = torch.rand(batch, generator=uniform, dtype=torch.float64)
-            return (u * m).long().clamp(max=m - 1).to(values.device)
+            return drawn.to(values.device)
         rate = self.outcome_rate[primitive]
         eligible = (rate >= rate.max() - self.config.eval_margin).to(values.device)
         v = values.detach().to(torch.float64).nan_to_num(0.0, 0.0, 0.0)

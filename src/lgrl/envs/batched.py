@@ -74,6 +74,10 @@ class EnvSpec:
             control_mode=self.control_mode,
             reward_mode=self.reward_mode,
             max_episode_steps=self.max_episode_steps or adapter.default_episode_steps,
+            # Auto-resets pass no seed; without this ManiSkill draws their initial states from the
+            # process's global torch RNG, which anything else in the process also consumes, so
+            # every episode after an env's first would differ between two runs of one seed.
+            enhanced_determinism=True,
             **adapter.make_kwargs,
         )
         if cpu and adapter.cpu_reconfiguration_freq:
@@ -118,7 +122,10 @@ class BatchedEnv(ABC):
 
     @abstractmethod
     def reset(self, seed: int | None = None) -> tuple[torch.Tensor, TaskState]:
-        """Reset every env; env i is seeded with ``seed + i`` when a seed is given."""
+        """Reset every env; env i is seeded with ``seed + i`` when a seed is given. On CPU every
+        episode from a seeded reset on, auto-resets included, then depends on the seed alone
+        (a seeded reset rebuilds the scene: ~0.16 s, so seed once per evaluation, not per
+        episode)."""
 
     @abstractmethod
     def step(self, action: torch.Tensor) -> StepResult:
@@ -246,9 +253,11 @@ class CpuBatchedEnv(BatchedEnv):
 
     def reset(self, seed: int | None = None) -> tuple[torch.Tensor, TaskState]:
         seeds = None if seed is None else [seed + i for i in range(self.num_envs)]
-        # A seeded reset re-draws the scene, so what follows does not depend on reset history.
-        redraw = seed is not None and self.adapter.cpu_reconfiguration_freq > 0
-        obs, info = self._vec.reset(seed=seeds, options={"reconfigure": True} if redraw else None)
+        # A seeded reset rebuilds the scene, so what follows depends on the seed alone: a plain
+        # reset keeps PhysX's contact state from earlier episodes, and the same actions from the
+        # same initial poses then drift apart at the first contact.
+        options = {"reconfigure": True} if seed is not None else None
+        obs, info = self._vec.reset(seed=seeds, options=options)
         return torch.as_tensor(obs, dtype=torch.float32), self._states(info[STATE_INFO_KEY])
 
     def step(self, action: torch.Tensor) -> StepResult:

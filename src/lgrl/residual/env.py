@@ -26,8 +26,9 @@ from lgrl.planning.schemas import Plan
 from lgrl.primitives.base import Phase
 from lgrl.primitives.executor import PlanExecutor
 from lgrl.residual.config import ResidualConfig
+from lgrl.residual.draws import BalancedDraws
 from lgrl.residual.rewards import success_bonus, velocity_penalty
-from lgrl.rl.seeding import derive_seed, make_generator
+from lgrl.rl.seeding import derive_seed
 from lgrl.selector import AffordanceSelector
 
 ValueFn = Callable[[torch.Tensor], torch.Tensor]
@@ -75,12 +76,15 @@ class ResidualEnv(EnvWrapper):
         #: its uncertainty scores); ``evaluate`` applies the selector's evaluation rule (uniform
         #: until the critic is trusted, then its argmax among alternatives that succeed in
         #: training, see :meth:`AffordanceSelector.select_for_evaluation`); ``uniform`` draws each
-        #: alternative with equal probability (the LLM-only baseline: no critic, no preference).
+        #: alternative with equal probability (the LLM-only baseline: no critic, no preference),
+        #: dealt per episode so that every combination of alternatives is played equally often.
         self.selection: Selection = selection
-        # The selector's own stream: uniform draws stay those of a selector that never left its
-        # warm-up (p ∝ c), as LLM-only figures before the selection modes were measured with.
-        self._draw_seed = derive_seed(seed, "selector")
-        self._uniform = make_generator(self._draw_seed, "cpu")
+        # Uniform choices are dealt per episode, balanced over all combinations of alternatives.
+        self._draws = BalancedDraws(
+            [len(p.alternatives) for p in plan.primitives], derive_seed(seed, "selector")
+        )
+        #: (N, P) the combination dealt to each env's current episode.
+        self._dealt = torch.zeros(env.num_envs, len(plan.primitives), dtype=torch.long)
         self.executor = PlanExecutor(
             plan,
             env.adapter,
@@ -134,24 +138,25 @@ class ResidualEnv(EnvWrapper):
             )
             with torch.no_grad():
                 values = self.value_fn(torch.cat([raw, feats], dim=-1)).reshape(batch, m)
+        drawn = self._dealt[env_idx.cpu(), primitive].to(goals.device)
         if self.selection == "uniform":
-            u = torch.rand(batch, generator=self._uniform, dtype=torch.float64)
-            return (u * m).long().clamp(max=m - 1).to(goals.device)
+            return drawn
         if self.selection == "evaluate":
-            return self.selector.select_for_evaluation(primitive, values, self._uniform)
+            return self.selector.select_for_evaluation(primitive, values, drawn)
         return self.selector.select(primitive, values, training=True)
 
     def restart_draws(self) -> None:
-        """Start the uniform draws over alternatives afresh: two evaluations from the same reset
+        """Deal the uniform draws over alternatives afresh: two evaluations from the same reset
         seed then see the same episodes with the same draws (common random numbers), so the
         LLM-only policy and an evaluation that still draws uniformly score alike."""
-        self._uniform = make_generator(self._draw_seed, "cpu")
+        self._draws.restart()
 
     # ----------------------------------------------------------------- env API
     def reset(self, seed: int | None = None) -> tuple[torch.Tensor, TaskState]:
         obs, state = self.inner.reset(seed=seed)
         self._raw_obs = obs
         self._elapsed.zero_()
+        self._dealt = self._draws.take(self.num_envs)
         self.executor.reset(state)
         self._base_action = self.executor.act(state)
         self._residual_weight = self._residual_weights(state)
@@ -178,6 +183,8 @@ class ResidualEnv(EnvWrapper):
         done = out.done
         self._raw_obs = out.obs
         if done.any():
+            ended = done.cpu()
+            self._dealt[ended] = self._draws.take(int(ended.sum()))
             self.executor.reset(out.state, done)
             if self.selection == "train":
                 self.selector.episodes_finished(int(done.sum()))
