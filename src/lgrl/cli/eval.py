@@ -8,6 +8,9 @@ from collections.abc import Callable
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
+from lgrl.cli import _explorllm
+from lgrl.cli._explorllm import add_eval_options
+
 if TYPE_CHECKING:  # torch loads only when a command runs, not for --help
     from lgrl.planning.schemas import Plan
     from lgrl.rl.base import Agent
@@ -36,7 +39,12 @@ def register(
         "training showed to fail. --json reports success per chosen alternative.",
     )
     p.add_argument("task", help="task id (see 'lgrl tasks')")
-    p.add_argument("--policy", required=True, help="'base' or a run directory from 'lgrl train'")
+    p.add_argument(
+        "--policy",
+        required=True,
+        help="'base' or a run directory from 'lgrl train'; on the ExploRLLM tasks 'code' (the "
+        "LLM code policy alone, the CaP-style baseline) or a run directory",
+    )
     p.add_argument("--episodes", type=int, default=50)
     p.add_argument("--seed", type=int, default=0)
     p.add_argument(
@@ -59,6 +67,7 @@ def register(
         "--video", default=None, metavar="DIR", help="also write an mp4 of the first episode"
     )
     p.add_argument("--json", action="store_true", help="print one JSON object")
+    add_eval_options(p)
     p.set_defaults(func=run)
 
 
@@ -71,6 +80,10 @@ def run(args: argparse.Namespace) -> int:
 
     if args.episodes < 1:
         raise InvalidOptionError(f"--episodes must be >= 1, got {args.episodes}")
+    if args.task in _explorllm.EXPLORLLM_TASKS:
+        return _explorllm.evaluate(args)
+    if args.layout is not None or args.split is not None:
+        raise InvalidOptionError("--layout and --split go with the ExploRLLM tasks")
     factory: AgentFactory | None = None
     config: TrainConfig | None = None
     plan_source: str | None = args.plan

@@ -27,7 +27,7 @@ CACHE_MODES = ("use", "refresh", "off", "replay")
 API_KEY_ENV_VARS = ("LGRL_LLM_API_KEY", "OPENAI_API_KEY")
 
 
-def add_llm_options(p: argparse.ArgumentParser, llm_help: str) -> None:
+def add_llm_options(p: argparse._ActionsContainer, llm_help: str) -> None:
     """The options of every command that can ask an LLM: which one, where, and its cache."""
     p.add_argument(
         "--llm",

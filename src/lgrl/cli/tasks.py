@@ -51,4 +51,8 @@ def run(args: argparse.Namespace) -> int:
         if entry["source"]:
             print(f"  defined in: {entry['source']}")
         print()
+    from lgrl.cli._explorllm import EXPLORLLM_TASKS
+
+    print("ExploRLLM tabletop tasks (letters and bowls, suction primitives; train with --method")
+    print(f"explorllm): {', '.join(EXPLORLLM_TASKS)}")
     return 0

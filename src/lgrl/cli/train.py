@@ -7,6 +7,10 @@ import json
 from pathlib import Path
 from typing import Literal
 
+from lgrl.cli import _explorllm
+from lgrl.cli._explorllm import add_train_options
+from lgrl.cli.plan import add_llm_options
+
 
 def register(
     sub: argparse._SubParsersAction[argparse.ArgumentParser], common: argparse.ArgumentParser
@@ -25,9 +29,9 @@ def register(
     p.add_argument("task", help="task id (see 'lgrl tasks')")
     p.add_argument(
         "--method",
-        choices=("lgrl", "sparse", "dense", "text2reward", "rlpd"),
+        choices=("lgrl", "sparse", "dense", "text2reward", "rlpd", "explorllm"),
         default="lgrl",
-        help="LGRL or a baseline (default: lgrl)",
+        help="LGRL or a baseline (default: lgrl); explorllm for the letters-and-bowls tasks",
     )
     p.add_argument(
         "--algo",
@@ -39,7 +43,8 @@ def register(
         "--steps",
         type=int,
         default=None,
-        help="env steps to train (default: 15000; with --resume: the run's own, or a new total)",
+        help="env steps to train (default: 15000; with --resume: the run's own, or a new total); "
+        "explorllm: RL steps after the warm-up (default 25000)",
     )
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--num-envs", type=int, default=2, help="parallel envs (CPU: worker processes)")
@@ -83,6 +88,12 @@ def register(
         "--resume", action="store_true", help="continue the run in --out from its checkpoint"
     )
     p.add_argument("--json", action="store_true", help="print the result as one JSON object")
+    add_train_options(p)
+    add_llm_options(
+        p.add_argument_group("LLM (--method explorllm: who writes the code policy)"),
+        "replay: the shipped code policy (default); openai: ask an OpenAI-compatible server for "
+        "it once, into RUN/code/",
+    )
     p.set_defaults(func=run)
 
 
@@ -92,6 +103,9 @@ def run(args: argparse.Namespace) -> int:
     from lgrl.train.rundir import RunDir
     from lgrl.train.trainer import Trainer
 
+    _explorllm.check_method_fits_task(args)
+    if args.method == "explorllm":
+        return _explorllm.train(args)
     algo: Literal["td3", "ppo", "sac"] = args.algo or ("sac" if args.method == "rlpd" else "td3")
     name = algo if args.method == "lgrl" else f"{args.method}-{algo}"
     out = Path(args.out or f"runs/{args.task}-{name}-s{args.seed}")

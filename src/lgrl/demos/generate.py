@@ -35,6 +35,7 @@ import numpy as np
 import torch
 from numpy.typing import NDArray
 
+from lgrl.closing import Closing
 from lgrl.demos.storage import ARRAY_NAMES, DemoSet
 from lgrl.envs.adapters.base import TaskAdapter
 from lgrl.envs.batched import BatchedEnv, EnvSpec, make_env, quiet_maniskill_logs
@@ -168,7 +169,7 @@ class GenerationResult:
         return sum(a.seconds for a in self.attempts)
 
 
-class DemoGenerator:
+class DemoGenerator(Closing):
     """The three envs of one task, built once and reused for every seed (building them takes
     seconds, about as long as a few PickCube episodes)."""
 
@@ -215,12 +216,6 @@ class DemoGenerator:
         self.plan_env.close()  # type: ignore[no-untyped-call]  # gymnasium leaves it unannotated
         self.convert_env.close()  # type: ignore[no-untyped-call]
         self.replay_env.close()
-
-    def __enter__(self) -> DemoGenerator:
-        return self
-
-    def __exit__(self, *exc: object) -> None:
-        self.close()
 
     def attempt(self, seed: int) -> tuple[Attempt, dict[str, NDArray[Any]] | None]:
         """Plan, convert and replay the episode of ``seed``; the arrays only if it is kept."""

@@ -15,9 +15,9 @@ import time
 import weakref
 from multiprocessing.connection import Connection
 from multiprocessing.process import BaseProcess
-from types import TracebackType
-from typing import Final, Self, cast, get_args
+from typing import Final, cast, get_args
 
+from lgrl.closing import Closing
 from lgrl.sandbox.codec import CodecError, Value, decode, encode
 from lgrl.sandbox.errors import Reason, SandboxError
 from lgrl.sandbox.limits import SandboxLimits
@@ -49,7 +49,7 @@ class _Child:
         return self.process.exitcode
 
 
-class SandboxedFunction:
+class SandboxedFunction(Closing):
     """``fn(**kwargs)`` runs the checked code's ``entry`` in a limited child process.
 
     The source is checked when the handle is made (no process starts for refused code); the child
@@ -100,17 +100,6 @@ class SandboxedFunction:
         with self._lock:
             self._closed = True
             self._discard(kill=False)
-
-    def __enter__(self) -> Self:
-        return self
-
-    def __exit__(
-        self,
-        exc_type: type[BaseException] | None,
-        exc: BaseException | None,
-        tb: TracebackType | None,
-    ) -> None:
-        self.close()
 
     # the child's life
 

@@ -82,6 +82,7 @@ def _set_up(source: str, entry: str, label: str, limits: SandboxLimits) -> _Serv
 
         torch.set_num_threads(1)  # a reward is small work; threads would only add arenas and noise
         tensor_factory = torch.from_numpy
+    _warm_numpy()
     code = compile_guarded(checked)
     env = make_globals(modules)
     forbid_files_and_cores()
@@ -93,6 +94,19 @@ def _set_up(source: str, entry: str, label: str, limits: SandboxLimits) -> _Serv
     if not callable(fn):
         raise SandboxError(f"{label}: {entry!r} is not a function", reason="refused")
     return _Served(fn, label, budget, tensor_factory)
+
+
+def _warm_numpy() -> None:
+    """Run numpy's reductions once before the code's import hook exists. ``ndarray.sum`` and
+    friends import ``numpy.core._methods`` lazily, through the calling frame's ``__import__``: the
+    first call from sandboxed code would otherwise be refused as an import."""
+    import numpy as np
+
+    a = np.ones((2, 2))
+    b = a > 0
+    for x in (a, b):
+        x.sum(), x.mean(), x.std(), x.var(), x.max(), x.min(), x.prod(), x.any(), x.all()
+        x.cumsum(), x.argmax(), x.argmin(), x.clip(0, 1), x.round()
 
 
 def _failure(exc: BaseException, label: str) -> dict[str, object]:

@@ -9,13 +9,12 @@ the LLM as it is.
 from __future__ import annotations
 
 import ast
-from types import TracebackType
-from typing import Self
 
 import numpy as np
 import torch
 from numpy.typing import NDArray
 
+from lgrl.closing import Closing
 from lgrl.envs.state import TaskState
 from lgrl.sandbox import CheckedCode, SandboxedFunction, SandboxError, SandboxLimits, Value
 from lgrl.sandbox import check_source as sandbox_check
@@ -85,7 +84,7 @@ def _bad_result(label: str, what: str) -> SandboxError:
     return SandboxError(f"{label} returned {what}", reason="exception")
 
 
-class RewardFunction:
+class RewardFunction(Closing):
     """``reward(state, action)`` -> (N,) float32 tensor on the state's device.
 
     Owns one :class:`SandboxedFunction` (its child starts on the first call, or on :meth:`start`);
@@ -131,14 +130,3 @@ class RewardFunction:
 
     def close(self) -> None:
         self.sandbox.close()
-
-    def __enter__(self) -> Self:
-        return self
-
-    def __exit__(
-        self,
-        exc_type: type[BaseException] | None,
-        exc: BaseException | None,
-        tb: TracebackType | None,
-    ) -> None:
-        self.close()

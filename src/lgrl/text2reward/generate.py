@@ -14,6 +14,7 @@ from dataclasses import dataclass
 from datetime import UTC, datetime
 
 from lgrl.llm.client import ChatBackend, ChatRequest
+from lgrl.llm.reask import NoAcceptedAnswer, ask_until_accepted
 from lgrl.sandbox import SandboxError, SandboxLimits
 from lgrl.text2reward.answer import NoCodeError, extract_code
 from lgrl.text2reward.errors import RewardGenerationError
@@ -66,38 +67,38 @@ class RewardGenerator:
         """A reward function for the task of ``abstraction`` that ran once in the sandbox."""
         version = load_prompt(ZERO_SHOT).version
         messages = zero_shot_messages(abstraction, instruction, self.allow_torch, self.limits)
-        problem = ""
-        for attempt in range(1, self.max_attempts + 1):
-            request = ChatRequest.build(
+
+        def request(history: list[dict[str, str]]) -> ChatRequest:
+            return ChatRequest.build(
                 self.model,
-                messages,
+                history,
                 temperature=self.temperature,
                 max_tokens=self.max_tokens,
                 prompt_version=version,
             )
-            reply = self.chat.complete(request)
-            try:
-                source = self._accept(reply, abstraction)
-            except NoCodeError as err:
-                problem = str(err)
-            except SandboxError as err:
-                if err.reason in _NOT_THE_CODES:
-                    raise
-                problem = str(err)
-            else:
-                date = datetime.now(UTC).date().isoformat()
-                return GeneratedReward(
-                    abstraction.task_id, source, self.model, version, attempt, date
-                )
-            messages = [
-                *messages,
-                {"role": "assistant", "content": reply},
-                *reask_messages(problem),
-            ]
-        raise RewardGenerationError(
-            f"the Text2Reward generator for {abstraction.task_id} gave no usable reward in "
-            f"{self.max_attempts} attempt(s); last problem: {problem}"
-        )
+
+        def is_problem(err: Exception) -> bool:
+            if isinstance(err, SandboxError):
+                return err.reason not in _NOT_THE_CODES
+            return isinstance(err, NoCodeError)
+
+        try:
+            source, attempt = ask_until_accepted(
+                self.chat,
+                request,
+                messages,
+                lambda reply: self._accept(reply, abstraction),
+                reask_messages,
+                self.max_attempts,
+                is_problem,
+            )
+        except NoAcceptedAnswer as err:
+            raise RewardGenerationError(
+                f"the Text2Reward generator for {abstraction.task_id} gave no usable reward in "
+                f"{self.max_attempts} attempt(s); last problem: {err.problem}"
+            ) from None
+        date = datetime.now(UTC).date().isoformat()
+        return GeneratedReward(abstraction.task_id, source, self.model, version, attempt, date)
 
     def _accept(self, reply: str, abstraction: EnvAbstraction) -> str:
         source = extract_code(reply)

@@ -1,0 +1,104 @@
+"""The ExploRLLM paper's Tables I and II on lgrl's tabletop: train every row, print one table.
+
+    .venv/bin/python benchmarks/explorllm_table.py                 # Table I (many hours on 2 cores)
+    .venv/bin/python benchmarks/explorllm_table.py --table 2       # Table II: epsilon sweep, SH-NO
+    .venv/bin/python benchmarks/explorllm_table.py --scale 0.001 --eval-episodes 2 --candidate-episodes 1  # smoke run
+
+Table I columns: short horizon (PlaceLetterInBowl) NO and AO at 25k steps after the 20k warm-up,
+long horizon (LettersToBowls) NO at 75k; rows ExploRLLM (epsilon 0.2), plain SAC (epsilon 0) and
+the code policy alone (CaP-style, evaluated, not trained). Each cell is success over 50
+evaluation episodes and the low-level error rate; the held-out split and wall time are printed
+beside. Runs live under ``--runs``: a finished one (result.json) is read back, so the script can
+be stopped and started again (an unfinished one starts over: its crops buffer is not saved).
+One seed; figures on a shared 2-core machine are noisy.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import time
+from dataclasses import replace
+from pathlib import Path
+from typing import Any
+
+from lgrl.explorllm.train import ExplorllmConfig, ExplorllmTrainer, evaluate_policy
+
+COLUMNS = {
+    "SH-NO": ("PlaceLetterInBowl-v1", "NO", 25_000),
+    "SH-AO": ("PlaceLetterInBowl-v1", "AO", 25_000),
+    "LH-NO": ("LettersToBowls-v1", "NO", 75_000),
+}
+TABLE_1_EPSILONS = (0.2, 0.0)
+TABLE_2_EPSILONS = (0.0, 0.2, 0.5, 0.9)
+
+
+def train_row(cfg: ExplorllmConfig, out: Path) -> dict[str, Any]:
+    result_file = out / "result.json"
+    if result_file.exists():
+        result: dict[str, Any] = json.loads(result_file.read_text())
+        return result
+    started = time.perf_counter()
+    trainer = ExplorllmTrainer(cfg, out)
+    try:
+        result = trainer.train()
+    finally:
+        trainer.close()
+    result["wall_s"] = time.perf_counter() - started
+    result_file.write_text(json.dumps(result, indent=2))
+    return result
+
+
+def cell(success: float, errors: float) -> str:
+    return f"{success:.2f} (err {errors:.2f})"
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--table", type=int, choices=(1, 2), default=1)
+    parser.add_argument("--runs", type=Path, default=Path("runs/explorllm"))
+    parser.add_argument("--scale", type=float, default=1.0, help="multiply every step budget")
+    parser.add_argument("--seed", type=int, default=0)
+    parser.add_argument("--eval-episodes", type=int, default=50)
+    parser.add_argument("--candidate-episodes", type=int, default=10)
+    args = parser.parse_args()
+    base = ExplorllmConfig(
+        seed=args.seed,
+        eval_episodes=args.eval_episodes,
+        candidate_episodes=args.candidate_episodes,
+    )
+
+    def budget(n: int) -> int:
+        return max(1, int(n * args.scale))
+
+    base = replace(base, warmup_steps=budget(base.warmup_steps), eval_every=budget(2_500))
+    columns = COLUMNS if args.table == 1 else {"SH-NO": COLUMNS["SH-NO"]}
+    epsilons = TABLE_1_EPSILONS if args.table == 1 else TABLE_2_EPSILONS
+    lines = ["| method | " + " | ".join(columns) + " |", "|---" * (len(columns) + 1) + "|"]
+    notes = []
+    for eps in epsilons:
+        cells = []
+        for name, (task, layout, steps) in columns.items():
+            cfg = replace(base, task=task, layout=layout, steps=budget(steps), epsilon=eps)
+            out = args.runs / f"{name}-eps{eps:g}-s{args.seed}"
+            r = train_row(cfg, out)
+            cells.append(cell(r["success_rate"], r["low_level_error_rate"]))
+            held = r["heldout"]
+            notes.append(
+                f"{name} eps={eps:g}: held-out {cell(held['success_rate'], held['low_level_error_rate'])}, "
+                f"{r['steps']} steps, wall {r.get('wall_s', float('nan')) / 60:.0f} min, run {out}"
+            )
+        label = "plain SAC (epsilon 0)" if eps == 0 else f"ExploRLLM (epsilon {eps:g})"
+        lines.append(f"| {label} | " + " | ".join(cells) + " |")
+    if args.table == 1:
+        cells = []
+        for task, layout, _ in columns.values():
+            r = evaluate_policy(task, "code", base.eval_episodes, 20_000 + args.seed, layout)
+            cells.append(cell(r["success_rate"], r["low_level_error_rate"]))
+        lines.append("| code policy alone (CaP-style) | " + " | ".join(cells) + " |")
+    print("\n".join(lines))
+    print("\n".join(f"- {n}" for n in notes))
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,192 @@
+"""The ExploRLLM side of ``lgrl train`` and ``lgrl eval`` (the letters-and-bowls tasks).
+
+Not a sub-command of its own (the leading underscore keeps it out of the command list): the
+tabletop tasks train and evaluate through the same two commands as every other task.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+from pathlib import Path
+from typing import TYPE_CHECKING
+
+if TYPE_CHECKING:
+    from lgrl.explorllm.train import ExplorllmConfig
+
+#: The tabletop tasks; kept here so --help and errors need no simulator import.
+EXPLORLLM_TASKS = ("PlaceLetterInBowl-v1", "LettersToBowls-v1")
+#: What the code-writing LLM is told each task asks (the episode's own letter and bowl reach the
+#: code as ``state.targets``, the interpreted command).
+CODE_INSTRUCTIONS = {
+    "PlaceLetterInBowl-v1": "Pick the [letter] and place it in the [color] bowl (which letter and "
+    "which bowl: see state.targets)",
+    "LettersToBowls-v1": "Put all letters in the bowl of the corresponding color",
+}
+
+
+def add_train_options(p: argparse.ArgumentParser) -> None:
+    g = p.add_argument_group(
+        "ExploRLLM (--method explorllm, tasks " + ", ".join(EXPLORLLM_TASKS) + ")"
+    )
+    g.add_argument(
+        "--epsilon",
+        type=float,
+        default=None,
+        help="probability of the LLM code policy's action after the warm-up (default 0.2; "
+        "0 = plain SAC)",
+    )
+    g.add_argument(
+        "--warmup-steps", type=int, default=None, help="plain-SAC steps first (default 20000)"
+    )
+    g.add_argument("--layout", choices=("NO", "AO"), default=None, help="default NO")
+    g.add_argument(
+        "--high-level", default=None, help="high-level code file (default: the shipped one)"
+    )
+    g.add_argument(
+        "--low-level",
+        action="append",
+        default=None,
+        help="low-level code candidate (repeatable; the best on rollouts is kept)",
+    )
+    g.add_argument(
+        "--updates-per-step", type=float, default=None, help="SAC updates per RL step (default 1)"
+    )
+    g.add_argument(
+        "--code-candidates",
+        type=int,
+        default=3,
+        help="with --llm openai: low-level candidates to ask the LLM for (default 3)",
+    )
+    g.add_argument(
+        "--candidate-episodes",
+        type=int,
+        default=None,
+        help="rollouts scoring each low-level candidate (default 10)",
+    )
+
+
+def check_method_fits_task(args: argparse.Namespace) -> None:
+    from lgrl.errors import InvalidOptionError
+
+    tabletop = args.task in EXPLORLLM_TASKS
+    if tabletop and args.method != "explorllm":
+        raise InvalidOptionError(
+            f"{args.task} is an ExploRLLM task: train it with --method explorllm"
+        )
+    if not tabletop and args.method == "explorllm":
+        raise InvalidOptionError(
+            f"--method explorllm runs on {', '.join(EXPLORLLM_TASKS)}, not {args.task}"
+        )
+    explorllm_only = (
+        "epsilon", "warmup_steps", "layout", "high_level", "low_level", "updates_per_step",
+        "candidate_episodes",
+    )  # fmt: skip
+    given = [name for name in explorllm_only if getattr(args, name, None) is not None]
+    if getattr(args, "llm", "replay") != "replay" and not tabletop:
+        given.insert(0, "llm")
+    if given and not tabletop:
+        flag = "--" + given[0].replace("_", "-")
+        raise InvalidOptionError(f"{flag} goes with --method explorllm")
+
+
+def train(args: argparse.Namespace) -> int:
+    from lgrl.explorllm.train import ExplorllmConfig, ExplorllmTrainer
+
+    out = Path(args.out or f"runs/{args.task}-explorllm-s{args.seed}")
+    cfg = ExplorllmConfig(task=args.task, seed=args.seed, eval_every=args.eval_every)
+    if args.resume:
+        from lgrl.explorllm.train import config_from_run
+
+        cfg = config_from_run(out, args.task)
+    for name, flag in (
+        ("epsilon", "epsilon"),
+        ("warmup_steps", "warmup_steps"),
+        ("layout", "layout"),
+        ("high_level", "high_level"),
+        ("low_level", "low_level"),
+        ("updates_per_step", "updates_per_step"),
+        ("candidate_episodes", "candidate_episodes"),
+        ("steps", "steps"),
+    ):
+        value = getattr(args, flag, None)
+        if value is not None:
+            setattr(cfg, name, value)
+    if args.learning_starts is not None:
+        cfg.sac.learning_starts = args.learning_starts
+    if not args.resume:
+        cfg.eval_episodes = args.final_eval_episodes
+        if args.llm != "replay":
+            _generate_code(args, cfg, out)
+    trainer = ExplorllmTrainer(cfg, out, resume=args.resume)
+    try:
+        result = trainer.train()
+    finally:
+        trainer.close()
+    if args.json:
+        print(json.dumps(result))
+    else:
+        print(
+            f"{cfg.task} ({cfg.layout}) ExploRLLM epsilon={cfg.epsilon}: success "
+            f"{result['success_rate']:.2f}, low-level error rate "
+            f"{result['low_level_error_rate']:.2f} (code policy alone "
+            f"{result['code_policy']['success_rate']:.2f}; held-out "
+            f"{result['heldout']['success_rate']:.2f}) after {result['steps']} steps"
+        )
+        print(f"plot: {out / 'plots' / 'success.png'}")
+    return 0
+
+
+def _generate_code(args: argparse.Namespace, cfg: ExplorllmConfig, out: Path) -> None:
+    """Ask the LLM for the code policy once, into OUT/code/; the run then uses those files."""
+    import sys
+
+    from lgrl.cli.plan import build_chat
+    from lgrl.errors import InvalidOptionError
+    from lgrl.explorllm.generate import CodeGenerator
+
+    if args.code_candidates < 1:
+        raise InvalidOptionError(f"--code-candidates must be >= 1, got {args.code_candidates}")
+    if args.high_level is not None or args.low_level is not None:
+        raise InvalidOptionError("--high-level/--low-level are files; --llm openai writes its own")
+    chat = build_chat(args)
+    generator = CodeGenerator(chat, model=args.model, crop_width_m=2 * cfg.crop_radius)
+    high, lows = generator.generate_files(
+        CODE_INSTRUCTIONS[cfg.task], args.code_candidates, out / "code"
+    )
+    cfg.high_level, cfg.low_level = str(high), [str(p) for p in lows]
+    stats = chat.stats
+    print(
+        f"code policy: {1 + len(lows)} LLM answers in {out / 'code'} (LLM calls: {stats.calls}, "
+        f"cache hits: {stats.hits})",
+        file=sys.stderr,
+    )
+
+
+def add_eval_options(p: argparse.ArgumentParser) -> None:
+    g = p.add_argument_group("ExploRLLM tasks (" + ", ".join(EXPLORLLM_TASKS) + ")")
+    g.add_argument("--layout", choices=("NO", "AO"), default=None, help="default: the run's, NO")
+    g.add_argument(
+        "--split",
+        choices=("train", "heldout"),
+        default=None,
+        help="letters and colours: the training ones or the held-out ones (default: the run's)",
+    )
+
+
+def evaluate(args: argparse.Namespace) -> int:
+    """``lgrl eval TASK --policy code|RUN_DIR`` on a tabletop task."""
+    from lgrl.explorllm.train import evaluate_policy
+
+    summary = evaluate_policy(
+        args.task, args.policy, args.episodes, args.seed, args.layout, args.split
+    )
+    if args.json:
+        print(json.dumps(summary))
+    else:
+        print(
+            f"{args.task} ({summary['layout']}, {summary['split']}) {args.policy}: success "
+            f"{summary['success_rate']:.2f}, low-level error rate "
+            f"{summary['low_level_error_rate']:.2f} over {summary['episodes']} episodes"
+        )
+    return 0

@@ -1,0 +1,164 @@
+"""Ask an LLM for ExploRLLM's code policies: one high-level function and several low-level ones.
+
+Every answer is untrusted: the code must be in the reply, pass the sandbox's static check and
+answer a trial call (a small synthetic scene) in the sandbox with a valid action. On failure the
+LLM is re-asked with the one-line problem, ``max_attempts`` times in all. Each low-level
+candidate is a separate request (its number is in the prompt, so the cache keeps them apart);
+:func:`lgrl.explorllm.code_policy.best_candidate` later scores them on rollouts. Accepted code is
+written with a header that records it as model output, which model and when.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from datetime import UTC, datetime
+from functools import cache
+from importlib.resources import files
+from pathlib import Path
+
+import torch
+
+from lgrl.errors import LgrlError
+from lgrl.explorllm.code_policy import (
+    HIGH_LEVEL_ENTRY,
+    LOW_LEVEL_ENTRY,
+    SHIPPED_HIGH_LEVEL,
+    SHIPPED_LOW_LEVEL,
+    CodePolicy,
+    CodePolicyError,
+    shipped_source,
+)
+from lgrl.explorllm.observe import Perceived
+from lgrl.fileio import atomic_write_text
+from lgrl.llm.client import ChatBackend, ChatRequest
+from lgrl.llm.reask import NoAcceptedAnswer, ask_until_accepted
+from lgrl.planning.templates import PromptTemplate, parse_template
+from lgrl.sandbox import SandboxLimits
+from lgrl.sandbox.allowlist import ALLOWED_BUILTINS, TOP_LEVEL_MODULES
+from lgrl.text2reward.answer import NoCodeError, extract_code
+
+KINDS = {"high": (HIGH_LEVEL_ENTRY, "(state)"), "low": (LOW_LEVEL_ENTRY, "(crop, primitive)")}
+
+
+class CodeGenerationError(LgrlError):
+    """The LLM gave no usable code in the allowed attempts; the message has the last problem."""
+
+
+@cache
+def load_prompt(name: str) -> PromptTemplate:
+    text = (files("lgrl.explorllm") / "prompts" / f"{name}.md").read_text(encoding="utf-8")
+    return parse_template(f"explorllm/{name}", text)
+
+
+def render_rules(limits: SandboxLimits) -> str:
+    rules = [
+        f"Import only {', '.join(TOP_LEVEL_MODULES)} (e.g. `import numpy as np`).",
+        "Not available: classes, try/except, with, raise, global/nonlocal, generators, "
+        "decorators, print, files and the network, and any name or attribute that starts with "
+        f"an underscore. Builtins available: {', '.join(sorted(ALLOWED_BUILTINS))}.",
+        f"Helper functions are fine. One call gets {limits.cpu_seconds:g} s of CPU time at most.",
+    ]
+    return "\n".join(f"- {rule}" for rule in rules)
+
+
+def trial_scene(crop_pixels: int = 16) -> Perceived:
+    """A small scene for trial calls: three letters, three bowls, letter 1 goes to bowl 2, with
+    letter material near the centre of each letter crop and a wall ring in each bowl crop."""
+    crops = torch.zeros(1, 6, 4, crop_pixels, crop_pixels)
+    c = crop_pixels // 2
+    crops[0, :3, 3, c - 3 : c + 1, c - 1 : c + 3] = 0.01
+    crops[0, 3:, 3, 1, :] = crops[0, 3:, 3, -2, :] = 0.035
+    command = torch.full((1, 6), -1, dtype=torch.long)
+    command[0, 1] = 5
+    xy = [[-0.1, 0.0], [0.0, 0.0], [0.1, 0.0], [-0.1, 0.15], [0.0, 0.15], [0.1, 0.15]]
+    return Perceived(
+        flat=torch.zeros(1, 1),
+        detected=torch.tensor([xy]),
+        crops=crops,
+        holding=torch.tensor([False]),
+        held=torch.tensor([-1]),
+        command=command,
+    )
+
+
+@dataclass
+class CodeGenerator:
+    """Asks one chat backend for code-policy functions, with bounded re-asks."""
+
+    chat: ChatBackend
+    model: str
+    temperature: float = 0.7
+    max_tokens: int | None = 2048
+    max_attempts: int = 3
+    limits: SandboxLimits | None = None
+    crop_width_m: float = 0.1
+
+    def generate(self, kind: str, instruction: str, candidate: int = 1) -> str:
+        """The file text of one accepted ``kind`` ('high' or 'low') function."""
+        entry, signature = KINDS[kind]
+        limits = self.limits or SandboxLimits()
+        template = load_prompt(f"{kind}_level")
+        values = {"rules": render_rules(limits)}
+        if kind == "high":
+            values["instruction"] = instruction
+        else:
+            values |= {"candidate": str(candidate), "crop_width": f"{self.crop_width_m:g} m"}
+        messages = template.render(**values)
+
+        def request(history: list[dict[str, str]]) -> ChatRequest:
+            return ChatRequest.build(
+                self.model,
+                history,
+                temperature=self.temperature,
+                max_tokens=self.max_tokens,
+                prompt_version=template.version,
+            )
+
+        def accept(reply: str) -> str:
+            source = extract_code(reply, entry, signature)
+            self._trial(kind, source)
+            return source
+
+        try:
+            source, attempt = ask_until_accepted(
+                self.chat,
+                request,
+                messages,
+                accept,
+                lambda problem: load_prompt("reask").render(problem=problem),
+                self.max_attempts,
+                lambda err: isinstance(err, NoCodeError | CodePolicyError),
+            )
+        except NoAcceptedAnswer as err:
+            raise CodeGenerationError(
+                f"the LLM gave no usable {kind}-level code in {self.max_attempts} attempt(s); "
+                f"last problem: {err.problem}"
+            ) from None
+        date = datetime.now(UTC).date().isoformat()
+        header = (
+            f"# provenance: MODEL OUTPUT, written by {self.model} on {date} (prompt "
+            f"{template.version}, {kind}-level candidate {candidate}, attempt {attempt}).\n"
+            "# It passed lgrl's sandbox checks; it runs only inside the sandbox.\n"
+            "# mypy: ignore-errors\n\n"
+        )
+        return header + source
+
+    def _trial(self, kind: str, source: str) -> None:
+        high = source if kind == "high" else shipped_source(SHIPPED_HIGH_LEVEL)
+        low = source if kind == "low" else shipped_source(SHIPPED_LOW_LEVEL[0])
+        with CodePolicy(high, low, 3, 0.06, limits=self.limits, label=f"{kind}-level code") as p:
+            step = p.act(trial_scene())
+            if bool(step.errors.any()):
+                raise CodePolicyError(p.failures[-1])
+
+    def generate_files(
+        self, instruction: str, candidates: int, out_dir: Path
+    ) -> tuple[Path, list[Path]]:
+        """Write ``high_level.py`` and ``low_level_K.py`` (K = 1..candidates) into ``out_dir``."""
+        out_dir.mkdir(parents=True, exist_ok=True)
+        high = atomic_write_text(out_dir / "high_level.py", self.generate("high", instruction))
+        lows = [
+            atomic_write_text(out_dir / f"low_level_{k}.py", self.generate("low", instruction, k))
+            for k in range(1, candidates + 1)
+        ]
+        return high, lows

@@ -1,0 +1,366 @@
+"""ExploRLLM training: SAC on the object-centric tabletop, exploring with the LLM code policy.
+
+Each RL step is one primitive. After ``warmup_steps`` of plain SAC, with probability ``epsilon``
+the step's action comes from the code policy (high-level choice of primitive and object,
+low-level heat-map sample of the residual) instead of the actor; the transition is stored either
+way, so SAC learns off-policy from the code's good actions. ``epsilon=0`` is plain SAC.
+Evaluation (fixed seeds, deterministic actor) reports success and the low-level error rate
+(picks that attached nothing, per pick), the columns of the paper's Table I.
+
+The run directory holds config.json, metrics.csv, result.json, plots/success.png and
+checkpoints/last.pt (networks, optimisers, counters; written atomically at every evaluation).
+``resume`` continues from it with a fresh replay buffer, refilled for ``learning_starts``
+steps before learning goes on (the buffer of image crops is GBs, too big to checkpoint often).
+"""
+
+from __future__ import annotations
+
+import time
+from collections.abc import Callable
+from dataclasses import asdict, dataclass, field
+from pathlib import Path
+from typing import Any
+
+import gymnasium as gym
+import numpy as np
+import torch
+from tqdm import tqdm
+
+from lgrl.errors import InvalidOptionError
+from lgrl.explorllm.agent import HybridSACAgent, HybridSACConfig
+from lgrl.explorllm.code_policy import (
+    SHIPPED_HIGH_LEVEL,
+    SHIPPED_LOW_LEVEL,
+    CodePolicy,
+    best_candidate,
+    read_source,
+)
+from lgrl.explorllm.observe import ObservationBuilder, Perceived
+from lgrl.fileio import atomic_torch_save
+from lgrl.report.plots import plot_success
+from lgrl.train.rundir import RunDir
+
+TASKS = ("PlaceLetterInBowl-v1", "LettersToBowls-v1")
+#: An action source: perception -> (discrete (B,), residual (B, 2), code errors (B,) bool).
+Actor = Callable[[Perceived], tuple[torch.Tensor, torch.Tensor, torch.Tensor]]
+
+
+@dataclass
+class ExplorllmConfig:
+    """Everything one ExploRLLM run depends on (saved as config.json)."""
+
+    task: str = "PlaceLetterInBowl-v1"
+    layout: str = "NO"
+    """initial layouts: NO (no overlap) or AO (overlap allowed)"""
+    split: str = "train"
+    """letters and colours trained on; evaluation also reports the held-out split"""
+    steps: int = 25_000
+    """RL steps (primitives) after the warm-up"""
+    warmup_steps: int = 20_000
+    """plain-SAC steps before code-policy exploration starts (the paper's 20k)"""
+    epsilon: float = 0.2
+    """probability of taking the code policy's action after the warm-up; 0 = plain SAC"""
+    seed: int = 0
+    eval_every: int = 2_500
+    eval_episodes: int = 50
+    crop_radius: float = 0.05
+    """half-width of a crop (m); the detector's noise is half of it"""
+    crop_pixels: int = 16
+    updates_per_step: float = 1.0
+    """gradient steps per RL step (fractions allowed: 0.5 = one update every other step)"""
+    high_level: str = SHIPPED_HIGH_LEVEL
+    """high-level code file (a path, or a shipped file's name)"""
+    low_level: list[str] = field(default_factory=lambda: list(SHIPPED_LOW_LEVEL))
+    """low-level code candidates; the best on ``candidate_episodes`` rollouts is kept"""
+    candidate_episodes: int = 10
+    sac: HybridSACConfig = field(default_factory=HybridSACConfig)
+
+    def check(self) -> None:
+        if self.task not in TASKS:
+            raise InvalidOptionError(f"ExploRLLM runs on {', '.join(TASKS)}, not {self.task!r}")
+        if self.layout not in ("NO", "AO"):
+            raise InvalidOptionError(f"--layout must be NO or AO, got {self.layout!r}")
+        if not 0.0 <= self.epsilon <= 1.0:
+            raise InvalidOptionError(f"--epsilon must be in [0, 1], got {self.epsilon}")
+        for name in ("steps", "eval_every", "eval_episodes", "crop_pixels"):
+            if getattr(self, name) < 1:
+                raise InvalidOptionError(f"{name} must be >= 1, got {getattr(self, name)}")
+        if self.warmup_steps < 0 or self.updates_per_step < 0:
+            raise InvalidOptionError("warmup_steps and updates_per_step must be >= 0")
+
+    @property
+    def total_steps(self) -> int:
+        return self.warmup_steps + self.steps
+
+
+def make_tabletop(task: str, layout: str, split: str) -> Any:
+    import lgrl.explorllm.tabletop  # noqa: F401  (registers the tasks)
+
+    return gym.make(task, num_envs=1, layout=layout, split=split, reward_mode="dense")
+
+
+@dataclass
+class EvalResult:
+    success_rate: float
+    low_level_error_rate: float
+    picks: int
+    episodes: int
+    mean_steps: float
+
+    def to_dict(self, prefix: str = "") -> dict[str, float]:
+        return {f"{prefix}{k}": float(v) for k, v in asdict(self).items()}
+
+
+def run_episodes(
+    env: Any, builder: ObservationBuilder, actor: Actor, episodes: int, seed: int
+) -> EvalResult:
+    """``episodes`` episodes from reset seeds ``seed, seed + 1, ...`` under ``actor``."""
+    successes, picks, failed, lengths = 0, 0, 0, []
+    for episode in range(episodes):
+        obs, _ = env.reset(seed=seed + episode)
+        for t in range(1, 10_000):
+            perceived = builder.perceive(obs)
+            discrete, residual, _ = actor(perceived)
+            action = builder.to_env_action(perceived, discrete, residual)
+            picks += int((action[:, 0] < 0.5).sum())
+            obs, _, terminated, truncated, info = env.step(action)
+            failed += int(info["last_pick_failed"].sum())
+            if bool(terminated.any() | truncated.any()):
+                successes += int(info["success"].any())
+                lengths.append(t)
+                break
+    return EvalResult(
+        successes / episodes, failed / max(picks, 1), picks, episodes, float(np.mean(lengths))
+    )
+
+
+def code_actor(policy: CodePolicy) -> Actor:
+    def act(perceived: Perceived) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
+        step = policy.act(perceived)
+        return step.discrete, step.residual, step.errors
+
+    return act
+
+
+def agent_actor(agent: HybridSACAgent, deterministic: bool) -> Actor:
+    def act(perceived: Perceived) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
+        discrete, residual = agent.act(perceived.flat, deterministic=deterministic)
+        return discrete, residual, torch.zeros(len(discrete), dtype=torch.bool)
+
+    return act
+
+
+def choose_code_policy(
+    cfg: ExplorllmConfig, env: Any, builder: ObservationBuilder
+) -> tuple[CodePolicy, dict[str, Any]]:
+    """Score each low-level candidate with the high-level code on rollouts; keep the best."""
+    high = read_source(cfg.high_level)
+    unwrapped = env.unwrapped
+
+    def make(low: str) -> CodePolicy:
+        return CodePolicy(
+            high, low, unwrapped.num_letters, unwrapped.bowl_inner_radius, seed=cfg.seed
+        )
+
+    def score(low: str) -> float:
+        with make(low) as policy:
+            result = run_episodes(
+                env, builder, code_actor(policy), cfg.candidate_episodes, 30_000 + cfg.seed
+            )
+        # Success first; fewer low-level errors break ties.
+        return result.success_rate - 1e-3 * result.low_level_error_rate
+
+    sources = [read_source(name) for name in cfg.low_level]
+    best, scores = best_candidate(sources, score)
+    info = {"candidates": cfg.low_level, "scores": scores, "chosen": cfg.low_level[best]}
+    return make(sources[best]), info
+
+
+class ExplorllmTrainer:
+    """One run; see the module docstring."""
+
+    def __init__(self, cfg: ExplorllmConfig, out: str | Path, resume: bool = False):
+        cfg.check()
+        self.cfg = cfg
+        self.run = RunDir(out)
+        self.env = make_tabletop(cfg.task, cfg.layout, cfg.split)
+        self.builder = ObservationBuilder(
+            self.env.unwrapped, cfg.crop_radius, cfg.crop_pixels, seed=cfg.seed
+        )
+        torch.manual_seed(cfg.seed)
+        self.agent = HybridSACAgent(self.builder.layout, cfg.sac, seed=cfg.seed)
+        self.rng = np.random.default_rng(cfg.seed)
+        self.step = 0
+        self.rows: list[dict[str, Any]] = []
+        if resume:
+            state = self.run.load_checkpoint()
+            self.agent.load_state_dict(state["agent"])
+            self.step = int(state["step"])
+            self.rows = self.run.read_metrics()
+        else:
+            self.run.root.mkdir(parents=True, exist_ok=True)
+            self.run.write_json(self.run.config, asdict(cfg))
+        self.code, self.code_info = choose_code_policy(cfg, self.env, self.builder)
+        self.code_result = run_episodes(
+            self.env, self.builder, code_actor(self.code), cfg.eval_episodes, 20_000 + cfg.seed
+        )
+
+    def evaluate(self) -> EvalResult:
+        actor = agent_actor(self.agent, deterministic=True)
+        return run_episodes(
+            self.env, self.builder, actor, self.cfg.eval_episodes, 20_000 + self.cfg.seed
+        )
+
+    def _checkpoint(self) -> None:
+        atomic_torch_save(
+            self.run.checkpoint, {"agent": self.agent.state_dict(), "step": self.step}
+        )
+
+    def train(self) -> dict[str, Any]:
+        cfg = self.cfg
+        obs, _ = self.env.reset(seed=cfg.seed)
+        perceived = self.builder.perceive(obs)
+        debt, code_steps, code_errors, episode_return = 0.0, 0, 0, 0.0
+        started = time.perf_counter()
+        bar = tqdm(total=cfg.total_steps, initial=self.step, desc=f"{cfg.task} ExploRLLM")
+        if self.step == 0:
+            self._log_eval()
+        while self.step < cfg.total_steps:
+            explore = self.step >= cfg.warmup_steps and self.rng.random() < cfg.epsilon
+            discrete, residual = self.agent.act(perceived.flat)
+            if explore:
+                step = self.code.act(perceived)
+                ok = ~step.errors
+                discrete = torch.where(ok, step.discrete, discrete)
+                residual = torch.where(ok[:, None], step.residual, residual)
+                code_steps += 1
+                code_errors += int(step.errors.sum())
+            action = self.builder.to_env_action(perceived, discrete, residual)
+            obs, reward, terminated, truncated, info = self.env.step(action)
+            next_perceived = self.builder.perceive(obs)
+            self.agent.observe(
+                perceived.flat, discrete, residual, reward.float().cpu(),
+                next_perceived.flat, terminated.bool().cpu(),
+            )  # fmt: skip
+            episode_return += float(reward.sum())
+            if bool(terminated.any() | truncated.any()):
+                obs, _ = self.env.reset()
+                next_perceived = self.builder.perceive(obs)
+                episode_return = 0.0
+            perceived = next_perceived
+            self.step += 1
+            bar.update(1)
+            metrics: dict[str, float] = {}
+            if self.agent.ready_to_update():
+                debt += cfg.updates_per_step
+                while debt >= 1.0:
+                    metrics = self.agent.update()
+                    debt -= 1.0
+            if self.step % cfg.eval_every == 0 or self.step == cfg.total_steps:
+                extra = {
+                    "code_steps": code_steps,
+                    "code_errors": code_errors,
+                    "steps_per_s": self.step / max(time.perf_counter() - started, 1e-9),
+                    **metrics,
+                }
+                result = self._log_eval(extra)
+                bar.set_postfix(eval=f"{result.success_rate:.2f}")
+        bar.close()
+        return self._finish()
+
+    def _log_eval(self, extra: dict[str, float] | None = None) -> EvalResult:
+        result = self.evaluate()
+        self.rows.append({"step": self.step, **result.to_dict(), **(extra or {})})
+        self.run.write_metrics(self.rows)
+        self._checkpoint()
+        plot_success(
+            self.rows,
+            self.code_result.success_rate,
+            self.run.plots / "success.png",
+            f"{self.cfg.task} ({self.cfg.layout}), epsilon = {self.cfg.epsilon}",
+            label="ExploRLLM" if self.cfg.epsilon > 0 else "SAC (epsilon = 0)",
+        )
+        return result
+
+    def _finish(self) -> dict[str, Any]:
+        final = self.rows[-1]
+        heldout_env = make_tabletop(self.cfg.task, self.cfg.layout, "heldout")
+        builder = ObservationBuilder(
+            heldout_env.unwrapped, self.cfg.crop_radius, self.cfg.crop_pixels, seed=self.cfg.seed
+        )
+        heldout = run_episodes(
+            heldout_env,
+            builder,
+            agent_actor(self.agent, deterministic=True),
+            self.cfg.eval_episodes,
+            20_000 + self.cfg.seed,
+        )
+        heldout_env.close()
+        result = {
+            "task": self.cfg.task,
+            "layout": self.cfg.layout,
+            "epsilon": self.cfg.epsilon,
+            "steps": self.step,
+            "success_rate": final["success_rate"],
+            "low_level_error_rate": final["low_level_error_rate"],
+            "heldout": heldout.to_dict(),
+            "code_policy": self.code_result.to_dict(),
+            "code_policy_provenance": list(self.code.provenance),
+            "code_candidates": self.code_info,
+        }
+        self.run.write_json(self.run.result, result)
+        return result
+
+    def close(self) -> None:
+        self.code.close()
+        self.env.close()
+
+
+def config_from_dict(data: dict[str, Any]) -> ExplorllmConfig:
+    fields = dict(data)
+    sac = HybridSACConfig(**fields.pop("sac", {}))
+    return ExplorllmConfig(**fields, sac=sac)
+
+
+def config_from_run(out: str | Path, task: str) -> ExplorllmConfig:
+    """The config of the run in ``out``, which must be a ``task`` ExploRLLM run."""
+    run = RunDir(out)
+    try:
+        cfg = config_from_dict(run.read_json(run.config))
+    except TypeError as err:
+        raise InvalidOptionError(f"{run.config} is not an ExploRLLM config ({err})") from None
+    if cfg.task != task:
+        raise InvalidOptionError(f"{out} is a {cfg.task} run, not {task}")
+    return cfg
+
+
+def evaluate_policy(
+    task: str,
+    policy: str,
+    episodes: int,
+    seed: int,
+    layout: str | None = None,
+    split: str | None = None,
+) -> dict[str, Any]:
+    """Evaluate ``policy`` ('code': the code policy alone, the CaP-style baseline; else a run
+    directory's actor) on ``episodes`` seeded episodes."""
+    cfg = ExplorllmConfig(task=task) if policy == "code" else config_from_run(policy, task)
+    cfg.layout, cfg.split = layout or cfg.layout, split or cfg.split
+    cfg.check()
+    env = make_tabletop(task, cfg.layout, cfg.split)
+    builder = ObservationBuilder(env.unwrapped, cfg.crop_radius, cfg.crop_pixels, seed=seed)
+    extra: dict[str, Any] = {}
+    try:
+        if policy == "code":
+            code, extra["code_candidates"] = choose_code_policy(cfg, env, builder)
+            with code:
+                result = run_episodes(env, builder, code_actor(code), episodes, seed)
+            extra["provenance"] = list(code.provenance)
+        else:
+            agent = HybridSACAgent(builder.layout, cfg.sac, seed=seed)
+            agent.load_state_dict(RunDir(policy).load_checkpoint()["agent"])
+            result = run_episodes(env, builder, agent_actor(agent, True), episodes, seed)
+    finally:
+        env.close()
+    return {"task": task, "policy": policy, "layout": cfg.layout, "split": cfg.split,
+            **result.to_dict(), **extra}  # fmt: skip

@@ -1,0 +1,47 @@
+"""Ask, check the answer, and re-ask with the problem: the loop every LLM-code generator runs.
+
+An LLM answer is untrusted until ``accept`` returns; what ``accept`` raises and ``is_problem``
+accepts as the answer's fault goes back to the model as one line, at most ``max_attempts`` times
+in all. Anything else (a bad request, a broken sandbox) propagates at once: re-asking cannot fix it.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from typing import TypeVar
+
+from lgrl.llm.client import ChatBackend, ChatRequest
+
+T = TypeVar("T")
+Messages = list[dict[str, str]]
+
+
+class NoAcceptedAnswer(Exception):
+    """Every attempt's answer had a problem; ``problem`` is the last one."""
+
+    def __init__(self, problem: str):
+        super().__init__(problem)
+        self.problem = problem
+
+
+def ask_until_accepted(
+    chat: ChatBackend,
+    request: Callable[[Messages], ChatRequest],
+    messages: Messages,
+    accept: Callable[[str], T],
+    reask: Callable[[str], Messages],
+    max_attempts: int,
+    is_problem: Callable[[Exception], bool],
+) -> tuple[T, int]:
+    """The first accepted value and the attempt (1-based) that gave it."""
+    problem = ""
+    for attempt in range(1, max_attempts + 1):
+        reply = chat.complete(request(messages))
+        try:
+            return accept(reply), attempt
+        except Exception as err:
+            if not is_problem(err):
+                raise
+            problem = str(err)
+        messages = [*messages, {"role": "assistant", "content": reply}, *reask(problem)]
+    raise NoAcceptedAnswer(problem)

@@ -1,0 +1,224 @@
+"""ExploRLLM above the simulator: layout, crops, hybrid SAC, code policies, training and the CLI."""
+
+from __future__ import annotations
+
+import json
+
+import numpy as np
+import pytest
+import torch
+
+from cli_helpers import error_lines, run_lgrl
+from lgrl.explorllm.agent import HybridSACAgent, HybridSACConfig
+from lgrl.explorllm.code_policy import (
+    SHIPPED_HIGH_LEVEL,
+    SHIPPED_LOW_LEVEL,
+    CodePolicy,
+    CodePolicyError,
+    best_candidate,
+    provenance,
+    shipped_source,
+)
+from lgrl.explorllm.layout import ObjectLayout, ObjectObservation
+from lgrl.explorllm.observe import Perceived
+from lgrl.explorllm.perception import NoisyGroundTruthDetector, crop_around, pixel_to_residual
+
+LAYOUT = ObjectLayout(max_objects=4, crop_pixels=8)
+
+
+def _observation(batch: int, target: torch.Tensor) -> ObjectObservation:
+    m = LAYOUT.max_objects
+    command = torch.zeros(batch, m, m)
+    command[torch.arange(batch), target, 3] = 1.0  # "put slot target into slot 3"
+    valid = torch.tensor([True, True, True, False]).expand(batch, m)
+    return ObjectObservation(
+        torch.rand(batch, m, 4, 8, 8), torch.rand(batch, m, 2), torch.zeros(batch, m, 2),
+        command, valid, torch.zeros(batch, 1),
+    )  # fmt: skip
+
+
+def test_layout_round_trip() -> None:
+    obs = _observation(5, torch.tensor([0, 1, 2, 0, 1]))
+    back = LAYOUT.unpack(LAYOUT.pack(obs))
+    assert LAYOUT.pack(obs).shape == (5, LAYOUT.obs_dim)
+    for a, b in zip(obs, back, strict=True):
+        assert torch.equal(a.float(), b.float())
+    primitive, slot = LAYOUT.split_action(torch.tensor([0, 3, 4, 7]))
+    assert primitive.tolist() == [0, 0, 1, 1] and slot.tolist() == [0, 3, 0, 3]
+
+
+def test_crops_are_world_aligned_whatever_the_camera() -> None:
+    """A bright pixel 2 cm right (+x) of a detection lands right of the crop's centre, for a
+    camera whose image is mirrored and scaled (v grows towards -y)."""
+    image = torch.zeros(1, 4, 64, 64)
+
+    def world_to_pixel(xy: torch.Tensor) -> torch.Tensor:
+        return torch.stack([32 + 100 * xy[..., 0], 32 - 100 * xy[..., 1]], dim=-1)
+
+    u, v = world_to_pixel(torch.tensor([0.12, 0.10]))  # the point (0.12, 0.10)
+    image[0, :, int(v), int(u)] = 1.0
+    crops = crop_around(image, torch.tensor([[[0.10, 0.10]]]), 0.04, 16, world_to_pixel)
+    heat = crops[0, 0, 0]
+    row, col = divmod(int(heat.argmax()), 16)
+    residual = pixel_to_residual(torch.tensor([col, row], dtype=torch.float32), 16)
+    assert residual[0] * 0.04 == pytest.approx(0.02, abs=0.004)
+    assert residual[1] * 0.04 == pytest.approx(0.0, abs=0.004)
+
+
+def test_detector_noise_has_the_stated_scale() -> None:
+    truth = torch.zeros(1, 4000, 2)
+    detected = NoisyGroundTruthDetector(0.025).detect(truth, torch.Generator().manual_seed(0))
+    assert float(detected.std()) == pytest.approx(0.025, rel=0.05)
+    with pytest.raises(ValueError, match="noise"):
+        NoisyGroundTruthDetector(-1.0)
+
+
+def test_hybrid_sac_learns_which_object_and_which_residual() -> None:
+    """One-step bandit: reward for picking the slot the command names, more for a residual
+    near (0.5, 0.5). SAC must get both the discrete and the continuous part right."""
+    torch.manual_seed(0)
+    cfg = HybridSACConfig(learning_starts=64, batch_size=32, lr=1e-3)
+    agent = HybridSACAgent(LAYOUT, cfg, seed=0)
+    for _ in range(400):
+        target = torch.randint(0, 3, (8,))
+        obs = LAYOUT.pack(_observation(8, target))
+        discrete, residual = agent.act(obs)
+        primitive, slot = LAYOUT.split_action(discrete)
+        hit = (primitive == 0) & (slot == target)
+        reward = hit.float() * (1 - (residual - 0.5).abs().sum(-1)).clamp(min=0)
+        agent.observe(obs, discrete, residual, reward, obs, torch.ones(8, dtype=torch.bool))
+        if agent.ready_to_update():
+            agent.update()
+    target = torch.randint(0, 3, (200,))
+    discrete, residual = agent.act(LAYOUT.pack(_observation(200, target)), deterministic=True)
+    primitive, slot = LAYOUT.split_action(discrete)
+    assert float(((primitive == 0) & (slot == target)).float().mean()) > 0.9
+    assert (residual.mean(0) - 0.5).abs().max() < 0.2
+    assert not bool(torch.isinf(discrete.float()).any())
+    # Padding slots are never chosen.
+    assert bool((slot != 3).all())
+
+
+def test_hybrid_sac_checkpoint_round_trip() -> None:
+    agent = HybridSACAgent(LAYOUT, HybridSACConfig(), seed=3)
+    other = HybridSACAgent(LAYOUT, HybridSACConfig(), seed=4)
+    other.load_state_dict(agent.state_dict())
+    obs = LAYOUT.pack(_observation(4, torch.tensor([0, 1, 2, 0])))
+    assert all(
+        torch.equal(a, b) for a, b in zip(agent.act(obs, True), other.act(obs, True), strict=True)
+    )
+
+
+def _perceived() -> Perceived:
+    """Three letters and three bowls; letter 1 goes into bowl 2 (slot 5)."""
+    crops = torch.zeros(1, 6, 4, 16, 16)
+    crops[0, 1, 3, 2:5, 10:13] = 0.01  # solid letter material up and right of centre
+    command = torch.full((1, 6), -1, dtype=torch.long)
+    command[0, 1] = 5
+    detected = torch.tensor(
+        [[[0.0, 0.0], [0.1, 0.0], [0.2, 0.0], [0, 0.1], [0.1, 0.1], [0.2, 0.1]]]
+    )
+    return Perceived(
+        flat=torch.zeros(1, 1), detected=detected, crops=crops,
+        holding=torch.tensor([False]), held=torch.tensor([-1]), command=command,
+    )  # fmt: skip
+
+
+def test_shipped_code_policy_picks_the_commanded_letter_on_its_material() -> None:
+    for name in (SHIPPED_HIGH_LEVEL, *SHIPPED_LOW_LEVEL):
+        assert "AUTHORED REFERENCE" in provenance(shipped_source(name)), name
+    with CodePolicy.shipped(num_letters=3, bowl_radius=0.06) as policy:
+        step = policy.act(_perceived())
+        assert not bool(step.errors.any()), policy.failures
+        assert int(step.discrete) == 1  # pick (0) * 6 + slot 1
+        assert float(step.residual[0, 0]) > 0.1 and float(step.residual[0, 1]) < -0.1
+        holding = _perceived()
+        holding.holding[0], holding.held[0] = True, 1
+        assert int(policy.act(holding).discrete) == 6 + 5  # place into bowl 2 (slot 5)
+
+
+@pytest.mark.parametrize(
+    "high, fragment",
+    [
+        ("def choose_action(state):\n    return 0, 7\n", "out of range"),
+        ("def choose_action(state):\n    return 'pick'\n", "not (primitive, index)"),
+        ("def choose_action(state):\n    while True:\n        pass\n", "CPU"),
+    ],
+)
+def test_bad_code_answers_are_errors_not_actions(high: str, fragment: str) -> None:
+    with CodePolicy(high, shipped_source(SHIPPED_LOW_LEVEL[0]), 3, 0.06) as policy:
+        policy.high.limits = type(policy.high.limits)(cpu_seconds=0.5, call_timeout_s=5.0)
+        step = policy.act(_perceived())
+        assert bool(step.errors.all())
+        assert fragment in policy.failures[-1]
+
+
+def test_refused_code_fails_with_one_line_and_scores_minus_infinity() -> None:
+    with pytest.raises(CodePolicyError, match="import of 'os'"):
+        CodePolicy("import os\ndef choose_action(state):\n    return 0, 0\n", "", 3, 0.06)
+
+    def score(source: str) -> float:
+        if "bad" in source:
+            raise CodePolicyError("refused")
+        return float(len(source))
+
+    best, scores = best_candidate(["ab", "bad", "abc"], score)
+    assert best == 2 and scores[1] == float("-inf")
+
+
+def test_sandboxed_numpy_reductions_work() -> None:
+    """ndarray reductions import numpy internals lazily; the sandbox must not refuse them."""
+    from lgrl.sandbox import SandboxedFunction
+
+    source = (
+        "def f(a):\n    b = a > 0\n    return [float(a.sum()), float(b.sum()), float(a.std())]\n"
+    )
+    with SandboxedFunction(source, "f") as fn:
+        assert fn(a=np.arange(4.0)) == [6.0, 3.0, pytest.approx(np.arange(4.0).std())]
+
+
+def test_cli_refuses_mismatched_method_and_task_in_one_line() -> None:
+    for args, fragment in (
+        (("train", "PickCube-v1", "--method", "explorllm"), "runs on PlaceLetterInBowl-v1"),
+        (("train", "PlaceLetterInBowl-v1"), "--method explorllm"),
+        (("train", "PickCube-v1", "--epsilon", "0.5"), "--epsilon goes with"),
+        (("train", "PlaceLetterInBowl-v1", "--method", "explorllm", "--epsilon", "2"), "[0, 1]"),
+        (("eval", "PickCube-v1", "--policy", "base", "--layout", "AO"), "--layout"),
+    ):
+        proc = run_lgrl(*args, timeout=120)
+        lines = error_lines(proc)
+        assert proc.returncode == 2, (args, proc.stderr)
+        assert len(lines) == 1 and fragment in lines[0], (args, lines)
+
+
+@pytest.mark.sim
+def test_train_resume_and_eval_a_tiny_run(tmp_path) -> None:
+    out = tmp_path / "run"
+    common = ("--method", "explorllm", "--candidate-episodes", "1", "--final-eval-episodes", "2")
+    proc = run_lgrl(
+        "train", "PlaceLetterInBowl-v1", *common, "--steps", "6", "--warmup-steps", "4",
+        "--eval-every", "5", "--learning-starts", "4", "--out", str(out), "--json",
+        timeout=600,
+    )  # fmt: skip
+    assert proc.returncode == 0, proc.stderr[-2000:]
+    result = json.loads(proc.stdout.strip().splitlines()[-1])
+    assert result["steps"] == 10 and 0.0 <= result["success_rate"] <= 1.0
+    assert result["code_candidates"]["chosen"] in SHIPPED_LOW_LEVEL
+    assert "heldout" in result and result["code_policy"]["episodes"] == 2
+    assert (out / "plots" / "success.png").exists() and (out / "checkpoints" / "last.pt").exists()
+    rows = (out / "metrics.csv").read_text().splitlines()
+    assert rows[0].startswith("step,success_rate,low_level_error_rate")
+    assert [r.split(",")[0] for r in rows[1:]] == ["0", "5", "10"]
+    proc = run_lgrl(
+        "train", "PlaceLetterInBowl-v1", "--method", "explorllm", "--resume", "--steps", "8",
+        "--out", str(out), "--json", timeout=600,
+    )  # fmt: skip
+    assert proc.returncode == 0, proc.stderr[-2000:]
+    assert json.loads(proc.stdout.strip().splitlines()[-1])["steps"] == 12
+    proc = run_lgrl(
+        "eval", "PlaceLetterInBowl-v1", "--policy", str(out), "--episodes", "2", "--json",
+        "--split", "heldout", timeout=600,
+    )  # fmt: skip
+    assert proc.returncode == 0, proc.stderr[-2000:]
+    summary = json.loads(proc.stdout.strip().splitlines()[-1])
+    assert summary["split"] == "heldout" and summary["episodes"] == 2

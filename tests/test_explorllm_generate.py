@@ -1,0 +1,63 @@
+"""LLM-written ExploRLLM code policies: untrusted answers checked, re-asked, recorded as model output."""
+
+from __future__ import annotations
+
+import pytest
+
+from lgrl.explorllm.code_policy import CodePolicy, provenance, read_source
+from lgrl.explorllm.generate import CodeGenerationError, CodeGenerator, trial_scene
+from lgrl.llm import CachedChat, CacheMode, OpenAIChatBackend, RetryPolicy
+from llm_server import FakeLLMServer
+
+KEY = "sk-explorllm-secret-3"
+HIGH = """```python
+def choose_action(state):
+    if state.holding:
+        return 1, int(state.targets[state.held])
+    for i in range(len(state.targets)):
+        if state.targets[i] >= 0:
+            return 0, i
+    return 0, 0
+```"""
+LOW = """Here is my idea.
+```python
+import numpy as np
+
+def affordance(crop, primitive):
+    return np.ones(crop.shape[1:]) + crop[3]
+```"""
+ESCAPE = "```python\nimport os\ndef choose_action(state):\n    return 0, 0\n```"
+OUT_OF_RANGE = "```python\ndef choose_action(state):\n    return 0, 9\n```"
+
+
+def _generator(server: FakeLLMServer, attempts: int = 3) -> CodeGenerator:
+    backend = OpenAIChatBackend(api_key=KEY, base_url=server.base_url, retry=RetryPolicy(0))
+    return CodeGenerator(
+        CachedChat(backend, None, CacheMode.OFF), model="fake-model", max_attempts=attempts
+    )
+
+
+def test_bad_answers_are_re_asked_with_the_problem_then_accepted(tmp_path) -> None:
+    replies = [ESCAPE, OUT_OF_RANGE, HIGH, "no code here", LOW, LOW]
+    with FakeLLMServer(replies) as server:
+        high, lows = _generator(server).generate_files("Put all letters", 2, tmp_path)
+        asked = [r.messages[-1]["content"] for r in server.requests]
+    assert "import of 'os' is not allowed" in asked[1]
+    assert "out of range" in asked[2]
+    assert "candidate 1" in server.requests[3].messages[-1]["content"]
+    assert "no code block" in asked[4]
+    assert "candidate 2" in server.requests[5].messages[-1]["content"]
+    assert [p.name for p in lows] == ["low_level_1.py", "low_level_2.py"]
+    text = read_source(str(high))
+    assert provenance(text).startswith("MODEL OUTPUT, written by fake-model")
+    with CodePolicy(text, read_source(str(lows[0])), 3, 0.06) as policy:
+        step = policy.act(trial_scene())
+    assert not bool(step.errors.any()) and int(step.discrete) == 1
+
+
+def test_no_usable_answer_names_the_last_problem() -> None:
+    with (
+        FakeLLMServer([OUT_OF_RANGE]) as server,
+        pytest.raises(CodeGenerationError, match="2 attempt.*out of range"),
+    ):
+        _generator(server, attempts=2).generate("high", "Put all letters")
