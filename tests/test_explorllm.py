@@ -222,3 +222,30 @@ def test_train_resume_and_eval_a_tiny_run(tmp_path) -> None:
     assert proc.returncode == 0, proc.stderr[-2000:]
     summary = json.loads(proc.stdout.strip().splitlines()[-1])
     assert summary["split"] == "heldout" and summary["episodes"] == 2
+
+
+@pytest.mark.sim
+@pytest.mark.parametrize("task", ["PlaceLetterInBowl-v1", "LettersToBowls-v1"])
+def test_the_read_instruction_matches_the_task_and_crops_hold_their_objects(task: str) -> None:
+    from lgrl.explorllm.observe import ObservationBuilder
+    from lgrl.explorllm.train import make_tabletop
+
+    env = make_tabletop(task, "NO", "heldout")
+    try:
+        builder = ObservationBuilder(env.unwrapped, seed=0)
+        for seed in range(3):
+            obs, _ = env.reset(seed=seed)
+            command = env.unwrapped.command()[0]
+            expected = torch.full((6,), -1)
+            if task == "PlaceLetterInBowl-v1":
+                expected[command[0]] = 3 + command[1]
+            else:
+                expected[:3] = 3 + command
+            perceived = builder.perceive(obs)
+            assert torch.equal(perceived.command[0], expected)
+            # Every letter crop sees letter material (~1 cm), every bowl crop a wall (3.5 cm).
+            heights = perceived.crops[0, :, 3].amax(dim=(1, 2))
+            assert bool((heights[:3] > 0.008).all()) and bool((heights[3:] > 0.03).all())
+            assert perceived.flat.shape == (1, builder.layout.obs_dim)
+    finally:
+        env.close()

@@ -6,6 +6,12 @@ import pytest
 
 from lgrl.explorllm.code_policy import CodePolicy, provenance, read_source
 from lgrl.explorllm.generate import CodeGenerationError, CodeGenerator, trial_scene
+from lgrl.explorllm.interpret import (
+    InterpretError,
+    LLMInterpreter,
+    SceneLabels,
+    TemplateInterpreter,
+)
 from lgrl.llm import CachedChat, CacheMode, OpenAIChatBackend, RetryPolicy
 from llm_server import FakeLLMServer
 
@@ -61,3 +67,34 @@ def test_no_usable_answer_names_the_last_problem() -> None:
         pytest.raises(CodeGenerationError, match="2 attempt.*out of range"),
     ):
         _generator(server, attempts=2).generate("high", "Put all letters")
+
+
+LABELS = SceneLabels(("O", "T", "L"), ("red", "blue", "green"), ("blue", "green", "red"))
+
+
+def test_template_reading_of_both_instruction_forms_and_refusal() -> None:
+    reader = TemplateInterpreter()
+    assert reader.moves("Pick the T and place it in the red bowl", LABELS) == [(1, 2)]
+    assert reader.moves("Put all letters in the bowl of the corresponding color", LABELS) == [
+        (0, 2), (1, 0), (2, 1),
+    ]  # fmt: skip
+    with pytest.raises(InterpretError, match="letter 'X' matches none"):
+        reader.moves("Pick the X and place it in the red bowl", LABELS)
+    with pytest.raises(InterpretError, match="without an LLM"):
+        reader.moves("Stack the letters", LABELS)
+
+
+def test_llm_reading_is_validated_against_the_scene_and_re_asked() -> None:
+    replies = [
+        '{"moves": [{"letter": "Q", "bowl": "red"}]}',  # no Q on the table
+        "I think the O goes to green.",  # no JSON
+        'Sure: {"moves": [{"letter": "O", "bowl": "green"}, {"letter": "L", "bowl": "blue"}]}',
+    ]
+    with FakeLLMServer(replies) as server:
+        backend = OpenAIChatBackend(api_key=KEY, base_url=server.base_url, retry=RetryPolicy(0))
+        reader = LLMInterpreter(CachedChat(backend, None, CacheMode.OFF), model="fake-model")
+        moves = reader.moves("Put the O in the green bowl and the L in the blue one", LABELS)
+        asked = [r.messages[-1]["content"] for r in server.requests]
+    assert moves == [(0, 1), (2, 0)]
+    assert "letter 'Q' matches none" in asked[1] and "JSON" in asked[2]
+    assert "letter O (red)" in server.requests[0].messages[-1]["content"]

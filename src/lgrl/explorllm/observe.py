@@ -4,7 +4,8 @@ Slots are the scene's letters, then its bowls. Per env and step the builder dete
 (:mod:`lgrl.explorllm.perception`), crops the top-down RGB-D image around each detection, and
 packs crops, detections, kinds, the interpreted command and the gripper state with
 :class:`ObjectLayout`. The detections are kept: an action (primitive, slot, residual) acts at the
-slot's *detected* position plus the residual times the crop radius, as in the paper.
+slot's *detected* position plus the residual times the crop radius, as in the paper. The
+command comes from reading the instruction (:mod:`lgrl.explorllm.interpret`), not from the task.
 """
 
 from __future__ import annotations
@@ -15,9 +16,10 @@ from typing import Any
 import torch
 from torch import Tensor
 
+from lgrl.explorllm.interpret import Interpreter, Move, SceneLabels, TemplateInterpreter
 from lgrl.explorllm.layout import ObjectLayout, ObjectObservation
 from lgrl.explorllm.perception import Detector, NoisyGroundTruthDetector, crop_around
-from lgrl.explorllm.tabletop import CAMERA, LetterTabletopEnv, PlaceLetterInBowlEnv
+from lgrl.explorllm.tabletop import CAMERA, LetterTabletopEnv
 
 #: ManiSkill's depth images are in millimetres.
 _MM = 1000.0
@@ -45,6 +47,7 @@ class ObservationBuilder:
         crop_pixels: int = 16,
         detector: Detector | None = None,
         seed: int = 0,
+        interpreter: Interpreter | None = None,
     ):
         self.env = env
         self.num_letters, self.num_bowls = env.num_letters, env.num_bowls
@@ -53,6 +56,9 @@ class ObservationBuilder:
         #: SPEC §3: noise of half the crop radius, so crops hold their object, off-centre.
         self.detector = detector or NoisyGroundTruthDetector(crop_radius / 2)
         self.generator = torch.Generator().manual_seed(seed)
+        #: Reads the instruction into moves (offline: the two templates; or an LLM).
+        self.interpreter: Interpreter = interpreter or TemplateInterpreter()
+        self._readings: dict[tuple[str, SceneLabels], list[Move]] = {}
         # The camera is fixed for the env's life: read its height once.
         _, extrinsic = env.camera_matrices()
         rotation, translation = extrinsic[:, :, :3], extrinsic[:, :, 3]
@@ -64,15 +70,25 @@ class ObservationBuilder:
         flat = xy.reshape(shape[0], -1, 2)
         return self.env.xy_to_pixel(flat).reshape(shape)
 
+    def labels(self, env: int) -> SceneLabels:
+        """The detector's labels of env ``env``'s objects (names and colours, per slot)."""
+        u = self.env
+        return SceneLabels(
+            letters=tuple(u.letter_name(env, i) for i in range(self.num_letters)),
+            letter_colors=tuple(u.color_name(c) for c in u.letter_colors[env]),
+            bowl_colors=tuple(u.color_name(c) for c in u.bowl_colors[env]),
+        )
+
     def command_slots(self) -> Tensor:
         """(B, M): for each slot, the slot the interpreted command puts it in (-1: none)."""
-        command = self.env.command()
-        b = command.shape[0]
+        b = self.env.num_envs
         out = torch.full((b, self.layout.max_objects), -1, dtype=torch.long)
-        if isinstance(self.env, PlaceLetterInBowlEnv):  # (target letter, target bowl)
-            out[torch.arange(b), command[:, 0]] = self.num_letters + command[:, 1]
-        else:  # a bowl per letter
-            out[:, : self.num_letters] = self.num_letters + command
+        for env in range(b):
+            key = (self.env.instruction(env), self.labels(env))
+            if key not in self._readings:  # one reading per distinct instruction and scene
+                self._readings[key] = self.interpreter.moves(*key)
+            for letter, bowl in self._readings[key]:
+                out[env, letter] = self.num_letters + bowl
         return out
 
     def perceive(self, obs: dict[str, Any]) -> Perceived:
