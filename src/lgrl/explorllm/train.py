@@ -17,7 +17,7 @@ from __future__ import annotations
 
 import time
 from collections.abc import Callable
-from dataclasses import asdict, dataclass, field
+from dataclasses import asdict, dataclass, field, replace
 from pathlib import Path
 from typing import Any
 
@@ -188,7 +188,9 @@ class ExplorllmTrainer:
             self.env.unwrapped, cfg.crop_radius, cfg.crop_pixels, seed=cfg.seed
         )
         torch.manual_seed(cfg.seed)
-        self.agent = HybridSACAgent(self.builder.layout, cfg.sac, seed=cfg.seed)
+        # A run never stores more than its steps: no need to hold (GBs of) crops it cannot fill.
+        sac = replace(cfg.sac, buffer_size=min(cfg.sac.buffer_size, cfg.total_steps))
+        self.agent = HybridSACAgent(self.builder.layout, sac, seed=cfg.seed)
         self.rng = np.random.default_rng(cfg.seed)
         self.step = 0
         self.rows: list[dict[str, Any]] = []
