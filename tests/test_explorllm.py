@@ -184,6 +184,9 @@ def test_cli_refuses_mismatched_method_and_task_in_one_line() -> None:
         (("train", "PickCube-v1", "--epsilon", "0.5"), "--epsilon goes with"),
         (("train", "PlaceLetterInBowl-v1", "--method", "explorllm", "--epsilon", "2"), "[0, 1]"),
         (("eval", "PickCube-v1", "--policy", "base", "--layout", "AO"), "--layout"),
+        (("eval", "PlaceLetterInBowl-v1", "--policy", "base"), "--policy code"),
+        (("eval", "LettersToBowls-v1", "--policy", "code", "--plan", "p.json"), "--plan goes"),
+        (("eval", "LettersToBowls-v1", "--policy", "no/such/run"), "no/such/run"),
     ):
         proc = run_lgrl(*args, timeout=120)
         lines = error_lines(proc)

@@ -176,7 +176,18 @@ def add_eval_options(p: argparse.ArgumentParser) -> None:
 
 def evaluate(args: argparse.Namespace) -> int:
     """``lgrl eval TASK --policy code|RUN_DIR`` on a tabletop task."""
+    from lgrl.errors import InvalidOptionError
     from lgrl.explorllm.train import evaluate_policy
+
+    if args.policy == "base":
+        raise InvalidOptionError(
+            f"{args.task} has no LGRL base policy: use --policy code (the code policy alone) or "
+            "a run directory"
+        )
+    for flag, value in (("--alternative", args.alternative), ("--plan", args.plan),
+                        ("--video", args.video), ("--episode-steps", args.episode_steps)):  # fmt: skip
+        if value:
+            raise InvalidOptionError(f"{flag} goes with the LGRL tasks, not {args.task}")
 
     summary = evaluate_policy(
         args.task, args.policy, args.episodes, args.seed, args.layout, args.split
