@@ -12,8 +12,6 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 from datetime import UTC, datetime
-from functools import cache
-from importlib.resources import files
 from pathlib import Path
 
 import torch
@@ -29,12 +27,13 @@ from lgrl.explorllm.code_policy import (
     shipped_source,
 )
 from lgrl.explorllm.observe import Perceived
+from lgrl.explorllm.prompt import load_prompt
 from lgrl.fileio import atomic_write_text
-from lgrl.llm.client import ChatBackend, ChatRequest
-from lgrl.llm.reask import NoAcceptedAnswer, ask_until_accepted
-from lgrl.planning.templates import PromptTemplate, parse_template
+from lgrl.llm.client import ChatBackend
+from lgrl.llm.reask import NoAcceptedAnswer, ask_until_accepted, request_builder
 from lgrl.sandbox import SandboxLimits
-from lgrl.sandbox.allowlist import ALLOWED_BUILTINS, TOP_LEVEL_MODULES
+from lgrl.sandbox.allowlist import TOP_LEVEL_MODULES
+from lgrl.sandbox.rules import unavailable_rule
 from lgrl.text2reward.answer import NoCodeError, extract_code
 
 KINDS = {"high": (HIGH_LEVEL_ENTRY, "(state)"), "low": (LOW_LEVEL_ENTRY, "(crop, primitive)")}
@@ -44,18 +43,10 @@ class CodeGenerationError(LgrlError):
     """The LLM gave no usable code in the allowed attempts; the message has the last problem."""
 
 
-@cache
-def load_prompt(name: str) -> PromptTemplate:
-    text = (files("lgrl.explorllm") / "prompts" / f"{name}.md").read_text(encoding="utf-8")
-    return parse_template(f"explorllm/{name}", text)
-
-
 def render_rules(limits: SandboxLimits) -> str:
     rules = [
         f"Import only {', '.join(TOP_LEVEL_MODULES)} (e.g. `import numpy as np`).",
-        "Not available: classes, try/except, with, raise, global/nonlocal, generators, "
-        "decorators, print, files and the network, and any name or attribute that starts with "
-        f"an underscore. Builtins available: {', '.join(sorted(ALLOWED_BUILTINS))}.",
+        unavailable_rule(),
         f"Helper functions are fine. One call gets {limits.cpu_seconds:g} s of CPU time at most.",
     ]
     return "\n".join(f"- {rule}" for rule in rules)
@@ -105,14 +96,7 @@ class CodeGenerator:
             values |= {"candidate": str(candidate), "crop_width": f"{self.crop_width_m:g} m"}
         messages = template.render(**values)
 
-        def request(history: list[dict[str, str]]) -> ChatRequest:
-            return ChatRequest.build(
-                self.model,
-                history,
-                temperature=self.temperature,
-                max_tokens=self.max_tokens,
-                prompt_version=template.version,
-            )
+        request = request_builder(self.model, self.temperature, self.max_tokens, template.version)
 
         def accept(reply: str) -> str:
             source = extract_code(reply, entry, signature)

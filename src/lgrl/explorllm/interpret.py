@@ -15,15 +15,13 @@ from __future__ import annotations
 
 import re
 from dataclasses import dataclass
-from functools import cache
-from importlib.resources import files
 from typing import Protocol
 
 from lgrl.errors import LgrlError
-from lgrl.llm.client import ChatBackend, ChatRequest
+from lgrl.explorllm.prompt import load_prompt
+from lgrl.llm.client import ChatBackend
 from lgrl.llm.jsonparse import extract_json
-from lgrl.llm.reask import NoAcceptedAnswer, ask_until_accepted
-from lgrl.planning.templates import PromptTemplate, parse_template
+from lgrl.llm.reask import NoAcceptedAnswer, ask_until_accepted, request_builder
 
 _PLACE = re.compile(
     r"^\s*pick the (?P<letter>\w+) and place it in the (?P<color>\w+) bowl\W*$", re.I
@@ -79,12 +77,6 @@ class TemplateInterpreter:
         )
 
 
-@cache
-def _prompt(name: str) -> PromptTemplate:
-    text = (files("lgrl.explorllm") / "prompts" / f"{name}.md").read_text(encoding="utf-8")
-    return parse_template(f"explorllm/{name}", text)
-
-
 @dataclass
 class LLMInterpreter:
     """An LLM reads the instruction; its JSON answer is validated against the scene's labels."""
@@ -94,7 +86,7 @@ class LLMInterpreter:
     max_attempts: int = 3
 
     def moves(self, instruction: str, labels: SceneLabels) -> list[Move]:
-        template = _prompt("interpret")
+        template = load_prompt("interpret")
         scene = "\n".join(
             [
                 f"- letter {n} ({c})"
@@ -104,10 +96,7 @@ class LLMInterpreter:
         )
         messages = template.render(instruction=instruction, scene=scene)
 
-        def request(history: list[dict[str, str]]) -> ChatRequest:
-            return ChatRequest.build(
-                self.model, history, temperature=0.0, prompt_version=template.version
-            )
+        request = request_builder(self.model, 0.0, None, template.version)
 
         def accept(reply: str) -> list[Move]:
             data = extract_json(reply)
@@ -128,7 +117,7 @@ class LLMInterpreter:
                 request,
                 messages,
                 accept,
-                lambda problem: _prompt("reask").render(problem=problem),
+                lambda problem: load_prompt("reask").render(problem=problem),
                 self.max_attempts,
                 lambda err: isinstance(err, InterpretError | ValueError),
             )

@@ -16,6 +16,20 @@ T = TypeVar("T")
 Messages = list[dict[str, str]]
 
 
+def request_builder(
+    model: str, temperature: float, max_tokens: int | None, prompt_version: str
+) -> Callable[[Messages], ChatRequest]:
+    """The requests of one conversation: same model and sampling, growing history."""
+
+    def build(history: Messages) -> ChatRequest:
+        return ChatRequest.build(
+            model, history, temperature=temperature, max_tokens=max_tokens,
+            prompt_version=prompt_version,
+        )  # fmt: skip
+
+    return build
+
+
 class NoAcceptedAnswer(Exception):
     """Every attempt's answer had a problem; ``problem`` is the last one."""
 

@@ -13,8 +13,8 @@ from __future__ import annotations
 from dataclasses import dataclass
 from datetime import UTC, datetime
 
-from lgrl.llm.client import ChatBackend, ChatRequest
-from lgrl.llm.reask import NoAcceptedAnswer, ask_until_accepted
+from lgrl.llm.client import ChatBackend
+from lgrl.llm.reask import NoAcceptedAnswer, ask_until_accepted, request_builder
 from lgrl.sandbox import SandboxError, SandboxLimits
 from lgrl.text2reward.answer import NoCodeError, extract_code
 from lgrl.text2reward.errors import RewardGenerationError
@@ -68,14 +68,7 @@ class RewardGenerator:
         version = load_prompt(ZERO_SHOT).version
         messages = zero_shot_messages(abstraction, instruction, self.allow_torch, self.limits)
 
-        def request(history: list[dict[str, str]]) -> ChatRequest:
-            return ChatRequest.build(
-                self.model,
-                history,
-                temperature=self.temperature,
-                max_tokens=self.max_tokens,
-                prompt_version=version,
-            )
+        request = request_builder(self.model, self.temperature, self.max_tokens, version)
 
         def is_problem(err: Exception) -> bool:
             if isinstance(err, SandboxError):

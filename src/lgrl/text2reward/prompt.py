@@ -13,7 +13,8 @@ from importlib.resources import files
 
 from lgrl.planning.templates import PromptTemplate, parse_template
 from lgrl.sandbox import SandboxLimits
-from lgrl.sandbox.allowlist import ALLOWED_BUILTINS, TOP_LEVEL_MODULES
+from lgrl.sandbox.allowlist import TOP_LEVEL_MODULES
+from lgrl.sandbox.rules import unavailable_rule
 from lgrl.text2reward.description import ENTRY, PARAMETERS, describe
 from lgrl.text2reward.fields import EnvAbstraction
 
@@ -47,9 +48,7 @@ def render_rules(
         "Vectorise over the N copies: operate on whole arrays, no Python loop over copies.",
         "Return a float array of shape (N,) with finite values: guard divisions, square roots "
         "and logarithms.",
-        "Not available: classes, try/except, with, raise, global/nonlocal, generators, "
-        "decorators, print, files and the network, and any name or attribute that starts with "
-        f"an underscore. Builtins available: {', '.join(sorted(ALLOWED_BUILTINS))}.",
+        unavailable_rule(),
         f"Helper functions are fine. One call of `{ENTRY}` gets {limits.cpu_seconds:g} s of CPU "
         "time at most.",
     ]
