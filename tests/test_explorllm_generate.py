@@ -98,3 +98,25 @@ def test_llm_reading_is_validated_against_the_scene_and_re_asked() -> None:
     assert moves == [(0, 1), (2, 0)]
     assert "letter 'Q' matches none" in asked[1] and "JSON" in asked[2]
     assert "letter O (red)" in server.requests[0].messages[-1]["content"]
+
+
+def test_train_option_llm_openai_writes_the_code_the_run_then_uses(tmp_path, monkeypatch) -> None:
+    import argparse
+
+    from lgrl.cli._explorllm import _generate_code
+    from lgrl.explorllm.train import ExplorllmConfig
+
+    monkeypatch.setenv("LGRL_LLM_API_KEY", KEY)
+    cfg = ExplorllmConfig()
+    with FakeLLMServer([HIGH, LOW, LOW]) as server:
+        args = argparse.Namespace(
+            llm="openai", base_url=server.base_url, model="fake-model", cache="off",
+            refresh=False, cache_dir=None, timeout=10.0, max_retries=0, code_candidates=2,
+            high_level=None, low_level=None,
+        )  # fmt: skip
+        _generate_code(args, cfg, tmp_path)
+    assert cfg.high_level == str(tmp_path / "code" / "high_level.py")
+    assert [p.rsplit("/", 1)[-1] for p in cfg.low_level] == ["low_level_1.py", "low_level_2.py"]
+    assert "state.targets" in server.requests[0].messages[-1]["content"]
+    for path in (cfg.high_level, *cfg.low_level):
+        assert provenance(read_source(path)).startswith("MODEL OUTPUT")
