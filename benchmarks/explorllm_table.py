@@ -4,7 +4,8 @@
     .venv/bin/python benchmarks/explorllm_table.py --table 2       # Table II: epsilon sweep, SH-NO
     .venv/bin/python benchmarks/explorllm_table.py --scale 0.001 --eval-episodes 2 --candidate-episodes 1  # smoke run
 
-Table I columns: short horizon (PlaceLetterInBowl) NO and AO at 25k steps after the 20k warm-up,
+Table II (``--table 2``): success and training return (mean over the run's evaluation intervals,
+and over the last one) for each epsilon on SH-NO. Table I columns: short horizon (PlaceLetterInBowl) NO and AO at 25k steps after the 20k warm-up,
 long horizon (LettersToBowls) NO at 75k; rows ExploRLLM (epsilon 0.2), plain SAC (epsilon 0) and
 the code policy alone (CaP-style, evaluated, not trained). Each cell is success over 50
 evaluation episodes and the low-level error rate; the held-out split and wall time are printed
@@ -83,6 +84,11 @@ def main() -> None:
             out = args.runs / f"{name}-eps{eps:g}-s{args.seed}"
             r = train_row(cfg, out)
             cells.append(cell(r["success_rate"], r["low_level_error_rate"]))
+            if args.table == 2:
+                cells[-1] += (
+                    f"; training return {r.get('train_return_mean', float('nan')):.2f} mean, "
+                    f"{r.get('train_return_last', float('nan')):.2f} last interval"
+                )
             held = r["heldout"]
             notes.append(
                 f"{name} eps={eps:g}: held-out {cell(held['success_rate'], held['low_level_error_rate'])}, "

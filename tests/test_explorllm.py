@@ -212,6 +212,7 @@ def test_train_resume_and_eval_a_tiny_run(tmp_path) -> None:
     rows = (out / "metrics.csv").read_text().splitlines()
     assert rows[0].startswith("step,success_rate,low_level_error_rate")
     assert [r.split(",")[0] for r in rows[1:]] == ["0", "5", "10"]
+    assert "train_return" in rows[0] and "train_return_mean" in result
     proc = run_lgrl(
         "train", "PlaceLetterInBowl-v1", "--method", "explorllm", "--resume", "--steps", "8",
         "--out", str(out), "--json", timeout=600,

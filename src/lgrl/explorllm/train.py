@@ -223,6 +223,8 @@ class ExplorllmTrainer:
         obs, _ = self.env.reset(seed=cfg.seed)
         perceived = self.builder.perceive(obs)
         debt, code_steps, code_errors, episode_return = 0.0, 0, 0, 0.0
+        #: Training episodes finished since the last evaluation: (return, success).
+        finished: list[tuple[float, bool]] = []
         started = time.perf_counter()
         bar = tqdm(total=cfg.total_steps, initial=self.step, desc=f"{cfg.task} ExploRLLM")
         if self.step == 0:
@@ -246,6 +248,7 @@ class ExplorllmTrainer:
             )  # fmt: skip
             episode_return += float(reward.sum())
             if bool(terminated.any() | truncated.any()):
+                finished.append((episode_return, bool(info["success"].any())))
                 obs, _ = self.env.reset()
                 next_perceived = self.builder.perceive(obs)
                 episode_return = 0.0
@@ -260,11 +263,18 @@ class ExplorllmTrainer:
                     debt -= 1.0
             if self.step % cfg.eval_every == 0 or self.step == cfg.total_steps:
                 extra = {
+                    # The paper's Table II reports the training return (exploration included).
+                    "train_return": float(np.mean([r for r, _ in finished])) if finished else 0.0,
+                    "train_success": float(np.mean([ok for _, ok in finished]))
+                    if finished
+                    else 0.0,
+                    "train_episodes": len(finished),
                     "code_steps": code_steps,
                     "code_errors": code_errors,
                     "steps_per_s": self.step / max(time.perf_counter() - started, 1e-9),
                     **metrics,
                 }
+                finished = []
                 result = self._log_eval(extra)
                 bar.set_postfix(eval=f"{result.success_rate:.2f}")
         bar.close()
@@ -305,6 +315,10 @@ class ExplorllmTrainer:
             "steps": self.step,
             "success_rate": final["success_rate"],
             "low_level_error_rate": final["low_level_error_rate"],
+            "train_return_last": final.get("train_return", float("nan")),
+            "train_return_mean": float(
+                np.mean([r["train_return"] for r in self.rows if "train_return" in r] or [np.nan])
+            ),
             "heldout": heldout.to_dict(),
             "code_policy": self.code_result.to_dict(),
             "code_policy_provenance": list(self.code.provenance),
