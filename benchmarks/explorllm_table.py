@@ -2,7 +2,7 @@
 
     .venv/bin/python benchmarks/explorllm_table.py                 # Table I (many hours on 2 cores)
     .venv/bin/python benchmarks/explorllm_table.py --table 2       # Table II: epsilon sweep, SH-NO
-    .venv/bin/python benchmarks/explorllm_table.py --scale 0.001 --eval-episodes 2 --candidate-episodes 1  # smoke run
+    .venv/bin/python benchmarks/explorllm_table.py --scale 0.001 --eval-every 50000 --eval-episodes 2 --candidate-episodes 1  # smoke
 
 Table II (``--table 2``): success and training return (mean over the run's evaluation intervals,
 and over the last one) for each epsilon on SH-NO. Table I columns: short horizon (PlaceLetterInBowl) NO and AO at 25k steps after the 20k warm-up,
@@ -61,6 +61,7 @@ def main() -> None:
     parser.add_argument("--scale", type=float, default=1.0, help="multiply every step budget")
     parser.add_argument("--seed", type=int, default=0)
     parser.add_argument("--eval-episodes", type=int, default=50)
+    parser.add_argument("--eval-every", type=int, default=2_500, help="scaled with --scale")
     parser.add_argument("--candidate-episodes", type=int, default=10)
     args = parser.parse_args()
     base = ExplorllmConfig(
@@ -72,7 +73,7 @@ def main() -> None:
     def budget(n: int) -> int:
         return max(1, int(n * args.scale))
 
-    base = replace(base, warmup_steps=budget(base.warmup_steps), eval_every=budget(2_500))
+    base = replace(base, warmup_steps=budget(base.warmup_steps), eval_every=budget(args.eval_every))
     columns = COLUMNS if args.table == 1 else {"SH-NO": COLUMNS["SH-NO"]}
     epsilons = TABLE_1_EPSILONS if args.table == 1 else TABLE_2_EPSILONS
     lines = ["| method | " + " | ".join(columns) + " |", "|---" * (len(columns) + 1) + "|"]
