@@ -10,6 +10,7 @@ from pathlib import Path
 import pytest
 
 from lgrl.bench import runner
+from lgrl.bench.claim import claim
 from lgrl.bench.layout import BenchDir
 from lgrl.bench.results import read_run, write_report
 from lgrl.bench.spec import BenchSpec, build_spec, parse_method, record_or_check, train_config
@@ -350,6 +351,38 @@ def test_finished_runs_are_skipped_checkpointed_ones_resumed_and_the_rest_starte
     assert main(argv) == 0
     assert (calls, made) == ([], [])
     assert "6 runs: 6 already finished, 0 resumed, 0 started" in capsys.readouterr().out
+
+
+def test_a_run_claimed_by_another_process_is_left_to_it(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch, capsys: pytest.CaptureFixture[str]
+) -> None:
+    bench = BenchDir(tmp_path / "bench")
+    argv = ["bench", "sample-efficiency", "--tasks", PICK, "--methods", "lgrl-td3", "td3-sparse"]
+    argv += ["--steps", "100", "--out", str(bench.root)]
+    record_or_check(bench, build_spec(tasks=[PICK], methods=["lgrl-td3", "td3-sparse"], steps=100))
+    trained: list[str] = []
+
+    def train_run(config: TrainConfig, run_dir: RunDir, resume: bool) -> None:
+        trained.append(run_dir.root.parent.name)
+        fake_run(run_dir.root, [0, 100], [0.0, 0.5], 0.5, 30.0)
+
+    monkeypatch.setattr(runner, "train_run", train_run)
+    # A lock held on another open file is what a second benchmark process holds (flock locks
+    # belong to the open file, not to the process).
+    with claim(bench.claim(bench.run(PICK, "lgrl-td3", 0))) as held:
+        assert held
+        assert main(argv) == 0
+    assert trained == ["td3-sparse"]
+    captured = capsys.readouterr()
+    assert "run 1/2: PickCube-v1 lgrl-td3 seed 0 (training in another process, skipped)" in (
+        captured.err
+    )
+    assert "2 runs: 0 already finished, 0 resumed, 1 started, 1 left to other processes" in (
+        captured.out
+    )
+    # Released (its process ended without finishing it): the next run of the command takes it.
+    assert main(argv) == 0
+    assert trained == ["td3-sparse", "lgrl-td3"]
 
 
 # ---------------------------------------------------------------- one real tiny bench

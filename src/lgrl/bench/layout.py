@@ -4,6 +4,7 @@
 DIR/bench.json                 the settings the benchmark was started with (compared on re-runs)
 DIR/demos/TASK-nN.npz          RLPD's demonstrations, made once per task and count
 DIR/runs/TASK/METHOD/sSEED/    one ordinary run directory (lgrl.train.rundir) per run
+DIR/runs/TASK/METHOD/sSEED.lock  the claim of the process training it (lgrl.bench.claim)
 DIR/curves.csv                 every evaluation of every finished run
 DIR/table.md                   success at fixed budgets, steps to the threshold, LLM-only, steps/s
 DIR/sample_efficiency.png      the Fig. 3-style figure
@@ -37,6 +38,11 @@ class BenchDir:
 
     def run(self, task: str, method: str, seed: int) -> Path:
         return self.root / "runs" / task / method / f"s{seed}"
+
+    def claim(self, run: Path) -> Path:
+        """The lock file of a run (or demo file): beside it, so a run directory holds only
+        what the trainer writes."""
+        return run.with_name(run.name + ".lock")
 
     def demos(self, task: str, n: int) -> Path:
         return self.root / "demos" / f"{task}-n{n}.npz"

@@ -4,7 +4,9 @@ Runs train one after another in this process with the ordinary trainer (each bui
 own simulator workers), so a benchmark is as resumable as a single ``lgrl train``: a run with
 ``result.json`` is finished and skipped, a run with a checkpoint is resumed from it with the config
 it started with, anything else starts (over). Killing the benchmark and re-running the same
-command therefore continues where it stopped, losing at most one checkpoint interval.
+command therefore continues where it stopped, losing at most one checkpoint interval. Starting
+the same command in a second process runs a second run at once: each run is claimed
+(``lgrl.bench.claim``) by the process training it, and the others pass over it.
 """
 
 from __future__ import annotations
@@ -15,12 +17,13 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Literal
 
+from lgrl.bench.claim import claim
 from lgrl.bench.layout import BenchDir
 from lgrl.bench.spec import BenchSpec, MethodSpec, train_config
 from lgrl.train.config import TrainConfig
 from lgrl.train.rundir import RunDir
 
-State = Literal["done", "resume", "start"]
+State = Literal["done", "resume", "start", "busy"]
 
 
 @dataclass(frozen=True)
@@ -94,11 +97,20 @@ def ensure_demos(spec: BenchSpec, bench: BenchDir) -> dict[tuple[str, int], Path
             if method.demos is None or (task, method.demos) in files:
                 continue
             path = bench.demos(task, method.demos)
-            if not path.exists():
-                _say(f"making {method.demos} demonstrations of {task} for {method.label}: {path}")
-                make_demos(task, method.demos, path)
+            with claim(bench.claim(path), wait=True):  # a second process waits, then reuses
+                if not path.exists():
+                    _say(f"making {method.demos} demos of {task} for {method.label}: {path}")
+                    make_demos(task, method.demos, path)
             files[task, method.demos] = path
     return files
+
+
+_WHAT: dict[State, str] = {
+    "done": "finished, skipped",
+    "resume": "resuming",
+    "start": "starting",
+    "busy": "training in another process, skipped",
+}
 
 
 def train_run(config: TrainConfig, run_dir: RunDir, resume: bool) -> None:
@@ -121,20 +133,24 @@ def run_bench(
 
     demos = ensure_demos(spec, bench)
     runs = planned_runs(spec, bench)
-    counts: dict[State, int] = {"done": 0, "resume": 0, "start": 0}
+    counts: dict[State, int] = {"done": 0, "resume": 0, "start": 0, "busy": 0}
     for i, run in enumerate(runs, start=1):
-        run_dir, state = RunDir(run.path), run.state
-        counts[state] += 1
-        what = {"done": "finished, skipped", "resume": "resuming", "start": "starting"}[state]
-        _say(f"run {i}/{len(runs)}: {run.task} {run.method.label} seed {run.seed} ({what})")
-        if state == "done":
-            continue
-        if state == "resume":
-            config = config_from_dict(run_dir.read_json(run_dir.config))
-        else:
-            demo_file = demos.get((run.task, run.method.demos or 0))
-            config = train_config(spec, run.task, run.method, run.seed, demo_file, task_modules)
-        train_run(config, run_dir, state == "resume")
-        if after_run is not None:
-            after_run()
+        with claim(bench.claim(run.path)) as mine:
+            state: State = run.state if mine else "busy"  # read once claimed: it may be done now
+            counts[state] += 1
+            _say(
+                f"run {i}/{len(runs)}: {run.task} {run.method.label} seed {run.seed} "
+                f"({_WHAT[state]})"
+            )
+            if state in ("done", "busy"):
+                continue
+            run_dir = RunDir(run.path)
+            if state == "resume":
+                config = config_from_dict(run_dir.read_json(run_dir.config))
+            else:
+                demo_file = demos.get((run.task, run.method.demos or 0))
+                config = train_config(spec, run.task, run.method, run.seed, demo_file, task_modules)
+            train_run(config, run_dir, state == "resume")
+            if after_run is not None:
+                after_run()
     return counts

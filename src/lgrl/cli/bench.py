@@ -47,8 +47,9 @@ def register(
         "measures), lgrl-ALGO, ALGO-sparse, ALGO-dense, text2reward-ALGO with ALGO td3, ppo or "
         "sac, and rlpd-N (RLPD, i.e. SAC with 10 LayerNorm critics and half-demo batches, on N "
         "motion-planned demonstrations made once per task into DIR/demos/). Re-running the "
-        "same command skips finished runs and resumes checkpointed ones; other settings on an "
-        "existing DIR are refused. With only --out, DIR's recorded settings are used.",
+        "same command skips finished runs and resumes checkpointed ones; the same command in a "
+        "second shell trains another run at the same time (each run is claimed by the process "
+        "training it); other settings on an existing DIR are refused. With only --out, DIR's recorded settings are used.",
     )
     subcommand_task_module_option(se)
     se.add_argument("--tasks", nargs="+", metavar="TASK", help="default: PickCube-v1 StackCube-v1")
@@ -147,6 +148,7 @@ def run_sample_efficiency(args: argparse.Namespace) -> int:
         print(
             f"{sum(counts.values())} runs: {counts['done']} already finished, "
             f"{counts['resume']} resumed, {counts['start']} started"
+            + (f", {counts['busy']} left to other processes" if counts["busy"] else "")
         )
     records = write_report(spec, bench)
     print(bench.table.read_text(encoding="utf-8"), end="")
