@@ -147,7 +147,8 @@ def test_shipped_code_policy_picks_the_commanded_letter_on_its_material() -> Non
 )
 def test_bad_code_answers_are_errors_not_actions(high: str, fragment: str) -> None:
     with CodePolicy(high, shipped_source(SHIPPED_LOW_LEVEL[0]), 3, 0.06) as policy:
-        policy.high.limits = type(policy.high.limits)(cpu_seconds=0.5, call_timeout_s=5.0)
+        # A wide wall-clock margin: on loaded cores the CPU limit must still be the one that reports.
+        policy.high.limits = type(policy.high.limits)(cpu_seconds=0.5, call_timeout_s=60.0)
         step = policy.act(_perceived())
         assert bool(step.errors.all())
         assert fragment in policy.failures[-1]

@@ -75,7 +75,6 @@ def run(args: argparse.Namespace) -> int:
     from lgrl.envs.registry import get_adapter
     from lgrl.errors import InvalidOptionError
     from lgrl.planning.store import load_plan
-    from lgrl.report.video import write_mp4
     from lgrl.train.evaluate import attach_agent, evaluate, make_eval_env
 
     if args.episodes < 1:
@@ -121,32 +120,21 @@ def run(args: argparse.Namespace) -> int:
     if fixed:
         summary["alternatives"] = {str(j): i for j, i in fixed.items()}
     summary["by_alternative"] = by_alternative(plan, result)
-    if args.video:
+
+    def first_episode() -> list[Any]:
         with make_eval_env(
             args.task, plan, steps, residual, agent, render=True, seed=args.seed, selector=selector
         ) as env:
             env.fixed_alternatives = fixed
-            frames = evaluate(env, agent, 1, seed=args.seed, record_frames=True).frames
-        summary["video"] = str(write_mp4(frames, Path(args.video) / f"{args.task}-eval.mp4"))
-    if args.json:
-        print(json.dumps(summary))
-    else:
-        print(
-            f"{args.task} ({args.policy}): success {result.success_rate:.2f} over {result.episodes} episodes"
-        )
-        for row in summary["by_alternative"]:
-            print(
-                f"  step {row['primitive'] + 1} {row['call']}: {row['description']!r} chosen in "
-                f"{row['episodes']} episodes, success {row['success_rate']:.2f}"
-            )
-    return 0
+            return evaluate(env, agent, 1, seed=args.seed, record_frames=True).frames
+
+    return _report(args, summary, first_episode)
 
 
 def _evaluate_policy_alone(args: argparse.Namespace, factory: AgentFactory, steps: int) -> int:
     """A baseline's run (``--method`` other than lgrl): its policy acts on the task env alone."""
     from lgrl.envs.batched import make_env
     from lgrl.errors import InvalidOptionError
-    from lgrl.report.video import write_mp4
     from lgrl.train.evaluate import evaluate
 
     if args.alternative:
@@ -155,15 +143,35 @@ def _evaluate_policy_alone(args: argparse.Namespace, factory: AgentFactory, step
         agent = factory(env.obs_dim)
         result = evaluate(env, agent, args.episodes, seed=args.seed)
     summary = {"task": args.task, "policy": args.policy, "episode_steps": steps, **result.to_dict()}
-    if args.video:
+
+    def first_episode() -> list[Any]:
         with make_env(args.task, 1, max_episode_steps=steps, render_mode="rgb_array") as env:
-            frames = evaluate(env, agent, 1, seed=args.seed, record_frames=True).frames
-        summary["video"] = str(write_mp4(frames, Path(args.video) / f"{args.task}-eval.mp4"))
+            return evaluate(env, agent, 1, seed=args.seed, record_frames=True).frames
+
+    return _report(args, summary, first_episode)
+
+
+def _report(
+    args: argparse.Namespace, summary: dict[str, Any], first_episode: Callable[[], list[Any]]
+) -> int:
+    """Every policy's ending: the first episode's video when asked (rendered by
+    ``first_episode``), then the summary as JSON or as lines (per alternative when planned)."""
+    from lgrl.report.video import write_mp4
+
+    if args.video:
+        video = Path(args.video) / f"{args.task}-eval.mp4"
+        summary["video"] = str(write_mp4(first_episode(), video))
     if args.json:
         print(json.dumps(summary))
-    else:
+        return 0
+    print(
+        f"{args.task} ({args.policy}): success {summary['success_rate']:.2f} over "
+        f"{summary['episodes']} episodes"
+    )
+    for row in summary.get("by_alternative", []):
         print(
-            f"{args.task} ({args.policy}): success {result.success_rate:.2f} over {result.episodes} episodes"
+            f"  step {row['primitive'] + 1} {row['call']}: {row['description']!r} chosen in "
+            f"{row['episodes']} episodes, success {row['success_rate']:.2f}"
         )
     return 0
 

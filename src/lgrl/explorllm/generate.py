@@ -27,10 +27,10 @@ from lgrl.explorllm.code_policy import (
     shipped_source,
 )
 from lgrl.explorllm.observe import Perceived
-from lgrl.explorllm.prompt import load_prompt
+from lgrl.explorllm.prompt import ask, load_prompt
 from lgrl.fileio import atomic_write_text
 from lgrl.llm.client import ChatBackend
-from lgrl.llm.reask import NoAcceptedAnswer, ask_until_accepted, request_builder
+from lgrl.llm.reask import request_builder
 from lgrl.sandbox import SandboxLimits
 from lgrl.sandbox.allowlist import TOP_LEVEL_MODULES
 from lgrl.sandbox.rules import unavailable_rule
@@ -103,21 +103,18 @@ class CodeGenerator:
             self._trial(kind, source)
             return source
 
-        try:
-            source, attempt = ask_until_accepted(
-                self.chat,
-                request,
-                messages,
-                accept,
-                lambda problem: load_prompt("reask").render(problem=problem),
-                self.max_attempts,
-                lambda err: isinstance(err, NoCodeError | CodePolicyError),
-            )
-        except NoAcceptedAnswer as err:
-            raise CodeGenerationError(
+        source, attempt = ask(
+            self.chat,
+            request,
+            messages,
+            accept,
+            self.max_attempts,
+            (NoCodeError, CodePolicyError),
+            lambda problem: CodeGenerationError(
                 f"the LLM gave no usable {kind}-level code in {self.max_attempts} attempt(s); "
-                f"last problem: {err.problem}"
-            ) from None
+                f"last problem: {problem}"
+            ),
+        )
         date = datetime.now(UTC).date().isoformat()
         header = (
             f"# provenance: MODEL OUTPUT, written by {self.model} on {date} (prompt "

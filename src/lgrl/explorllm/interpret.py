@@ -18,10 +18,10 @@ from dataclasses import dataclass
 from typing import Protocol
 
 from lgrl.errors import LgrlError
-from lgrl.explorllm.prompt import load_prompt
+from lgrl.explorllm.prompt import ask, load_prompt
 from lgrl.llm.client import ChatBackend
 from lgrl.llm.jsonparse import extract_json
-from lgrl.llm.reask import NoAcceptedAnswer, ask_until_accepted, request_builder
+from lgrl.llm.reask import request_builder
 
 _PLACE = re.compile(
     r"^\s*pick the (?P<letter>\w+) and place it in the (?P<color>\w+) bowl\W*$", re.I
@@ -111,19 +111,16 @@ class LLMInterpreter:
                 raise InterpretError("give each letter to move exactly once, at least one")
             return moves
 
-        try:
-            moves, _ = ask_until_accepted(
-                self.chat,
-                request,
-                messages,
-                accept,
-                lambda problem: load_prompt("reask").render(problem=problem),
-                self.max_attempts,
-                lambda err: isinstance(err, InterpretError | ValueError),
-            )
-        except NoAcceptedAnswer as err:
-            raise InterpretError(
+        moves, _ = ask(
+            self.chat,
+            request,
+            messages,
+            accept,
+            self.max_attempts,
+            (InterpretError, ValueError),
+            lambda problem: InterpretError(
                 f"the LLM gave no usable reading of {instruction!r} in {self.max_attempts} "
-                f"attempt(s); last problem: {err.problem}"
-            ) from None
+                f"attempt(s); last problem: {problem}"
+            ),
+        )
         return moves

@@ -2,7 +2,8 @@
 
 An LLM answer is untrusted until ``accept`` returns; what ``accept`` raises and ``is_problem``
 accepts as the answer's fault goes back to the model as one line, at most ``max_attempts`` times
-in all. Anything else (a bad request, a broken sandbox) propagates at once: re-asking cannot fix it.
+in all; after the last, ``give_up`` turns the last problem into the caller's own error. Anything
+else (a bad request, a broken sandbox) propagates at once: re-asking cannot fix it.
 """
 
 from __future__ import annotations
@@ -30,14 +31,6 @@ def request_builder(
     return build
 
 
-class NoAcceptedAnswer(Exception):
-    """Every attempt's answer had a problem; ``problem`` is the last one."""
-
-    def __init__(self, problem: str):
-        super().__init__(problem)
-        self.problem = problem
-
-
 def ask_until_accepted(
     chat: ChatBackend,
     request: Callable[[Messages], ChatRequest],
@@ -46,8 +39,10 @@ def ask_until_accepted(
     reask: Callable[[str], Messages],
     max_attempts: int,
     is_problem: Callable[[Exception], bool],
+    give_up: Callable[[str], Exception],
 ) -> tuple[T, int]:
-    """The first accepted value and the attempt (1-based) that gave it."""
+    """The first accepted value and the attempt (1-based) that gave it; raises
+    ``give_up(last problem)`` when no attempt was accepted."""
     problem = ""
     for attempt in range(1, max_attempts + 1):
         reply = chat.complete(request(messages))
@@ -58,4 +53,4 @@ def ask_until_accepted(
                 raise
             problem = str(err)
         messages = [*messages, {"role": "assistant", "content": reply}, *reask(problem)]
-    raise NoAcceptedAnswer(problem)
+    raise give_up(problem) from None

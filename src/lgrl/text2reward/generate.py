@@ -14,7 +14,7 @@ from dataclasses import dataclass
 from datetime import UTC, datetime
 
 from lgrl.llm.client import ChatBackend
-from lgrl.llm.reask import NoAcceptedAnswer, ask_until_accepted, request_builder
+from lgrl.llm.reask import ask_until_accepted, request_builder
 from lgrl.sandbox import SandboxError, SandboxLimits
 from lgrl.text2reward.answer import NoCodeError, extract_code
 from lgrl.text2reward.errors import RewardGenerationError
@@ -75,21 +75,19 @@ class RewardGenerator:
                 return err.reason not in _NOT_THE_CODES
             return isinstance(err, NoCodeError)
 
-        try:
-            source, attempt = ask_until_accepted(
-                self.chat,
-                request,
-                messages,
-                lambda reply: self._accept(reply, abstraction),
-                reask_messages,
-                self.max_attempts,
-                is_problem,
-            )
-        except NoAcceptedAnswer as err:
-            raise RewardGenerationError(
+        source, attempt = ask_until_accepted(
+            self.chat,
+            request,
+            messages,
+            lambda reply: self._accept(reply, abstraction),
+            reask_messages,
+            self.max_attempts,
+            is_problem,
+            lambda problem: RewardGenerationError(
                 f"the Text2Reward generator for {abstraction.task_id} gave no usable reward in "
-                f"{self.max_attempts} attempt(s); last problem: {err.problem}"
-            ) from None
+                f"{self.max_attempts} attempt(s); last problem: {problem}"
+            ),
+        )
         date = datetime.now(UTC).date().isoformat()
         return GeneratedReward(abstraction.task_id, source, self.model, version, attempt, date)
 
