@@ -20,18 +20,12 @@ from __future__ import annotations
 import math
 from typing import Any
 
-import numpy as np
 import sapien
 import sapien.physx
 import sapien.render
 import torch
-from mani_skill.agents.robots import Panda
-from mani_skill.envs.sapien_env import BaseEnv
-from mani_skill.sensors.camera import CameraConfig
-from mani_skill.utils import sapien_utils
 from mani_skill.utils.geometry.rotation_conversions import quaternion_apply
 from mani_skill.utils.registration import register_env
-from mani_skill.utils.scene_builder.table import TableSceneBuilder
 from mani_skill.utils.structs.articulation import Articulation
 from mani_skill.utils.structs.link import Link
 from mani_skill.utils.structs.pose import Pose
@@ -43,6 +37,7 @@ from lgrl.envs.scene import Joint, ObjectFrames, Role, SceneDescription, SceneOb
 from lgrl.envs.state import TaskState
 from lgrl.geometry import yaw_to_quat
 from lgrl.planning.schemas import LGRL_REFERENCE_PROVENANCE
+from lgrl.tasks.base import TableTopTask
 
 Vec3 = tuple[float, float, float]
 
@@ -65,7 +60,7 @@ def _box(lo: Vec3, hi: Vec3) -> tuple[sapien.Pose, list[float]]:
 
 
 @register_env("OpenDrawer-v1", max_episode_steps=50)
-class OpenDrawerEnv(BaseEnv):  # type: ignore[misc]  # BaseEnv is untyped
+class OpenDrawerEnv(TableTopTask):
     """**Task Description:**
     Open the drawer of a cabinet: grasp the short vertical bar handle on the drawer's front with
     the Panda robot and pull the drawer out of the cabinet. The cabinet is fixed to the table; the
@@ -89,9 +84,6 @@ class OpenDrawerEnv(BaseEnv):  # type: ignore[misc]  # BaseEnv is untyped
     **Success Conditions:**
     - the drawer is open by at least ``open_distance`` (0.10 m): its joint position q >= 0.10
     """
-
-    SUPPORTED_ROBOTS = ["panda"]
-    agent: Panda
 
     # Cabinet body, in metres.
     cabinet_depth: float = 0.30  # along the cabinet's x (the drawer's travel direction)
@@ -120,16 +112,12 @@ class OpenDrawerEnv(BaseEnv):  # type: ignore[misc]  # BaseEnv is untyped
     cabinet_spawn_center: tuple[float, float] = (0.265, 0.0)
     cabinet_spawn_half_size: tuple[float, float] = (0.03, 0.10)
     cabinet_yaw_noise: float = math.pi / 12
-
-    def __init__(
-        self,
-        *args: Any,
-        robot_uids: str = "panda",
-        robot_init_qpos_noise: float = 0.02,
-        **kwargs: Any,
-    ) -> None:
-        self.robot_init_qpos_noise = robot_init_qpos_noise
-        super().__init__(*args, robot_uids=robot_uids, **kwargs)
+    # Cameras (world frame, m) and the dense reward's largest value (see TableTopTask).
+    base_camera_eye = (-0.3, 0.4, 0.5)
+    base_camera_target = (0.1, 0.0, 0.1)
+    render_camera_eye = (-0.4, 0.8, 0.6)
+    render_camera_target = (0.1, 0.0, 0.12)
+    max_dense_reward = 5.0
 
     # ------------------------------------------------------------------ geometry
     @property
@@ -161,22 +149,8 @@ class OpenDrawerEnv(BaseEnv):  # type: ignore[misc]  # BaseEnv is untyped
         return (bottom + top) / 2
 
     # ------------------------------------------------------------------ ManiSkill hooks
-    @property
-    def _default_sensor_configs(self) -> list[CameraConfig]:
-        pose = sapien_utils.look_at(eye=[-0.3, 0.4, 0.5], target=[0.1, 0.0, 0.1])
-        return [CameraConfig("base_camera", pose, 128, 128, np.pi / 2, 0.01, 100)]
-
-    @property
-    def _default_human_render_camera_configs(self) -> CameraConfig:
-        pose = sapien_utils.look_at(eye=[-0.4, 0.8, 0.6], target=[0.1, 0.0, 0.12])
-        return CameraConfig("render_camera", pose, 512, 512, 1, 0.01, 100)
-
-    def _load_agent(self, options: dict[str, Any]) -> None:
-        super()._load_agent(options, sapien.Pose(p=[-0.615, 0, 0]))
-
     def _load_scene(self, options: dict[str, Any]) -> None:
-        self.table_scene = TableSceneBuilder(self, robot_init_qpos_noise=self.robot_init_qpos_noise)
-        self.table_scene.build()
+        super()._load_scene(options)
         self.cabinet = self._build_cabinet()
         self.drawer: Link = self.cabinet.links_map["drawer"]
         self.drawer_joint = self.cabinet.active_joints_map["drawer_joint"]
@@ -263,10 +237,9 @@ class OpenDrawerEnv(BaseEnv):  # type: ignore[misc]  # BaseEnv is untyped
         return cabinet
 
     def _initialize_episode(self, env_idx: torch.Tensor, options: dict[str, Any]) -> None:
+        super()._initialize_episode(env_idx, options)
         with torch.device(self.device):
             b = len(env_idx)
-            self.table_scene.initialize(env_idx)
-
             xyz = torch.zeros((b, 3))
             half = torch.tensor(self.cabinet_spawn_half_size)
             xyz[:, :2] = (torch.rand((b, 2)) * 2 - 1) * half + torch.tensor(
@@ -301,17 +274,14 @@ class OpenDrawerEnv(BaseEnv):  # type: ignore[misc]  # BaseEnv is untyped
             "drawer_opening": opening,
         }
 
-    def _get_obs_extra(self, info: dict[str, Any]) -> dict[str, torch.Tensor]:
-        obs = dict(tcp_pose=self.agent.tcp.pose.raw_pose)
-        if "state" in self.obs_mode:
-            handle = self.handle_pos
-            obs.update(
-                drawer_pose=self.drawer.pose.raw_pose,
-                drawer_opening=self.opening.unsqueeze(-1),
-                handle_pos=handle,
-                tcp_to_handle_pos=handle - self.agent.tcp.pose.p,
-            )
-        return obs
+    def _get_obs_task_state(self, info: dict[str, Any]) -> dict[str, torch.Tensor]:
+        handle = self.handle_pos
+        return dict(
+            drawer_pose=self.drawer.pose.raw_pose,
+            drawer_opening=self.opening.unsqueeze(-1),
+            handle_pos=handle,
+            tcp_to_handle_pos=handle - self.agent.tcp.pose.p,
+        )
 
     def compute_dense_reward(
         self, obs: Any, action: torch.Tensor, info: dict[str, Any]
@@ -322,13 +292,8 @@ class OpenDrawerEnv(BaseEnv):  # type: ignore[misc]  # BaseEnv is untyped
         reward = reward + is_grasped
         open_fraction = torch.clamp(info["drawer_opening"] / self.open_distance, 0.0, 1.0)
         reward = reward + 2 * open_fraction
-        reward[info["success"]] = 5.0
+        reward[info["success"]] = self.max_dense_reward
         return reward
-
-    def compute_normalized_dense_reward(
-        self, obs: Any, action: torch.Tensor, info: dict[str, Any]
-    ) -> torch.Tensor:
-        return self.compute_dense_reward(obs=obs, action=action, info=info) / 5.0
 
 
 @register_adapter

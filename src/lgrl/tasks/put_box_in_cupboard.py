@@ -18,18 +18,12 @@ from __future__ import annotations
 import math
 from typing import Any
 
-import numpy as np
 import sapien
 import sapien.physx
 import sapien.render
 import torch
-from mani_skill.agents.robots import Panda
-from mani_skill.envs.sapien_env import BaseEnv
-from mani_skill.sensors.camera import CameraConfig
-from mani_skill.utils import sapien_utils
 from mani_skill.utils.geometry.rotation_conversions import quaternion_apply, quaternion_invert
 from mani_skill.utils.registration import register_env
-from mani_skill.utils.scene_builder.table import TableSceneBuilder
 from mani_skill.utils.structs.actor import Actor
 from mani_skill.utils.structs.pose import Pose
 
@@ -41,6 +35,7 @@ from lgrl.envs.state import TaskState
 from lgrl.geometry import yaw_to_quat
 from lgrl.planning.schemas import LGRL_REFERENCE_PROVENANCE
 from lgrl.residual.rewards import RewardConfig
+from lgrl.tasks.base import TableTopTask
 
 TASK_ID = "PutBoxInCupboard-v1"
 
@@ -50,7 +45,7 @@ def _uniform(b: int, low: float, high: float) -> torch.Tensor:
 
 
 @register_env(TASK_ID, max_episode_steps=150)
-class PutBoxInCupboardEnv(BaseEnv):  # type: ignore[misc]  # BaseEnv is untyped
+class PutBoxInCupboardEnv(TableTopTask):
     """**Task Description:**
     Put the food box into the cupboard: pick up a tall box standing on the table with the Panda
     robot and set it down upright inside the cupboard's shelf compartment, through the opening
@@ -84,9 +79,6 @@ class PutBoxInCupboardEnv(BaseEnv):  # type: ignore[misc]  # BaseEnv is untyped
     - the robot does not grasp the box, and
     - the box is static
     """
-
-    SUPPORTED_ROBOTS = ["panda"]
-    agent: Panda
 
     # Box, metres: half extents along its depth (x), width (y) and height (z) axes.
     box_half_size: tuple[float, float, float] = (0.02, 0.03, 0.07)
@@ -127,33 +119,15 @@ class PutBoxInCupboardEnv(BaseEnv):  # type: ignore[misc]  # BaseEnv is untyped
     )
     #: Contact force (N) between a robot link and the cupboard that counts as touching it.
     contact_force_threshold: float = 1e-3
-
-    def __init__(
-        self,
-        *args: Any,
-        robot_uids: str = "panda",
-        robot_init_qpos_noise: float = 0.02,
-        **kwargs: Any,
-    ) -> None:
-        self.robot_init_qpos_noise = robot_init_qpos_noise
-        super().__init__(*args, robot_uids=robot_uids, **kwargs)
-
-    @property
-    def _default_sensor_configs(self) -> list[CameraConfig]:
-        pose = sapien_utils.look_at(eye=[-0.3, 0.0, 0.6], target=[0.1, 0.0, 0.05])
-        return [CameraConfig("base_camera", pose, 128, 128, np.pi / 2, 0.01, 100)]
-
-    @property
-    def _default_human_render_camera_configs(self) -> CameraConfig:
-        pose = sapien_utils.look_at(eye=[-0.2, 0.6, 0.45], target=[0.12, 0.0, 0.08])
-        return CameraConfig("render_camera", pose, 512, 512, 1, 0.01, 100)
-
-    def _load_agent(self, options: dict[str, Any]) -> None:
-        super()._load_agent(options, sapien.Pose(p=[-0.615, 0, 0]))
+    # Cameras (world frame, m) and the dense reward's largest value (see TableTopTask).
+    base_camera_eye = (-0.3, 0.0, 0.6)
+    base_camera_target = (0.1, 0.0, 0.05)
+    render_camera_eye = (-0.2, 0.6, 0.45)
+    render_camera_target = (0.12, 0.0, 0.08)
+    max_dense_reward = 6.0
 
     def _load_scene(self, options: dict[str, Any]) -> None:
-        self.table_scene = TableSceneBuilder(self, robot_init_qpos_noise=self.robot_init_qpos_noise)
-        self.table_scene.build()
+        super()._load_scene(options)
         self.box = self._build_box()
         self.cupboard = self._build_cupboard()
         self._robot_links = list(self.agent.robot.get_links())
@@ -196,9 +170,9 @@ class PutBoxInCupboardEnv(BaseEnv):  # type: ignore[misc]  # BaseEnv is untyped
         return builder.build_kinematic(name="cupboard")
 
     def _initialize_episode(self, env_idx: torch.Tensor, options: dict[str, Any]) -> None:
+        super()._initialize_episode(env_idx, options)
         with torch.device(self.device):
             b = len(env_idx)
-            self.table_scene.initialize(env_idx)
             rest = torch.tensor(self.rest_qpos)
             qpos = rest + torch.randn((b, 9)) * self.robot_init_qpos_noise
             qpos[:, -2:] = 0.04
@@ -266,16 +240,13 @@ class PutBoxInCupboardEnv(BaseEnv):  # type: ignore[misc]  # BaseEnv is untyped
             "robot_cupboard_contact": contact,
         }
 
-    def _get_obs_extra(self, info: dict[str, Any]) -> dict[str, torch.Tensor]:
-        obs = dict(tcp_pose=self.agent.tcp.pose.raw_pose)
-        if "state" in self.obs_mode:
-            obs.update(
-                box_pose=self.box.pose.raw_pose,
-                cupboard_pose=self.cupboard.pose.raw_pose,
-                tcp_to_box_pos=self.box.pose.p - self.agent.tcp.pose.p,
-                box_to_shelf_pos=self.cupboard.pose.p - self.box.pose.p,
-            )
-        return obs
+    def _get_obs_task_state(self, info: dict[str, Any]) -> dict[str, torch.Tensor]:
+        return dict(
+            box_pose=self.box.pose.raw_pose,
+            cupboard_pose=self.cupboard.pose.raw_pose,
+            tcp_to_box_pos=self.box.pose.p - self.agent.tcp.pose.p,
+            box_to_shelf_pos=self.cupboard.pose.p - self.box.pose.p,
+        )
 
     def compute_dense_reward(
         self, obs: Any, action: torch.Tensor, info: dict[str, Any]
@@ -291,13 +262,8 @@ class PutBoxInCupboardEnv(BaseEnv):  # type: ignore[misc]  # BaseEnv is untyped
         upright = info["is_box_upright"].float()
         reward = reward + info["is_box_inside"].float() * upright * (2 - is_grasped)
         reward = reward - info["robot_cupboard_contact"].float()
-        reward[info["success"]] = 6.0
+        reward[info["success"]] = self.max_dense_reward
         return reward
-
-    def compute_normalized_dense_reward(
-        self, obs: Any, action: torch.Tensor, info: dict[str, Any]
-    ) -> torch.Tensor:
-        return self.compute_dense_reward(obs=obs, action=action, info=info) / 6.0
 
 
 @register_adapter

@@ -13,18 +13,12 @@ from __future__ import annotations
 import math
 from typing import Any
 
-import numpy as np
 import sapien
 import sapien.physx
 import sapien.render
 import torch
-from mani_skill.agents.robots import Panda
-from mani_skill.envs.sapien_env import BaseEnv
-from mani_skill.sensors.camera import CameraConfig
-from mani_skill.utils import sapien_utils
 from mani_skill.utils.geometry.rotation_conversions import quaternion_apply
 from mani_skill.utils.registration import register_env
-from mani_skill.utils.scene_builder.table import TableSceneBuilder
 from mani_skill.utils.structs.actor import Actor
 from mani_skill.utils.structs.pose import Pose
 
@@ -35,13 +29,14 @@ from lgrl.envs.scene import ObjectFrames, Role, SceneDescription, SceneObject
 from lgrl.envs.state import TaskState
 from lgrl.geometry import yaw_to_quat
 from lgrl.planning.schemas import LGRL_REFERENCE_PROVENANCE
+from lgrl.tasks.base import TableTopTask
 
 # SAPIEN cylinders lie along their local x-axis; this rotation (90 deg about y) stands them up.
 _X_TO_Z = sapien.Pose(q=[math.cos(math.pi / 4), 0.0, math.sin(math.pi / 4), 0.0])
 
 
 @register_env("TakeLidOffSaucepan-v1", max_episode_steps=50)
-class TakeLidOffSaucepanEnv(BaseEnv):  # type: ignore[misc]  # BaseEnv is untyped
+class TakeLidOffSaucepanEnv(TableTopTask):
     """**Task Description:**
     Take the lid off a saucepan: grasp the knob on top of the lid with the Panda robot and lift the
     lid off the pan's rim. The saucepan (a pot with a side handle) is fixed to the table; the lid is
@@ -64,9 +59,6 @@ class TakeLidOffSaucepanEnv(BaseEnv):  # type: ignore[misc]  # BaseEnv is untype
     - the lid is at least ``lift_height`` (0.05 m) above its resting height on the rim, and
     - the robot is grasping the lid (``agent.is_grasping(lid)``)
     """
-
-    SUPPORTED_ROBOTS = ["panda"]
-    agent: Panda
 
     # Saucepan (pot + handle), all in metres.
     pan_radius: float = 0.09
@@ -92,37 +84,22 @@ class TakeLidOffSaucepanEnv(BaseEnv):  # type: ignore[misc]  # BaseEnv is untype
     pan_spawn_center: tuple[float, float] = (0.0, 0.0)
     pan_spawn_half_size: float = 0.1
     lid_yaw_noise: float = math.pi / 12
+    # Cameras (world frame, m) and the dense reward's largest value (see TableTopTask).
+    base_camera_eye = (0.3, 0.0, 0.6)
+    base_camera_target = (-0.1, 0.0, 0.1)
+    render_camera_eye = (0.6, 0.7, 0.6)
+    render_camera_target = (0.0, 0.0, 0.2)
+    max_dense_reward = 5.0
 
-    def __init__(
-        self,
-        *args: Any,
-        robot_uids: str = "panda",
-        robot_init_qpos_noise: float = 0.02,
-        **kwargs: Any,
-    ) -> None:
-        self.robot_init_qpos_noise = robot_init_qpos_noise
+    def __init__(self, *args: Any, **kwargs: Any) -> None:
         self.knob_offset_z = self.lid_thickness / 2 + self.knob_height / 2
         self.knob_offset = (0.0, 0.0, self.knob_offset_z)
         self.knob_top_z = self.lid_thickness / 2 + self.knob_height
         self.lid_rest_height = self.pan_height + self.lid_thickness / 2
-        super().__init__(*args, robot_uids=robot_uids, **kwargs)
-
-    @property
-    def _default_sensor_configs(self) -> list[CameraConfig]:
-        pose = sapien_utils.look_at(eye=[0.3, 0.0, 0.6], target=[-0.1, 0.0, 0.1])
-        return [CameraConfig("base_camera", pose, 128, 128, np.pi / 2, 0.01, 100)]
-
-    @property
-    def _default_human_render_camera_configs(self) -> CameraConfig:
-        pose = sapien_utils.look_at(eye=[0.6, 0.7, 0.6], target=[0.0, 0.0, 0.2])
-        return CameraConfig("render_camera", pose, 512, 512, 1, 0.01, 100)
-
-    def _load_agent(self, options: dict[str, Any]) -> None:
-        super()._load_agent(options, sapien.Pose(p=[-0.615, 0, 0]))
+        super().__init__(*args, **kwargs)
 
     def _load_scene(self, options: dict[str, Any]) -> None:
-        self.table_scene = TableSceneBuilder(self, robot_init_qpos_noise=self.robot_init_qpos_noise)
-        self.table_scene.build()
+        super()._load_scene(options)
         self.saucepan = self._build_saucepan()
         self.lid = self._build_lid()
 
@@ -190,10 +167,9 @@ class TakeLidOffSaucepanEnv(BaseEnv):  # type: ignore[misc]  # BaseEnv is untype
         return builder.build(name="lid")
 
     def _initialize_episode(self, env_idx: torch.Tensor, options: dict[str, Any]) -> None:
+        super()._initialize_episode(env_idx, options)
         with torch.device(self.device):
             b = len(env_idx)
-            self.table_scene.initialize(env_idx)
-
             xyz = torch.zeros((b, 3))
             xyz[:, :2] = (torch.rand((b, 2)) * 2 - 1) * self.pan_spawn_half_size
             xyz[:, 0] += self.pan_spawn_center[0]
@@ -228,16 +204,13 @@ class TakeLidOffSaucepanEnv(BaseEnv):  # type: ignore[misc]  # BaseEnv is untype
             "lid_lift": lid_lift,
         }
 
-    def _get_obs_extra(self, info: dict[str, Any]) -> dict[str, torch.Tensor]:
-        obs = dict(tcp_pose=self.agent.tcp.pose.raw_pose)
-        if "state" in self.obs_mode:
-            knob_pos = self.knob_pos
-            obs.update(
-                lid_pose=self.lid.pose.raw_pose,
-                knob_pos=knob_pos,
-                tcp_to_knob_pos=knob_pos - self.agent.tcp.pose.p,
-            )
-        return obs
+    def _get_obs_task_state(self, info: dict[str, Any]) -> dict[str, torch.Tensor]:
+        knob_pos = self.knob_pos
+        return dict(
+            lid_pose=self.lid.pose.raw_pose,
+            knob_pos=knob_pos,
+            tcp_to_knob_pos=knob_pos - self.agent.tcp.pose.p,
+        )
 
     def compute_dense_reward(
         self, obs: Any, action: torch.Tensor, info: dict[str, Any]
@@ -248,13 +221,8 @@ class TakeLidOffSaucepanEnv(BaseEnv):  # type: ignore[misc]  # BaseEnv is untype
         reward = reward + is_grasped
         lift_fraction = torch.clamp(info["lid_lift"] / self.lift_height, 0.0, 1.0)
         reward = reward + 2 * lift_fraction * is_grasped
-        reward[info["success"]] = 5.0
+        reward[info["success"]] = self.max_dense_reward
         return reward
-
-    def compute_normalized_dense_reward(
-        self, obs: Any, action: torch.Tensor, info: dict[str, Any]
-    ) -> torch.Tensor:
-        return self.compute_dense_reward(obs=obs, action=action, info=info) / 5.0
 
 
 @register_adapter

@@ -20,13 +20,8 @@ import sapien
 import sapien.physx
 import sapien.render
 import torch
-from mani_skill.agents.robots import Panda
-from mani_skill.envs.sapien_env import BaseEnv
-from mani_skill.sensors.camera import CameraConfig
-from mani_skill.utils import sapien_utils
 from mani_skill.utils.geometry.rotation_conversions import quaternion_apply
 from mani_skill.utils.registration import register_env
-from mani_skill.utils.scene_builder.table import TableSceneBuilder
 from mani_skill.utils.structs.actor import Actor
 from mani_skill.utils.structs.pose import Pose
 
@@ -37,6 +32,7 @@ from lgrl.envs.scene import ObjectFrames, Role, SceneDescription, SceneObject
 from lgrl.envs.state import TaskState
 from lgrl.geometry import normalize, quat_apply, quat_conjugate, yaw_to_quat
 from lgrl.planning.schemas import LGRL_REFERENCE_PROVENANCE
+from lgrl.tasks.base import TableTopTask
 
 # SAPIEN cylinders lie along their local x-axis; this rotation (90 deg about y) stands them up.
 _X_TO_Z = sapien.Pose(q=[math.cos(math.pi / 4), 0.0, math.sin(math.pi / 4), 0.0])
@@ -52,7 +48,7 @@ _SIDE_TILT = math.radians(_SIDE_TILT_DEG)
 
 
 @register_env("TakeUmbrellaOutOfUmbrellaStand-v1", max_episode_steps=60)
-class TakeUmbrellaOutOfUmbrellaStandEnv(BaseEnv):  # type: ignore[misc]  # BaseEnv is untyped
+class TakeUmbrellaOutOfUmbrellaStandEnv(TableTopTask):
     """**Task Description:**
     Take the umbrella out of the umbrella stand: grasp the umbrella's handle with the Panda robot
     (from above or from the side, both work) and lift the umbrella until it is completely out of
@@ -82,9 +78,6 @@ class TakeUmbrellaOutOfUmbrellaStandEnv(BaseEnv):  # type: ignore[misc]  # BaseE
       (``stand_height`` = 0.10 m), and
     - the robot is grasping the umbrella (``agent.is_grasping(umbrella)``)
     """
-
-    SUPPORTED_ROBOTS = ["panda"]
-    agent: Panda
 
     # Stand (square tube), metres.
     stand_height: float = 0.10  # top of the walls above the table
@@ -119,38 +112,20 @@ class TakeUmbrellaOutOfUmbrellaStandEnv(BaseEnv):  # type: ignore[misc]  # BaseE
         0.04,
     )
     umbrella_xy_noise: float = 0.003
-
-    def __init__(
-        self,
-        *args: Any,
-        robot_uids: str = "panda",
-        robot_init_qpos_noise: float = 0.02,
-        **kwargs: Any,
-    ) -> None:
-        self.robot_init_qpos_noise = robot_init_qpos_noise
-        super().__init__(*args, robot_uids=robot_uids, **kwargs)
+    # Cameras (world frame, m) and the dense reward's largest value (see TableTopTask).
+    base_camera_eye = (0.3, 0.0, 0.6)
+    base_camera_target = (-0.1, 0.0, 0.1)
+    render_camera_eye = (0.6, 0.7, 0.6)
+    render_camera_target = (0.0, 0.0, 0.2)
+    max_dense_reward = 5.0
 
     @property
     def handle_center_z(self) -> float:
         """Height of the handle's centre along the umbrella's axis, from its bottom."""
         return (self.handle_bottom_z + self.length) / 2
 
-    @property
-    def _default_sensor_configs(self) -> list[CameraConfig]:
-        pose = sapien_utils.look_at(eye=[0.3, 0.0, 0.6], target=[-0.1, 0.0, 0.1])
-        return [CameraConfig("base_camera", pose, 128, 128, np.pi / 2, 0.01, 100)]
-
-    @property
-    def _default_human_render_camera_configs(self) -> CameraConfig:
-        pose = sapien_utils.look_at(eye=[0.6, 0.7, 0.6], target=[0.0, 0.0, 0.2])
-        return CameraConfig("render_camera", pose, 512, 512, 1, 0.01, 100)
-
-    def _load_agent(self, options: dict[str, Any]) -> None:
-        super()._load_agent(options, sapien.Pose(p=[-0.615, 0, 0]))
-
     def _load_scene(self, options: dict[str, Any]) -> None:
-        self.table_scene = TableSceneBuilder(self, robot_init_qpos_noise=self.robot_init_qpos_noise)
-        self.table_scene.build()
+        super()._load_scene(options)
         self.stand = self._build_stand()
         self.umbrella = self._build_umbrella()
 
@@ -211,9 +186,9 @@ class TakeUmbrellaOutOfUmbrellaStandEnv(BaseEnv):  # type: ignore[misc]  # BaseE
         return builder.build(name="umbrella")
 
     def _initialize_episode(self, env_idx: torch.Tensor, options: dict[str, Any]) -> None:
+        super()._initialize_episode(env_idx, options)
         with torch.device(self.device):
             b = len(env_idx)
-            self.table_scene.initialize(env_idx)
             # The same noise as TableSceneBuilder puts on ManiSkill's usual start pose.
             dof = len(self.robot_start_qpos)
             if self._enhanced_determinism:
@@ -268,17 +243,14 @@ class TakeUmbrellaOutOfUmbrellaStandEnv(BaseEnv):  # type: ignore[misc]  # BaseE
             "clearance": clearance,
         }
 
-    def _get_obs_extra(self, info: dict[str, Any]) -> dict[str, torch.Tensor]:
-        obs = dict(tcp_pose=self.agent.tcp.pose.raw_pose)
-        if "state" in self.obs_mode:
-            handle = self.handle_pos
-            obs.update(
-                umbrella_pose=self.umbrella.pose.raw_pose,
-                stand_pose=self.stand.pose.raw_pose,
-                handle_pos=handle,
-                tcp_to_handle_pos=handle - self.agent.tcp.pose.p,
-            )
-        return obs
+    def _get_obs_task_state(self, info: dict[str, Any]) -> dict[str, torch.Tensor]:
+        handle = self.handle_pos
+        return dict(
+            umbrella_pose=self.umbrella.pose.raw_pose,
+            stand_pose=self.stand.pose.raw_pose,
+            handle_pos=handle,
+            tcp_to_handle_pos=handle - self.agent.tcp.pose.p,
+        )
 
     def compute_dense_reward(
         self, obs: Any, action: torch.Tensor, info: dict[str, Any]
@@ -290,13 +262,8 @@ class TakeUmbrellaOutOfUmbrellaStandEnv(BaseEnv):  # type: ignore[misc]  # BaseE
         rise = info["bottom_height"] - self.floor_thickness
         needed = self.stand_height + self.clear_margin - self.floor_thickness
         reward = reward + 2 * torch.clamp(rise / needed, 0.0, 1.0) * is_grasped
-        reward[info["success"]] = 5.0
+        reward[info["success"]] = self.max_dense_reward
         return reward
-
-    def compute_normalized_dense_reward(
-        self, obs: Any, action: torch.Tensor, info: dict[str, Any]
-    ) -> torch.Tensor:
-        return self.compute_dense_reward(obs=obs, action=action, info=info) / 5.0
 
 
 @register_adapter
