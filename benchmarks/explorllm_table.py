@@ -10,7 +10,9 @@ long horizon (LettersToBowls) NO at 75k; rows ExploRLLM (epsilon 0.2), plain SAC
 the code policy alone (CaP-style, evaluated, not trained). Each cell is success over 50
 evaluation episodes and the low-level error rate; the held-out split and wall time are printed
 beside. Runs live under ``--runs``: a finished one (result.json) is read back, so the script can
-be stopped and started again (an unfinished one starts over: its crops buffer is not saved).
+be stopped and started again (an unfinished one starts over: its crops buffer is not saved). The
+same command in a second shell trains other rows at the same time (each run is claimed with
+``lgrl.bench.claim``); either prints the table once every row is finished.
 One seed; figures on a shared 2-core machine are noisy.
 """
 
@@ -23,7 +25,9 @@ from dataclasses import replace
 from pathlib import Path
 from typing import Any
 
+from lgrl.bench.claim import claim
 from lgrl.explorllm.train import ExplorllmConfig, ExplorllmTrainer, evaluate_policy
+from lgrl.fileio import atomic_write_text
 
 COLUMNS = {
     "SH-NO": ("PlaceLetterInBowl-v1", "NO", 25_000),
@@ -46,8 +50,23 @@ def train_row(cfg: ExplorllmConfig, out: Path) -> dict[str, Any]:
     finally:
         trainer.close()
     result["wall_s"] = time.perf_counter() - started
-    result_file.write_text(json.dumps(result, indent=2))
+    atomic_write_text(result_file, json.dumps(result, indent=2))
     return result
+
+
+def train_rows(rows: dict[Path, ExplorllmConfig]) -> dict[Path, dict[str, Any]]:
+    """Every row's result: first the rows no other process holds, then, waiting for each, the
+    ones another process was training."""
+    results: dict[Path, dict[str, Any]] = {}
+    for out, cfg in rows.items():
+        with claim(out.with_name(out.name + ".lock")) as mine:
+            if mine:
+                results[out] = train_row(cfg, out)
+    for out, cfg in rows.items():
+        if out not in results:
+            with claim(out.with_name(out.name + ".lock"), wait=True):
+                results[out] = train_row(cfg, out)
+    return results
 
 
 def cell(success: float, errors: float) -> str:
@@ -76,14 +95,21 @@ def main() -> None:
     base = replace(base, warmup_steps=budget(base.warmup_steps), eval_every=budget(args.eval_every))
     columns = COLUMNS if args.table == 1 else {"SH-NO": COLUMNS["SH-NO"]}
     epsilons = TABLE_1_EPSILONS if args.table == 1 else TABLE_2_EPSILONS
+    rows = {
+        args.runs / f"{name}-eps{eps:g}-s{args.seed}": replace(
+            base, task=task, layout=layout, steps=budget(steps), epsilon=eps
+        )
+        for eps in epsilons
+        for name, (task, layout, steps) in columns.items()
+    }
+    results = train_rows(rows)
     lines = ["| method | " + " | ".join(columns) + " |", "|---" * (len(columns) + 1) + "|"]
     notes = []
     for eps in epsilons:
         cells = []
-        for name, (task, layout, steps) in columns.items():
-            cfg = replace(base, task=task, layout=layout, steps=budget(steps), epsilon=eps)
+        for name in columns:
             out = args.runs / f"{name}-eps{eps:g}-s{args.seed}"
-            r = train_row(cfg, out)
+            r = results[out]
             cells.append(cell(r["success_rate"], r["low_level_error_rate"]))
             if args.table == 2:
                 cells[-1] += (
