@@ -99,6 +99,10 @@ def test_an_unknown_method_is_refused_with_what_is_valid(label: str, expected: s
         ({"steps_per_task": ["PegInsertionSide-v1=5"]}, "which is not in --tasks"),
         ({"steps_per_task": ["PickCube-v1=0"]}, "--steps-per-task PickCube-v1 must be >= 1"),
         ({"rlpd_utd": 0.0}, "--utd must be > 0"),
+        (
+            {"tasks": [PICK, STACK], "steps": None, "steps_per_task": ["PickCube-v1=5"]},
+            "no step budget for StackCube-v1",
+        ),
     ],
 )
 def test_bad_settings_are_one_line_errors(overrides: dict[str, object], expected: str) -> None:
@@ -124,6 +128,10 @@ def test_defaults_are_fig_3a_with_an_evaluation_every_tenth_of_a_task(tmp_path: 
     assert spec.eval_every == {PICK: 100, STACK: 300}
     assert (spec.eval_episodes, spec.final_eval_episodes, spec.seeds) == (20, 50, 1)
     assert spec.rlpd_utd == RLPD_UTD  # recorded as the number used, not as "the default"
+    per_task_only = build_spec(
+        tasks=None, methods=None, steps=None, steps_per_task=[f"{PICK}=30", f"{STACK}=50"]
+    )
+    assert per_task_only.steps == {PICK: 30, STACK: 50}
 
 
 def test_each_run_trains_its_method_on_the_benchmark_schedule(tmp_path: Path) -> None:
@@ -162,7 +170,7 @@ def test_other_settings_on_an_existing_benchmark_are_refused(
     assert main(["bench", "sample-efficiency", "--out", str(tmp_path / "none")]) == 2
     assert "holds no benchmark" in capsys.readouterr().err
     assert main([*argv, "--out", str(tmp_path / "x")]) == 2
-    assert "--steps is required" in capsys.readouterr().err
+    assert "no step budget for PickCube-v1: give --steps N" in capsys.readouterr().err
 
 
 # ---------------------------------------------------------------- report from synthetic runs

@@ -186,7 +186,7 @@ def build_spec(
     *,
     tasks: Sequence[str] | None,
     methods: Sequence[str] | None,
-    steps: int,
+    steps: int | None,
     steps_per_task: Sequence[str] = (),
     seeds: int = 1,
     eval_every: int | None = None,
@@ -205,7 +205,8 @@ def build_spec(
         raise InvalidOptionError(
             "llm-only is measured by the trained runs; add a trained method to --methods"
         )
-    _at_least("--steps", steps, 1)
+    if steps is not None:
+        _at_least("--steps", steps, 1)
     _at_least("--seeds", seeds, 1)
     _at_least("--eval-episodes", eval_episodes, 1)
     _at_least("--final-eval-episodes", final_eval_episodes, 1)
@@ -216,8 +217,14 @@ def build_spec(
         raise InvalidOptionError(f"--utd must be > 0, got {rlpd_utd:g}")
     from lgrl.train.methods import RLPD_UTD
 
-    per_task = {task: steps for task in task_list}
-    per_task.update(parse_steps_per_task(steps_per_task, task_list))
+    per_task = parse_steps_per_task(steps_per_task, task_list)
+    unbudgeted = [task for task in task_list if task not in per_task]
+    if unbudgeted and steps is None:
+        raise InvalidOptionError(
+            f"no step budget for {' '.join(unbudgeted)}: give --steps N (every task) or "
+            "--steps-per-task TASK=N for each (give only --out to continue a benchmark)"
+        )
+    per_task = {task: per_task.get(task, steps or 0) for task in task_list}
     return BenchSpec(
         tasks=task_list,
         methods=labels,

@@ -111,17 +111,12 @@ def run_sample_efficiency(args: argparse.Namespace) -> int:
         load_recorded,
         record_or_check,
     )
-    from lgrl.errors import InvalidOptionError
 
     bench = BenchDir(args.out)
     spec: BenchSpec
     if all(getattr(args, name) is None for name in SETTINGS):
         spec = load_recorded(bench)  # continue (or report) with the recorded settings
     else:
-        if args.steps is None:
-            raise InvalidOptionError(
-                "--steps is required to start a benchmark (give only --out to continue one)"
-            )
         spec = build_spec(
             tasks=args.tasks,
             methods=args.methods,
