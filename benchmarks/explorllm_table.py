@@ -59,12 +59,12 @@ def train_rows(rows: dict[Path, ExplorllmConfig]) -> dict[Path, dict[str, Any]]:
     ones another process was training."""
     results: dict[Path, dict[str, Any]] = {}
     for out, cfg in rows.items():
-        with claim(out.with_name(out.name + ".lock")) as mine:
+        with claim(out) as mine:
             if mine:
                 results[out] = train_row(cfg, out)
     for out, cfg in rows.items():
         if out not in results:
-            with claim(out.with_name(out.name + ".lock"), wait=True):
+            with claim(out, wait=True):
                 results[out] = train_row(cfg, out)
     return results
 

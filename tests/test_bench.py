@@ -377,7 +377,7 @@ def test_a_run_claimed_by_another_process_is_left_to_it(
     monkeypatch.setattr(runner, "train_run", train_run)
     # A lock held on another open file is what a second benchmark process holds (flock locks
     # belong to the open file, not to the process).
-    with claim(bench.claim(bench.run(PICK, "lgrl-td3", 0))) as held:
+    with claim(bench.run(PICK, "lgrl-td3", 0)) as held:
         assert held
         assert main(argv) == 0
     assert trained == ["td3-sparse"]

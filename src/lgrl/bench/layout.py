@@ -39,10 +39,5 @@ class BenchDir:
     def run(self, task: str, method: str, seed: int) -> Path:
         return self.root / "runs" / task / method / f"s{seed}"
 
-    def claim(self, run: Path) -> Path:
-        """The lock file of a run (or demo file): beside it, so a run directory holds only
-        what the trainer writes."""
-        return run.with_name(run.name + ".lock")
-
     def demos(self, task: str, n: int) -> Path:
         return self.root / "demos" / f"{task}-n{n}.npz"

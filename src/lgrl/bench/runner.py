@@ -97,7 +97,7 @@ def ensure_demos(spec: BenchSpec, bench: BenchDir) -> dict[tuple[str, int], Path
             if method.demos is None or (task, method.demos) in files:
                 continue
             path = bench.demos(task, method.demos)
-            with claim(bench.claim(path), wait=True):  # a second process waits, then reuses
+            with claim(path, wait=True):  # a second process waits, then reuses
                 if not path.exists():
                     _say(f"making {method.demos} demos of {task} for {method.label}: {path}")
                     make_demos(task, method.demos, path)
@@ -135,7 +135,7 @@ def run_bench(
     runs = planned_runs(spec, bench)
     counts: dict[State, int] = {"done": 0, "resume": 0, "start": 0, "busy": 0}
     for i, run in enumerate(runs, start=1):
-        with claim(bench.claim(run.path)) as mine:
+        with claim(run.path) as mine:
             state: State = run.state if mine else "busy"  # read once claimed: it may be done now
             counts[state] += 1
             _say(
