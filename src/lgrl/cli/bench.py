@@ -49,7 +49,8 @@ def register(
         "motion-planned demonstrations made once per task into DIR/demos/). Re-running the "
         "same command skips finished runs and resumes checkpointed ones; the same command in a "
         "second shell trains another run at the same time (each run is claimed by the process "
-        "training it); other settings on an existing DIR are refused. With only --out, DIR's recorded settings are used.",
+        "training it); other settings on an existing DIR are refused. With only --out, DIR's "
+        "recorded settings are used.",
     )
     subcommand_task_module_option(se)
     se.add_argument("--tasks", nargs="+", metavar="TASK", help="default: PickCube-v1 StackCube-v1")
