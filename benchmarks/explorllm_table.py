@@ -99,8 +99,9 @@ def main() -> None:
         args.runs / f"{name}-eps{eps:g}-s{args.seed}": replace(
             base, task=task, layout=layout, steps=budget(steps), epsilon=eps
         )
-        for eps in epsilons
+        # Column by column: both epsilons of SH-NO first, so two processes finish a column together.
         for name, (task, layout, steps) in columns.items()
+        for eps in epsilons
     }
     results = train_rows(rows)
     lines = ["| method | " + " | ".join(columns) + " |", "|---" * (len(columns) + 1) + "|"]

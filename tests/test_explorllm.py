@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+from collections.abc import Callable
 
 import numpy as np
 import pytest
@@ -26,15 +27,39 @@ from lgrl.explorllm.perception import NoisyGroundTruthDetector, crop_around, pix
 LAYOUT = ObjectLayout(max_objects=4, crop_pixels=8)
 
 
-def _observation(batch: int, target: torch.Tensor) -> ObjectObservation:
+def _observation(
+    batch: int, target: torch.Tensor, destination: torch.Tensor | int = 3
+) -> ObjectObservation:
+    """Random crops and positions; "put slot ``target`` into slot ``destination``"."""
     m = LAYOUT.max_objects
     command = torch.zeros(batch, m, m)
-    command[torch.arange(batch), target, 3] = 1.0  # "put slot target into slot 3"
+    command[torch.arange(batch), target, destination] = 1.0
     valid = torch.tensor([True, True, True, False]).expand(batch, m)
     return ObjectObservation(
         torch.rand(batch, m, 4, 8, 8), torch.rand(batch, m, 2), torch.zeros(batch, m, 2),
-        command, valid, torch.zeros(batch, 1),
+        command, valid, torch.zeros(batch, 1), torch.zeros(batch, m),
     )  # fmt: skip
+
+
+def _train_bandit(
+    make: Callable[[int], tuple[ObjectObservation, torch.Tensor]],
+    reward_of: Callable[[torch.Tensor, torch.Tensor, torch.Tensor], torch.Tensor],
+    steps: int = 400,
+) -> HybridSACAgent:
+    """A hybrid SAC agent trained on one-step episodes: ``make(batch)`` gives observations and
+    each one's rewarded slot, ``reward_of(slot, discrete, residual)`` the reward."""
+    torch.manual_seed(0)
+    cfg = HybridSACConfig(learning_starts=64, batch_size=32, lr=1e-3)
+    agent = HybridSACAgent(LAYOUT, cfg, seed=0)
+    for _ in range(steps):
+        observation, slot = make(8)
+        obs = LAYOUT.pack(observation)
+        discrete, residual = agent.act(obs)
+        reward = reward_of(slot, discrete, residual)
+        agent.observe(obs, discrete, residual, reward, obs, torch.ones(8, dtype=torch.bool))
+        if agent.ready_to_update():
+            agent.update()
+    return agent
 
 
 def test_layout_round_trip() -> None:
@@ -76,19 +101,17 @@ def test_detector_noise_has_the_stated_scale() -> None:
 def test_hybrid_sac_learns_which_object_and_which_residual() -> None:
     """One-step bandit: reward for picking the slot the command names, more for a residual
     near (0.5, 0.5). SAC must get both the discrete and the continuous part right."""
-    torch.manual_seed(0)
-    cfg = HybridSACConfig(learning_starts=64, batch_size=32, lr=1e-3)
-    agent = HybridSACAgent(LAYOUT, cfg, seed=0)
-    for _ in range(400):
-        target = torch.randint(0, 3, (8,))
-        obs = LAYOUT.pack(_observation(8, target))
-        discrete, residual = agent.act(obs)
+
+    def make(batch: int) -> tuple[ObjectObservation, torch.Tensor]:
+        target = torch.randint(0, 3, (batch,))
+        return _observation(batch, target), target
+
+    def reward_of(target: torch.Tensor, discrete: torch.Tensor, residual: torch.Tensor):
         primitive, slot = LAYOUT.split_action(discrete)
         hit = (primitive == 0) & (slot == target)
-        reward = hit.float() * (1 - (residual - 0.5).abs().sum(-1)).clamp(min=0)
-        agent.observe(obs, discrete, residual, reward, obs, torch.ones(8, dtype=torch.bool))
-        if agent.ready_to_update():
-            agent.update()
+        return hit.float() * (1 - (residual - 0.5).abs().sum(-1)).clamp(min=0)
+
+    agent = _train_bandit(make, reward_of)
     target = torch.randint(0, 3, (200,))
     discrete, residual = agent.act(LAYOUT.pack(_observation(200, target)), deterministic=True)
     primitive, slot = LAYOUT.split_action(discrete)
@@ -97,6 +120,25 @@ def test_hybrid_sac_learns_which_object_and_which_residual() -> None:
     assert not bool(torch.isinf(discrete.float()).any())
     # Padding slots are never chosen.
     assert bool((slot != 3).all())
+
+
+def test_hybrid_sac_learns_to_place_on_the_slot_the_command_puts_something_into() -> None:
+    """One-step bandit: slot 0 goes into slot 1 or 2 (random); placing on that destination pays.
+    The destination's own token must know that the command names it: attention is blind to slot
+    order, so without each token's index and the command's column this stays at chance (0.5)."""
+
+    def make(batch: int) -> tuple[ObjectObservation, torch.Tensor]:
+        destination = torch.randint(1, 3, (batch,))
+        return _observation(batch, torch.zeros(batch, dtype=torch.long), destination), destination
+
+    def reward_of(destination: torch.Tensor, discrete: torch.Tensor, residual: torch.Tensor):
+        primitive, slot = LAYOUT.split_action(discrete)
+        return ((primitive == 1) & (slot == destination)).float()
+
+    agent = _train_bandit(make, reward_of)
+    observation, destination = make(200)
+    primitive, slot = LAYOUT.split_action(agent.act(LAYOUT.pack(observation), True)[0])
+    assert float(((primitive == 1) & (slot == destination)).float().mean()) > 0.9
 
 
 def test_hybrid_sac_checkpoint_round_trip() -> None:

@@ -2,8 +2,8 @@
 
 Observation (per env): for each of ``M`` object slots an RGB-D crop around its detection
 (4 x C x C), the detected xy, its kind (letter / bowl), the interpreted command's flags (this slot
-row: slot i goes into slot j) and a validity bit; plus the gripper state (holding
-or not). Action: a discrete choice ``k * M + i`` (primitive k in {pick, place}, object slot i) and
+row: slot i goes into slot j), whether the cup holds this object, and a validity bit; plus the
+gripper state (holding or not). Action: a discrete choice ``k * M + i`` (primitive k in {pick, place}, object slot i) and
 a residual xy offset in [-1, 1]^2, scaled by the crop radius, from the detected position.
 
 One flat float tensor per observation keeps :class:`lgrl.rl.buffers.ReplayBuffer` unchanged;
@@ -31,6 +31,7 @@ class ObjectObservation(NamedTuple):
     command: Tensor  # (B, M, M) 0/1: row i one-hot at j = "put slot i into slot j" (else zeros)
     valid: Tensor  # (B, M) bool: slots past the scene's objects are padding
     gripper: Tensor  # (B, 1) 1 while holding an object
+    held: Tensor  # (B, M) 1 on the slot the cup holds (the place primitive moves that object)
 
 
 @dataclass(frozen=True)
@@ -47,7 +48,7 @@ class ObjectLayout:
 
     @property
     def slot_size(self) -> int:
-        return self.crop_size + 2 + len(KINDS) + self.max_objects + 1
+        return self.crop_size + 2 + len(KINDS) + self.max_objects + 2
 
     @property
     def obs_dim(self) -> int:
@@ -66,6 +67,7 @@ class ObjectLayout:
                 obs.positions,
                 obs.kinds,
                 obs.command,
+                obs.held.unsqueeze(-1),
                 obs.valid.unsqueeze(-1).to(obs.positions.dtype),
             ],
             dim=-1,
@@ -85,8 +87,9 @@ class ObjectLayout:
             positions=slots[..., c : c + 2],
             kinds=slots[..., c + 2 : c + 2 + k],
             command=slots[..., c + 2 + k : c + 2 + k + f],
-            valid=slots[..., c + 2 + k + f] > 0.5,
+            valid=slots[..., c + 2 + k + f + 1] > 0.5,
             gripper=flat[:, -1:],
+            held=slots[..., c + 2 + k + f],
         )
 
     def split_action(self, discrete: Tensor) -> tuple[Tensor, Tensor]:

@@ -2,7 +2,10 @@
 
 The trunk turns each object slot (crop + detected position + kind + command flags + gripper state)
 into a token and lets tokens attend to each other, so a head reading the O's token also knows
-where the red bowl is. Heads act per token: the actor gives, for each primitive on each slot, a
+where the red bowl is. The command names slots by index, so each token also carries its own index
+and the command's column (what goes into this slot) as well as its row (where this slot goes):
+attention alone is blind to order, and without them a bowl could not tell that it is the one the
+command names. Heads act per token: the actor gives, for each primitive on each slot, a
 logit and a Gaussian over the residual xy; a critic scores (token, primitive, residual).
 """
 
@@ -44,7 +47,8 @@ class ObjectTrunk(nn.Module):
         super().__init__()
         self.layout = layout
         self.crop = CropEncoder(layout, width)
-        extra = 2 + len(KINDS) + layout.max_objects + 1
+        # position, kind, identity, command row and column, held flag, gripper
+        extra = 2 + len(KINDS) + 3 * layout.max_objects + 2
         self.token = nn.Sequential(nn.Linear(width + extra, width), nn.ReLU())
         self.attention = nn.MultiheadAttention(width, heads, batch_first=True)
         self.norm = nn.LayerNorm(width)
@@ -55,13 +59,17 @@ class ObjectTrunk(nn.Module):
         batch, m = obs.valid.shape
         crop_features = self.crop(obs.crops.reshape(batch * m, *obs.crops.shape[2:]))
         gripper = obs.gripper.unsqueeze(1).expand(batch, m, 1)
+        identity = torch.eye(m, device=flat.device).expand(batch, m, m)
         tokens = self.token(
             torch.cat(
                 [
                     crop_features.reshape(batch, m, -1),
                     obs.positions,
                     obs.kinds,
+                    identity,
                     obs.command,
+                    obs.command.transpose(1, 2),
+                    obs.held.unsqueeze(-1),
                     gripper,
                 ],
                 dim=-1,

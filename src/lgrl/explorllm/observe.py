@@ -122,6 +122,8 @@ class ObservationBuilder:
             command=onehot,
             valid=torch.ones(b, m, dtype=torch.bool),
             gripper=holding.float().unsqueeze(-1),
+            held=torch.nn.functional.one_hot(held.clamp(min=0), m).float()
+            * holding.float().unsqueeze(-1),
         )
         return Perceived(self.layout.pack(packed), detected, crops, holding, held, command)
 
