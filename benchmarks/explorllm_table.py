@@ -4,10 +4,12 @@
     .venv/bin/python benchmarks/explorllm_table.py --table 2       # Table II: epsilon sweep, SH-NO
     .venv/bin/python benchmarks/explorllm_table.py --scale 0.001 --eval-every 50000 --eval-episodes 2 --candidate-episodes 1  # smoke
 
-Table II (``--table 2``): success and training return (mean over the run's evaluation intervals,
-and over the last one) for each epsilon on SH-NO. Table I columns: short horizon (PlaceLetterInBowl) NO and AO at 25k steps after the 20k warm-up,
-long horizon (LettersToBowls) NO at 75k; rows ExploRLLM (epsilon 0.2), plain SAC (epsilon 0) and
-the code policy alone (CaP-style, evaluated, not trained). Each cell is success over 50
+Table II (``--table 2``): success and training return (mean over the run's evaluation
+intervals, and over the last one) for each epsilon on SH-NO. Table I columns: short horizon
+(PlaceLetterInBowl) NO and AO at 25k steps after the 20k warm-up, long horizon (LettersToBowls)
+NO at 75k; rows ExploRLLM (epsilon 0.2), plain SAC (epsilon 0) and the code policy alone
+(evaluated, not trained), open loop as a Code-as-Policies program runs (one pick and one place
+per move) and closed loop (retrying within the step limit). Each cell is success over 50
 evaluation episodes and the low-level error rate; the held-out split and wall time are printed
 beside. Runs live under ``--runs``: a finished one (result.json) is read back, so the script can
 be stopped and started again (an unfinished one starts over: its crops buffer is not saved). The
@@ -36,6 +38,11 @@ COLUMNS = {
 }
 TABLE_1_EPSILONS = (0.2, 0.0)
 TABLE_2_EPSILONS = (0.0, 0.2, 0.5, 0.9)
+#: The code policy alone (evaluated, not trained), as ``lgrl eval --policy`` names it.
+CODE_ROWS = {
+    "cap": "code policy alone, open loop (CaP-style)",
+    "code": "code policy alone, closed loop",
+}
 
 
 def train_row(cfg: ExplorllmConfig, out: Path) -> dict[str, Any]:
@@ -125,11 +132,20 @@ def main() -> None:
         label = "plain SAC (epsilon 0)" if eps == 0 else f"ExploRLLM (epsilon {eps:g})"
         lines.append(f"| {label} | " + " | ".join(cells) + " |")
     if args.table == 1:
-        cells = []
-        for task, layout, _ in columns.values():
-            r = evaluate_policy(task, "code", base.eval_episodes, 20_000 + args.seed, layout)
-            cells.append(cell(r["success_rate"], r["low_level_error_rate"]))
-        lines.append("| code policy alone (CaP-style) | " + " | ".join(cells) + " |")
+        for policy, label in CODE_ROWS.items():
+            cells = []
+            for name, (task, layout, _) in columns.items():
+                r, held = (
+                    evaluate_policy(
+                        task, policy, base.eval_episodes, 20_000 + args.seed, layout, split
+                    )
+                    for split in ("train", "heldout")
+                )
+                cells.append(cell(r["success_rate"], r["low_level_error_rate"]))
+                notes.append(
+                    f"{name} {label}: held-out {cell(held['success_rate'], held['low_level_error_rate'])}"
+                )
+            lines.append(f"| {label} | " + " | ".join(cells) + " |")
     print("\n".join(lines))
     print("\n".join(f"- {n}" for n in notes))
 

@@ -296,3 +296,19 @@ def test_the_read_instruction_matches_the_task_and_crops_hold_their_objects(task
             assert perceived.flat.shape == (1, builder.layout.obs_dim)
     finally:
         env.close()
+
+
+@pytest.mark.sim
+@pytest.mark.parametrize(("task", "moves"), [("PlaceLetterInBowl-v1", 1), ("LettersToBowls-v1", 3)])
+def test_the_open_loop_code_policy_calls_one_pick_and_one_place_per_move(
+    task: str, moves: int
+) -> None:
+    """'cap' runs the code as a CaP program: it never retries, so it never takes more than two
+    primitives per commanded move, and it cannot beat the closed-loop code on the same episodes."""
+    from lgrl.explorllm.train import evaluate_policy
+
+    cap = evaluate_policy(task, "cap", episodes=6, seed=0)
+    closed = evaluate_policy(task, "code", episodes=6, seed=0)
+    assert cap["mean_steps"] <= 2 * moves
+    assert cap["success_rate"] <= closed["success_rate"]
+    assert cap["picks"] <= moves * cap["episodes"]

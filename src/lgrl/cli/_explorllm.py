@@ -175,14 +175,14 @@ def add_eval_options(p: argparse.ArgumentParser) -> None:
 
 
 def evaluate(args: argparse.Namespace) -> int:
-    """``lgrl eval TASK --policy code|RUN_DIR`` on a tabletop task."""
+    """``lgrl eval TASK --policy code|cap|RUN_DIR`` on a tabletop task."""
     from lgrl.errors import InvalidOptionError
     from lgrl.explorllm.train import evaluate_policy
 
     if args.policy == "base":
         raise InvalidOptionError(
-            f"{args.task} has no LGRL base policy: use --policy code (the code policy alone) or "
-            "a run directory"
+            f"{args.task} has no LGRL base policy: use --policy code or cap (the code policy "
+            "alone, closed or open loop) or a run directory"
         )
     for flag, value in (("--alternative", args.alternative), ("--plan", args.plan),
                         ("--video", args.video), ("--episode-steps", args.episode_steps)):  # fmt: skip

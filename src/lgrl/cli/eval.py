@@ -43,7 +43,9 @@ def register(
         "--policy",
         required=True,
         help="'base' or a run directory from 'lgrl train'; on the ExploRLLM tasks 'code' (the "
-        "LLM code policy alone, the CaP-style baseline) or a run directory",
+        "LLM code policy alone, closed loop: it retries within the task's step limit), 'cap' (the "
+        "same code run open loop, as a Code-as-Policies program: one pick and one place per "
+        "commanded move) or a run directory",
     )
     p.add_argument("--episodes", type=int, default=50)
     p.add_argument("--seed", type=int, default=0)

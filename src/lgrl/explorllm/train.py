@@ -111,21 +111,41 @@ class EvalResult:
         return {f"{prefix}{k}": float(v) for k, v in asdict(self).items()}
 
 
+#: ``lgrl eval --policy`` names of the code policy alone: 'code' acts closed loop (it sees a
+#: failed pick and picks again) up to the task's step limit; 'cap' runs it open loop, as a
+#: Code-as-Policies program does (see :func:`run_episodes`).
+CODE_POLICIES = ("code", "cap")
+
+
 def run_episodes(
-    env: Any, builder: ObservationBuilder, actor: Actor, episodes: int, seed: int
+    env: Any,
+    builder: ObservationBuilder,
+    actor: Actor,
+    episodes: int,
+    seed: int,
+    open_loop: bool = False,
 ) -> EvalResult:
-    """``episodes`` episodes from reset seeds ``seed, seed + 1, ...`` under ``actor``."""
+    """``episodes`` episodes from reset seeds ``seed, seed + 1, ...`` under ``actor``.
+
+    ``open_loop`` scores the actor as a program that never looks back: one pick and one place per
+    move of the command, and the episode is over at the first pick that attached nothing. On
+    these tasks that is where an open-loop program's episode is lost (it would go on placing air,
+    and the letter it missed never reaches its bowl), so the success is the program's."""
     successes, picks, failed, lengths = 0, 0, 0, []
     for episode in range(episodes):
         obs, _ = env.reset(seed=seed + episode)
+        limit = 10_000
         for t in range(1, 10_000):
             perceived = builder.perceive(obs)
+            if t == 1 and open_loop:
+                limit = 2 * int((perceived.command >= 0).sum())
             discrete, residual, _ = actor(perceived)
             action = builder.to_env_action(perceived, discrete, residual)
             picks += int((action[:, 0] < 0.5).sum())
             obs, _, terminated, truncated, info = env.step(action)
-            failed += int(info["last_pick_failed"].sum())
-            if bool(terminated.any() | truncated.any()):
+            missed = int(info["last_pick_failed"].sum())
+            failed += missed
+            if bool(terminated.any() | truncated.any()) or t >= limit or (open_loop and missed):
                 successes += int(info["success"].any())
                 lengths.append(t)
                 break
@@ -358,19 +378,21 @@ def evaluate_policy(
     layout: str | None = None,
     split: str | None = None,
 ) -> dict[str, Any]:
-    """Evaluate ``policy`` ('code': the code policy alone, the CaP-style baseline; else a run
-    directory's actor) on ``episodes`` seeded episodes."""
-    cfg = ExplorllmConfig(task=task) if policy == "code" else config_from_run(policy, task)
+    """Evaluate ``policy`` (one of :data:`CODE_POLICIES`: the code policy alone, closed or open
+    loop; else a run directory's actor) on ``episodes`` seeded episodes."""
+    code_alone = policy in CODE_POLICIES
+    cfg = ExplorllmConfig(task=task) if code_alone else config_from_run(policy, task)
     cfg.layout, cfg.split = layout or cfg.layout, split or cfg.split
     cfg.check()
     env = make_tabletop(task, cfg.layout, cfg.split)
     builder = ObservationBuilder(env.unwrapped, cfg.crop_radius, cfg.crop_pixels, seed=seed)
     extra: dict[str, Any] = {}
     try:
-        if policy == "code":
+        if code_alone:
             code, extra["code_candidates"] = choose_code_policy(cfg, env, builder)
             with code:
-                result = run_episodes(env, builder, code_actor(code), episodes, seed)
+                actor = code_actor(code)
+                result = run_episodes(env, builder, actor, episodes, seed, policy == "cap")
             extra["provenance"] = list(code.provenance)
         else:
             agent = HybridSACAgent(builder.layout, cfg.sac, seed=seed)
