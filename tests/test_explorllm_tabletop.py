@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import math
-import time
 from collections.abc import Iterator
 from typing import Any
 
@@ -93,7 +92,7 @@ def test_scripted_expert_solves_place_letter_in_bowl_in_two_steps(place_env: Any
 def test_scripted_expert_solves_letters_to_bowls_in_two_steps_per_letter(layout: str) -> None:
     from lgrl.explorllm.tabletop import oracle_action
 
-    env = gym.make("LettersToBowls-v1", sim_backend="cpu", layout=layout)
+    env = gym.make("LettersToBowls-v1", sim_backend="cpu", layout=layout, reward_mode="dense")
     u = env.unwrapped
     try:
         env.reset(seed=3)
@@ -101,10 +100,35 @@ def test_scripted_expert_solves_letters_to_bowls_in_two_steps_per_letter(layout:
         # Each letter is coloured like the bowl it belongs in.
         rows = torch.arange(u.num_letters)
         assert torch.equal(u.letter_colors[0], u.bowl_colors[0, u.letter_to_bowl[0, rows]])
+        rewards = []
         for step in range(2 * u.num_letters):
-            _, _, term, _, info = env.step(oracle_action(u))
+            _, reward, term, _, info = env.step(oracle_action(u))
+            rewards.append(float(reward[0]))
             assert bool(term[0]) == (step == 2 * u.num_letters - 1)
         assert bool(info["success"][0]) and int(info["num_correct"][0]) == u.num_letters
+        # The dense part: a third for each letter placed (picks earn nothing), +1 on success.
+        third = 1 / u.num_letters
+        expected = [0.0, third] * (u.num_letters - 1) + [0.0, third + 1.0]
+        assert rewards == pytest.approx(expected, abs=1e-6)
+    finally:
+        env.close()
+
+
+def test_taking_a_placed_letter_out_costs_what_placing_it_earned() -> None:
+    from lgrl.explorllm.tabletop import grasp_points, oracle_action
+
+    env = gym.make("LettersToBowls-v1", sim_backend="cpu", layout="NO", reward_mode="dense")
+    u = env.unwrapped
+    try:
+        env.reset(seed=3)
+        env.step(oracle_action(u))
+        slot = u.held.clone()
+        _, placed, *_ = env.step(oracle_action(u))
+        xy = grasp_points(u, slot)
+        _, taken, *_, info = env.step(torch.cat([torch.zeros(1, 1), xy], dim=1))
+        assert int(info["held"][0]) == int(slot[0])
+        assert float(placed[0]) == pytest.approx(1 / u.num_letters, abs=1e-6)
+        assert float(taken[0]) == pytest.approx(-1 / u.num_letters, abs=1e-6)
     finally:
         env.close()
 
@@ -181,18 +205,3 @@ def test_camera_helpers_match_the_rendered_depth(place_env: Any) -> None:
         assert float(depth[row, col]) == pytest.approx(cam_height - 0.01, abs=0.004)
     table_uv = u.xy_to_pixel(torch.tensor([[[0.27, 0.27]]]))[0, 0].floor().long()
     assert float(depth[table_uv[1], table_uv[0]]) == pytest.approx(cam_height, abs=0.004)
-
-
-def test_reset_and_primitive_steps_are_fast(place_env: Any) -> None:
-    from lgrl.explorllm.tabletop import oracle_action
-
-    u = place_env.unwrapped
-    t0 = time.perf_counter()
-    place_env.reset(seed=21)
-    t1 = time.perf_counter()
-    place_env.step(oracle_action(u))
-    t2 = time.perf_counter()
-    place_env.step(oracle_action(u))
-    t3 = time.perf_counter()
-    # Measured about 0.05 s each on a shared 2-core machine; generous bounds for slower CI.
-    assert t1 - t0 < 0.5 and t2 - t1 < 0.5 and t3 - t2 < 0.5

@@ -198,6 +198,6 @@ def evaluate(args: argparse.Namespace) -> int:
         print(
             f"{args.task} ({summary['layout']}, {summary['split']}) {args.policy}: success "
             f"{summary['success_rate']:.2f}, low-level error rate "
-            f"{summary['low_level_error_rate']:.2f} over {summary['episodes']} episodes"
+            f"{summary['low_level_error_rate']:.2f} over {int(summary['episodes'])} episodes"
         )
     return 0

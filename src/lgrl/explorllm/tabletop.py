@@ -339,6 +339,7 @@ class LetterTabletopEnv(BaseEnv):  # type: ignore[misc]  # BaseEnv is untyped
             self.low_level_errors = torch.zeros(n_envs, dtype=torch.long)
             self.last_pick_failed = torch.zeros(n_envs, dtype=torch.bool)
             self.last_invalid = torch.zeros(n_envs, dtype=torch.bool)
+            self.last_progress = torch.zeros(n_envs, dtype=torch.long)
             self.last_tip_height = torch.full((n_envs,), math.nan)
         idx = env_idx.cpu()
         b = len(idx)
@@ -348,6 +349,7 @@ class LetterTabletopEnv(BaseEnv):  # type: ignore[misc]  # BaseEnv is untyped
         self.low_level_errors[idx] = 0
         self.last_pick_failed[idx] = False
         self.last_invalid[idx] = False
+        self.last_progress[idx] = 0
 
         self.letter_ids[idx] = torch.rand(b, len(self.letter_names)).argsort(dim=1)[:, :n_l]
         self.bowl_colors[idx] = torch.rand(b, len(self.color_names)).argsort(dim=1)[:, :n_b]
@@ -619,8 +621,10 @@ class LetterTabletopEnv(BaseEnv):  # type: ignore[misc]  # BaseEnv is untyped
         mask = torch.ones(n, dtype=torch.bool) if env_mask is None else env_mask.cpu().bool()
         slot = self.held.clone()
         self.last_tip_height = torch.full((n,), math.nan)
+        placed_before = self.letters_placed()
         picked, pick_failed, invalid_pick = self._pick(xy, mask & (k == PICK))
         placed, invalid_place = self._place(xy, mask & (k != PICK))
+        self.last_progress = self.letters_placed() - placed_before
         slot = torch.where(picked, self.held, torch.where(placed, slot, torch.full_like(slot, -1)))
         self.last_pick_failed = pick_failed
         self.last_invalid = invalid_pick | invalid_place
@@ -864,15 +868,28 @@ class LetterTabletopEnv(BaseEnv):  # type: ignore[misc]  # BaseEnv is untyped
         state: dict[str, Any] = self.scene.get_sim_state()  # no agent, so no controller state
         return state
 
+    #: Reward for each letter the step brought into the bowl the command wants it in (taking one
+    #: out costs as much), divided by the number of letters; 0 where the command has one move, so
+    #: that its success is the only progress.
+    progress_reward = 0.0
+
+    def letters_placed(self) -> torch.Tensor:
+        """(N,) how many letters rest in the bowl the command wants them in; per task."""
+        raise NotImplementedError
+
     def compute_dense_reward(
         self, obs: Any, action: torch.Tensor, info: dict[str, Any]
     ) -> torch.Tensor:
-        """A simple stand-in for the paper's dense term: +1 on success, -0.1 for a failed suction,
-        -0.05 for an invalid primitive. The ExploRLLM layer may shape its own."""
+        """The paper's sparse plus dense reward: +1 on success; ``progress_reward`` shared over the
+        letters for each one the step put where the command wants it (a difference of potentials,
+        so putting a letter back and forth earns nothing); -0.1 for a failed suction, -0.05 for an
+        invalid primitive."""
         success: torch.Tensor = info["success"].float()
         failed: torch.Tensor = info["last_pick_failed"].float()
         invalid: torch.Tensor = info["last_invalid"].float()
-        return success - 0.1 * failed - 0.05 * invalid
+        progress: torch.Tensor = info["last_progress"].float() * self.progress_reward
+        progress = progress / self.num_letters
+        return success + progress - 0.1 * failed - 0.05 * invalid
 
     def compute_normalized_dense_reward(
         self, obs: Any, action: torch.Tensor, info: dict[str, Any]
@@ -886,6 +903,7 @@ class LetterTabletopEnv(BaseEnv):  # type: ignore[misc]  # BaseEnv is untyped
             "low_level_errors": self.low_level_errors.clone(),
             "last_pick_failed": self.last_pick_failed.clone(),
             "last_invalid": self.last_invalid.clone(),
+            "last_progress": self.last_progress.clone(),
         }
 
 
@@ -917,11 +935,13 @@ class PlaceLetterInBowlEnv(LetterTabletopEnv):
         color = self.color_name(self.bowl_colors[env, self.target_bowl[env]])
         return f"Pick the {letter} and place it in the {color} bowl"
 
-    def evaluate(self) -> dict[str, torch.Tensor]:
-        in_bowl = self.letter_in_bowl()
+    def letters_placed(self) -> torch.Tensor:
         rows = torch.arange(self.num_envs)
-        success = in_bowl[rows, self.target_letter] == self.target_bowl
-        return {"success": success, **self._common_info(in_bowl)}
+        return (self.letter_in_bowl()[rows, self.target_letter] == self.target_bowl).long()
+
+    def evaluate(self) -> dict[str, torch.Tensor]:
+        success = self.letters_placed() == 1
+        return {"success": success, **self._common_info(self.letter_in_bowl())}
 
 
 @register_env("LettersToBowls-v1", max_episode_steps=20)
@@ -948,6 +968,11 @@ class LettersToBowlsEnv(LetterTabletopEnv):
 
     def instruction(self, env: int = 0) -> str:
         return "Put all letters in the bowl of the corresponding color"
+
+    progress_reward = 1.0
+
+    def letters_placed(self) -> torch.Tensor:
+        return (self.letter_in_bowl() == self.letter_to_bowl).sum(dim=1)
 
     def evaluate(self) -> dict[str, torch.Tensor]:
         in_bowl = self.letter_in_bowl()
