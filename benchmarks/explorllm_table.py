@@ -14,8 +14,9 @@ evaluation episodes and the low-level error rate; the held-out split and wall ti
 beside. Runs live under ``--runs``: a finished one (result.json) is read back, so the script can
 be stopped and started again (an unfinished one starts over: its crops buffer is not saved). The
 same command in a second shell trains other rows at the same time (each run is claimed with
-``lgrl.bench.claim``); either prints the table once every row is finished.
-One seed; figures on a shared 2-core machine are noisy.
+``lgrl.bench.claim``); either prints the table once every row is finished. A row recorded in
+``benchmarks/results/explorllm/`` with the same config is read from there (``--retrain`` trains
+it again), so the table can be finished over several sessions. One seed; figures on a shared 2-core machine are noisy.
 """
 
 from __future__ import annotations
@@ -23,7 +24,7 @@ from __future__ import annotations
 import argparse
 import json
 import time
-from dataclasses import replace
+from dataclasses import asdict, replace
 from pathlib import Path
 from typing import Any
 
@@ -45,11 +46,34 @@ CODE_ROWS = {
 }
 
 
-def train_row(cfg: ExplorllmConfig, out: Path) -> dict[str, Any]:
+#: Finished rows kept in the repository (config, metrics, result, plot; no checkpoints), so that a
+#: table can be completed over several sessions; see its README for the commit of each row.
+RECORDED = Path(__file__).parent / "results" / "explorllm"
+
+
+def recorded_result(
+    cfg: ExplorllmConfig, name: str, recorded: Path | None
+) -> dict[str, Any] | None:
+    """The recorded result of row ``name`` if one was trained with exactly ``cfg``."""
+    if recorded is None or not (recorded / name / "result.json").exists():
+        return None
+    if json.loads((recorded / name / "config.json").read_text()) != json.loads(
+        json.dumps(asdict(cfg))
+    ):
+        return None
+    result: dict[str, Any] = json.loads((recorded / name / "result.json").read_text())
+    result["recorded"] = str(recorded / name)
+    return result
+
+
+def train_row(cfg: ExplorllmConfig, out: Path, recorded: Path | None = None) -> dict[str, Any]:
     result_file = out / "result.json"
     if result_file.exists():
         result: dict[str, Any] = json.loads(result_file.read_text())
         return result
+    kept = recorded_result(cfg, out.name, recorded)
+    if kept is not None:
+        return kept
     started = time.perf_counter()
     trainer = ExplorllmTrainer(cfg, out)
     try:
@@ -61,18 +85,20 @@ def train_row(cfg: ExplorllmConfig, out: Path) -> dict[str, Any]:
     return result
 
 
-def train_rows(rows: dict[Path, ExplorllmConfig]) -> dict[Path, dict[str, Any]]:
+def train_rows(
+    rows: dict[Path, ExplorllmConfig], recorded: Path | None
+) -> dict[Path, dict[str, Any]]:
     """Every row's result: first the rows no other process holds, then, waiting for each, the
     ones another process was training."""
     results: dict[Path, dict[str, Any]] = {}
     for out, cfg in rows.items():
         with claim(out) as mine:
             if mine:
-                results[out] = train_row(cfg, out)
+                results[out] = train_row(cfg, out, recorded)
     for out, cfg in rows.items():
         if out not in results:
             with claim(out, wait=True):
-                results[out] = train_row(cfg, out)
+                results[out] = train_row(cfg, out, recorded)
     return results
 
 
@@ -89,6 +115,11 @@ def main() -> None:
     parser.add_argument("--eval-episodes", type=int, default=50)
     parser.add_argument("--eval-every", type=int, default=2_500, help="scaled with --scale")
     parser.add_argument("--candidate-episodes", type=int, default=10)
+    parser.add_argument(
+        "--retrain",
+        action="store_true",
+        help=f"train every row, even one recorded with the same config in {RECORDED.name}/",
+    )
     args = parser.parse_args()
     base = ExplorllmConfig(
         seed=args.seed,
@@ -110,7 +141,7 @@ def main() -> None:
         for name, (task, layout, steps) in columns.items()
         for eps in epsilons
     }
-    results = train_rows(rows)
+    results = train_rows(rows, None if args.retrain else RECORDED)
     lines = ["| method | " + " | ".join(columns) + " |", "|---" * (len(columns) + 1) + "|"]
     notes = []
     for eps in epsilons:
@@ -127,7 +158,8 @@ def main() -> None:
             held = r["heldout"]
             notes.append(
                 f"{name} eps={eps:g}: held-out {cell(held['success_rate'], held['low_level_error_rate'])}, "
-                f"{r['steps']} steps, wall {r.get('wall_s', float('nan')) / 60:.0f} min, run {out}"
+                f"{r['steps']} steps, wall {r.get('wall_s', float('nan')) / 60:.0f} min, "
+                f"run {r.get('recorded', out)}"
             )
         label = "plain SAC (epsilon 0)" if eps == 0 else f"ExploRLLM (epsilon {eps:g})"
         lines.append(f"| {label} | " + " | ".join(cells) + " |")

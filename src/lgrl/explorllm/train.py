@@ -196,6 +196,23 @@ def choose_code_policy(
     return make(sources[best]), info
 
 
+def plot_run(
+    cfg: ExplorllmConfig, rows: list[dict[str, Any]], code_success: float, path: Path
+) -> Path:
+    """A run's evaluation success over training, beside the closed-loop code policy alone."""
+    return plot_success(
+        rows,
+        code_success,
+        path,
+        f"{cfg.task} ({cfg.layout}), epsilon = {cfg.epsilon}",
+        label="ExploRLLM" if cfg.epsilon > 0 else "SAC (epsilon = 0)",
+        baseline_label="code policy alone, closed loop",
+        phase_start=(cfg.warmup_steps, "end of warm-up")
+        if 0 < cfg.warmup_steps < cfg.total_steps
+        else None,
+    )
+
+
 class ExplorllmTrainer:
     """One run; see the module docstring."""
 
@@ -305,13 +322,7 @@ class ExplorllmTrainer:
         self.rows.append({"step": self.step, **result.to_dict(), **(extra or {})})
         self.run.write_metrics(self.rows)
         self._checkpoint()
-        plot_success(
-            self.rows,
-            self.code_result.success_rate,
-            self.run.plots / "success.png",
-            f"{self.cfg.task} ({self.cfg.layout}), epsilon = {self.cfg.epsilon}",
-            label="ExploRLLM" if self.cfg.epsilon > 0 else "SAC (epsilon = 0)",
-        )
+        plot_run(self.cfg, self.rows, self.code_result.success_rate, self.run.plots / "success.png")
         return result
 
     def _finish(self) -> dict[str, Any]:

@@ -23,15 +23,22 @@ def plot_success(
     path: Path,
     title: str,
     label: str = "LGRL",
+    baseline_label: str = "LLM-only",
+    phase_start: tuple[int, str] | None = None,
 ) -> Path:
-    """Evaluation success vs env steps, with the LLM-only success as a dashed line."""
+    """Evaluation success vs env steps, with the LLM-only (or another baseline's) success as a
+    dashed line; ``phase_start`` (step, name) marks where a training phase begins."""
     fig, ax = plt.subplots(figsize=(6, 4))
     steps = [r["step"] for r in rows if "success_rate" in r]
     ax.plot(
         steps, [r["success_rate"] for r in rows if "success_rate" in r], marker="o", label=label
     )
     if llm_only is not None:
-        ax.axhline(llm_only, linestyle="--", color="gray", label=f"LLM-only ({llm_only:.2f})")
+        ax.axhline(
+            llm_only, linestyle="--", color="gray", label=f"{baseline_label} ({llm_only:.2f})"
+        )
+    if phase_start is not None:
+        ax.axvline(phase_start[0], linestyle=":", color="black", label=phase_start[1])
     ax.set(
         xlabel="environment steps",
         ylabel="evaluation success rate",
