@@ -16,7 +16,8 @@ be stopped and started again (an unfinished one starts over: its crops buffer is
 same command in a second shell trains other rows at the same time (each run is claimed with
 ``lgrl.bench.claim``); either prints the table once every row is finished. A row recorded in
 ``benchmarks/results/explorllm/`` with the same config is read from there (``--retrain`` trains
-it again), so the table can be finished over several sessions. One seed; figures on a shared 2-core machine are noisy.
+it again), so the table can be finished over several sessions. One seed; figures on a shared
+2-core machine are noisy.
 """
 
 from __future__ import annotations
