@@ -249,6 +249,7 @@ def test_train_resume_and_eval_a_tiny_run(tmp_path) -> None:
     assert proc.returncode == 0, proc.stderr[-2000:]
     result = json.loads(proc.stdout.strip().splitlines()[-1])
     assert result["steps"] == 10 and 0.0 <= result["success_rate"] <= 1.0
+    assert result["resumed_at"] is None
     assert result["code_candidates"]["chosen"] in SHIPPED_LOW_LEVEL
     assert "heldout" in result and result["code_policy"]["episodes"] == 2
     assert (out / "plots" / "success.png").exists() and (out / "checkpoints" / "last.pt").exists()
@@ -261,7 +262,8 @@ def test_train_resume_and_eval_a_tiny_run(tmp_path) -> None:
         "--out", str(out), "--json", timeout=600,
     )  # fmt: skip
     assert proc.returncode == 0, proc.stderr[-2000:]
-    assert json.loads(proc.stdout.strip().splitlines()[-1])["steps"] == 12
+    resumed = json.loads(proc.stdout.strip().splitlines()[-1])
+    assert resumed["steps"] == 12 and resumed["resumed_at"] == 10
     proc = run_lgrl(
         "eval", "PlaceLetterInBowl-v1", "--policy", str(out), "--episodes", "2", "--json",
         "--split", "heldout", timeout=600,

@@ -231,10 +231,14 @@ class ExplorllmTrainer:
         self.rng = np.random.default_rng(cfg.seed)
         self.step = 0
         self.rows: list[dict[str, Any]] = []
+        #: The step this process resumed at (None for a fresh run), kept in result.json: a resumed
+        #: run refilled its replay buffer there, which its curve should be read with.
+        self.resumed_at: int | None = None
         if resume:
             state = self.run.load_checkpoint()
             self.agent.load_state_dict(state["agent"])
             self.step = int(state["step"])
+            self.resumed_at = self.step
             self.rows = self.run.read_metrics()
         else:
             self.run.root.mkdir(parents=True, exist_ok=True)
@@ -262,7 +266,7 @@ class ExplorllmTrainer:
         debt, code_steps, code_errors, episode_return = 0.0, 0, 0, 0.0
         #: Training episodes finished since the last evaluation: (return, success).
         finished: list[tuple[float, bool]] = []
-        started = time.perf_counter()
+        started, first_step = time.perf_counter(), self.step
         bar = tqdm(total=cfg.total_steps, initial=self.step, desc=f"{cfg.task} ExploRLLM")
         if self.step == 0:
             self._log_eval()
@@ -308,7 +312,8 @@ class ExplorllmTrainer:
                     "train_episodes": len(finished),
                     "code_steps": code_steps,
                     "code_errors": code_errors,
-                    "steps_per_s": self.step / max(time.perf_counter() - started, 1e-9),
+                    "steps_per_s": (self.step - first_step)
+                    / max(time.perf_counter() - started, 1e-9),
                     **metrics,
                 }
                 finished = []
@@ -344,6 +349,7 @@ class ExplorllmTrainer:
             "layout": self.cfg.layout,
             "epsilon": self.cfg.epsilon,
             "steps": self.step,
+            "resumed_at": self.resumed_at,
             "success_rate": final["success_rate"],
             "low_level_error_rate": final["low_level_error_rate"],
             "train_return_last": final.get("train_return", float("nan")),
