@@ -25,12 +25,17 @@ from __future__ import annotations
 import argparse
 import json
 import time
-from dataclasses import asdict, replace
+from dataclasses import replace
 from pathlib import Path
 from typing import Any
 
 from lgrl.bench.claim import claim
-from lgrl.explorllm.train import ExplorllmConfig, ExplorllmTrainer, evaluate_policy
+from lgrl.explorllm.train import (
+    ExplorllmConfig,
+    ExplorllmTrainer,
+    config_from_dict,
+    evaluate_policy,
+)
 from lgrl.fileio import atomic_write_text
 
 COLUMNS = {
@@ -55,12 +60,16 @@ RECORDED = Path(__file__).parent / "results" / "explorllm"
 def recorded_result(
     cfg: ExplorllmConfig, name: str, recorded: Path | None
 ) -> dict[str, Any] | None:
-    """The recorded result of row ``name`` if one was trained with exactly ``cfg``."""
+    """The recorded result of row ``name`` if one was trained with ``cfg``. A field added to the
+    config after the row was recorded counts as its default, so a new option does not force every
+    recorded row to be trained again."""
     if recorded is None or not (recorded / name / "result.json").exists():
         return None
-    if json.loads((recorded / name / "config.json").read_text()) != json.loads(
-        json.dumps(asdict(cfg))
-    ):
+    try:
+        kept_cfg = config_from_dict(json.loads((recorded / name / "config.json").read_text()))
+    except TypeError:  # a field this code no longer has
+        return None
+    if kept_cfg != cfg:
         return None
     result: dict[str, Any] = json.loads((recorded / name / "result.json").read_text())
     result["recorded"] = str(recorded / name)
