@@ -873,8 +873,9 @@ class LetterTabletopEnv(BaseEnv):  # type: ignore[misc]  # BaseEnv is untyped
     #: that its success is the only progress.
     progress_reward = 0.0
 
-    def letters_placed(self) -> torch.Tensor:
-        """(N,) how many letters rest in the bowl the command wants them in; per task."""
+    def letters_placed(self, in_bowl: torch.Tensor | None = None) -> torch.Tensor:
+        """(N,) how many letters rest in the bowl the command wants them in; per task.
+        ``in_bowl`` is :meth:`letter_in_bowl` when the caller has it already."""
         raise NotImplementedError
 
     def compute_dense_reward(
@@ -935,13 +936,14 @@ class PlaceLetterInBowlEnv(LetterTabletopEnv):
         color = self.color_name(self.bowl_colors[env, self.target_bowl[env]])
         return f"Pick the {letter} and place it in the {color} bowl"
 
-    def letters_placed(self) -> torch.Tensor:
+    def letters_placed(self, in_bowl: torch.Tensor | None = None) -> torch.Tensor:
+        in_bowl = self.letter_in_bowl() if in_bowl is None else in_bowl
         rows = torch.arange(self.num_envs)
-        return (self.letter_in_bowl()[rows, self.target_letter] == self.target_bowl).long()
+        return (in_bowl[rows, self.target_letter] == self.target_bowl).long()
 
     def evaluate(self) -> dict[str, torch.Tensor]:
-        success = self.letters_placed() == 1
-        return {"success": success, **self._common_info(self.letter_in_bowl())}
+        in_bowl = self.letter_in_bowl()
+        return {"success": self.letters_placed(in_bowl) == 1, **self._common_info(in_bowl)}
 
 
 @register_env("LettersToBowls-v1", max_episode_steps=20)
@@ -971,15 +973,16 @@ class LettersToBowlsEnv(LetterTabletopEnv):
 
     progress_reward = 1.0
 
-    def letters_placed(self) -> torch.Tensor:
-        return (self.letter_in_bowl() == self.letter_to_bowl).sum(dim=1)
+    def letters_placed(self, in_bowl: torch.Tensor | None = None) -> torch.Tensor:
+        in_bowl = self.letter_in_bowl() if in_bowl is None else in_bowl
+        return (in_bowl == self.letter_to_bowl).sum(dim=1)
 
     def evaluate(self) -> dict[str, torch.Tensor]:
         in_bowl = self.letter_in_bowl()
-        correct = in_bowl == self.letter_to_bowl
+        correct = self.letters_placed(in_bowl)
         return {
-            "success": correct.all(dim=1),
-            "num_correct": correct.sum(dim=1),
+            "success": correct == self.num_letters,
+            "num_correct": correct,
             **self._common_info(in_bowl),
         }
 
