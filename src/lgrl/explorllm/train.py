@@ -207,8 +207,9 @@ def plot_run(
         f"{cfg.task} ({cfg.layout}), epsilon = {cfg.epsilon}",
         label="ExploRLLM" if cfg.epsilon > 0 else "SAC (epsilon = 0)",
         baseline_label="code policy alone, closed loop",
+        # Plain SAC (epsilon 0) has no warm-up to end: nothing changes at warmup_steps.
         phase_start=(cfg.warmup_steps, "end of warm-up")
-        if 0 < cfg.warmup_steps < cfg.total_steps
+        if cfg.epsilon > 0 and 0 < cfg.warmup_steps < cfg.total_steps
         else None,
     )
 
