@@ -9,9 +9,9 @@ intervals, and over the last one) for each epsilon on SH-NO. Table I columns: sh
 (PlaceLetterInBowl) NO and AO at 25k steps after the 20k warm-up, long horizon (LettersToBowls)
 NO at 75k; rows ExploRLLM (epsilon 0.2), plain SAC (epsilon 0; not at LH, as in the paper) and
 the code policy alone (evaluated, not trained), open loop as a Code-as-Policies program runs (one
-pick and one place per move) and closed loop (retrying within the step limit). Each cell is success over 50
-evaluation episodes and the low-level error rate; the held-out split and wall time are printed
-beside. Runs live under ``--runs``: a finished one (result.json) is read back, so the script can
+pick and one place per move) and closed loop (retrying within the step limit). Each cell is
+success over 50 evaluation episodes and the low-level error rate; the held-out split and wall
+time are printed beside. Runs live under ``--runs``: a finished one (result.json) is read back, so the script can
 be stopped and started again (an unfinished one starts over: its crops buffer is not saved). The
 same command in a second shell trains other rows at the same time (each run is claimed with
 ``lgrl.bench.claim``); either prints the table once every row is finished. A row recorded in
@@ -44,9 +44,9 @@ COLUMNS = {
     "LH-NO": ("LettersToBowls-v1", "NO", 75_000),
 }
 TABLE_1_EPSILONS = (0.2, 0.0)
-#: Cells the paper's Table I leaves empty ("–"): it has no plain-SAC long-horizon run, so neither
-#: does the table (95k steps, about two hours on one core). ``lgrl train`` still trains it.
-NOT_IN_TABLE_1 = {("LH-NO", 0.0)}
+#: Cells the paper leaves empty ("–"): it has no plain-SAC long-horizon run, so neither does the
+#: table (95k steps, about two hours on one core). ``lgrl train`` still trains it.
+NOT_IN_PAPER = {("LH-NO", 0.0)}
 TABLE_2_EPSILONS = (0.0, 0.2, 0.5, 0.9)
 #: The code policy alone (evaluated, not trained), as ``lgrl eval --policy`` names it.
 CODE_ROWS = {
@@ -153,7 +153,7 @@ def main() -> None:
         # Column by column: both epsilons of SH-NO first, so two processes finish a column together.
         for name, (task, layout, steps) in columns.items()
         for eps in epsilons
-        if args.table == 2 or (name, eps) not in NOT_IN_TABLE_1
+        if (name, eps) not in NOT_IN_PAPER
     }
     results = train_rows(rows, None if args.retrain else RECORDED)
     lines = ["| method | " + " | ".join(columns) + " |", "|---" * (len(columns) + 1) + "|"]
