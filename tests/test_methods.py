@@ -3,14 +3,121 @@ cannot train with, and trains through the same loop as LGRL."""
 
 from __future__ import annotations
 
+import dataclasses
 import json
 from pathlib import Path
 
 import pytest
 
+from lgrl.algorithms import ALGORITHMS
 from lgrl.errors import InvalidOptionError
 from lgrl.train.config import TrainConfig
-from lgrl.train.methods import METHODS, RLPD_UTD, get_method
+from lgrl.train.methods import METHODS, RLPD_UTD, Method, get_method, register_method
+
+#: Learner settings that only make sense for a residual over a base policy, with a test that a
+#: resolved config has them on: what no baseline may carry.
+RESIDUAL_ONLY = {
+    "td3 zero-initialised actor": lambda c: c.td3.zero_init_actor,
+    "td3 residual penalty": lambda c: c.td3.residual_penalty != 0,
+    "td3 actor warm-up": lambda c: c.td3.actor_warmup_updates != 0,
+    "td3 scale-free actor loss": lambda c: c.td3.scale_free_actor_loss,
+    "td3 no uniform warm-up": lambda c: not c.td3.uniform_warmup,
+    "sac zero-initialised mean": lambda c: c.sac.zero_init_mean,
+    "sac actor warm-up": lambda c: c.sac.actor_warmup_updates != 0,
+    "sac no uniform warm-up": lambda c: not c.sac.uniform_warmup,
+    "ppo residual penalty": lambda c: c.ppo.residual_penalty != 0,
+    "ppo value-only warm-up": lambda c: c.ppo.value_warmup_updates != 0,
+    "a residual MDP": lambda c: c.residual is not None,
+}
+BASELINES = [name for name, m in METHODS.items() if not m.residual]
+
+
+@pytest.mark.parametrize("name", BASELINES)
+def test_no_baseline_carries_a_residual_only_setting(name: str) -> None:
+    method = get_method(name)
+    for algo in method.algos:
+        config = TrainConfig(method=name, algo=algo).resolved()  # type: ignore[arg-type]
+        carried = [what for what, on in RESIDUAL_ONLY.items() if on(config)]
+        assert carried == [], (name, algo)
+
+
+def test_lgrl_keeps_the_residual_settings() -> None:
+    config = TrainConfig(method="lgrl", algo="td3").resolved()
+    assert config.td3.zero_init_actor and config.td3.residual_penalty == 1.0
+    assert config.residual is not None and not config.td3.uniform_warmup
+
+
+def test_dense_rewards_train_through_success_and_the_others_end_there() -> None:
+    through = {name for name, m in METHODS.items() if m.bootstrap_through_success}
+    assert through == {"dense", "text2reward"}
+
+
+def test_rlpd_backs_up_no_entropy_and_aims_at_half_the_action_entropy() -> None:
+    sac = TrainConfig(method="rlpd", algo="sac").resolved().sac
+    assert sac.backup_entropy is False and sac.target_entropy == -3.5
+
+
+def test_changing_one_methods_settings_changes_no_other_methods_config(
+    monkeypatch: pytest.MonkeyPatch,
+) -> None:
+    def resolved_all() -> dict[tuple[str, str], dict[str, object]]:
+        return {
+            (name, algo): TrainConfig(method=name, algo=algo).resolved().to_dict()  # type: ignore[arg-type]
+            for name, m in METHODS.items()
+            for algo in m.algos
+        }
+
+    before = resolved_all()
+    dense = METHODS["dense"]
+    changed = {**dense.settings, "td3": {**dense.settings["td3"], "actor_lr": 1e-5}}
+    monkeypatch.setitem(METHODS, "dense", dataclasses.replace(dense, settings=changed))
+    after = resolved_all()
+    assert after[("dense", "td3")]["td3"]["actor_lr"] == 1e-5  # type: ignore[index]
+    assert {k: v for k, v in after.items() if k[0] != "dense"} == {
+        k: v for k, v in before.items() if k[0] != "dense"
+    }
+
+
+def test_a_method_name_is_registered_once_unless_replaced_on_purpose() -> None:
+    twin = Method("dense", ("sac",), "twin")
+    with pytest.raises(InvalidOptionError, match="'dense' is already registered"):
+        register_method(twin)
+    assert METHODS["dense"] is not twin
+
+
+def test_every_algorithm_is_registered_with_its_config_and_learning_kind() -> None:
+    assert {n: a.off_policy for n, a in ALGORITHMS.items()} == {
+        "td3": True,
+        "ppo": False,
+        "sac": True,
+    }
+    for name, algorithm in ALGORITHMS.items():
+        assert type(getattr(TrainConfig(), name)) is algorithm.config_class
+
+
+def test_ppo_keeps_the_tasks_reward_tuning() -> None:
+    putbox = TrainConfig(task="PutBoxInCupboard-v1", algo="ppo").resolved().residual
+    assert putbox is not None
+    assert (putbox.reward.success_bonus, putbox.reward.bonus_per_remaining_step) == (500.0, 3.0)
+    pick = TrainConfig(task="PickCube-v1", algo="ppo").resolved().residual
+    assert pick is not None
+    assert (pick.reward.success_bonus, pick.reward.bonus_per_remaining_step) == (10.0, 3.0)
+
+
+def test_dry_run_prints_the_resolved_config_and_trains_nothing(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    from lgrl.cli.main import main
+
+    out = tmp_path / "run"
+    argv = ["train", "PickCube-v1", "--method", "dense", "--algo", "td3", "--out", str(out)]
+    assert main([*argv, "--normalize-obs", "--dry-run", "--json"]) == 0
+    printed = json.loads(capsys.readouterr().out)
+    expected = TrainConfig(task="PickCube-v1", method="dense", algo="td3", normalize_obs=True)
+    assert printed == json.loads(json.dumps(expected.resolved().to_dict()))
+    assert printed["td3"]["uniform_warmup"] and printed["td3"]["normalize_obs"]
+    assert printed["td3"]["residual_penalty"] == 0.0
+    assert not out.exists()
 
 
 def test_rlpd_resolves_to_an_ensemble_of_layernorm_critics_on_half_demo_batches() -> None:
@@ -113,6 +220,11 @@ def test_rlpd_needs_demonstrations_and_trains_with_them(
     demos = tmp_path / "demos.npz"
     assert main(["demos", "PickCube-v1", "--n", "1", "--out", str(demos)]) == 0
     out = tmp_path / "rlpd"
-    assert main(_short_run(out, "--method", "rlpd", "--demos", str(demos), "--utd", "1")) == 0
+    # The motion-planned demo takes more than PickCube's 30 steps: refused in one line ...
+    argv = _short_run(out, "--method", "rlpd", "--demos", str(demos), "--utd", "1")
+    assert main(argv) == 2
+    assert "fits a 30-step episode" in capsys.readouterr().err
+    # ... and used in an episode long enough for it.
+    assert main([*argv, "--episode-steps", "100"]) == 0
     config = json.loads((out / "config.json").read_text())
     assert (config["sac"]["num_critics"], config["sac"]["offline_ratio"]) == (10, 0.5)

@@ -77,7 +77,7 @@ def _trained_labels() -> dict[str, tuple[str, str]]:
 
     labels: dict[str, tuple[str, str]] = {}
     for method in METHODS.values():
-        if method.name == "rlpd":
+        if method.needs_demos:  # named by its demonstrations instead: rlpd-N
             continue
         for algo in method.algos:
             labels[method.run_label(algo).lower()] = (method.name, algo)
@@ -315,7 +315,7 @@ def train_config(
         final_eval_episodes=spec.final_eval_episodes,
         checkpoint_every=every,
         video_episodes=0,
-        utd_ratio=spec.rlpd_utd if method.method == "rlpd" else None,
+        utd_ratio=spec.rlpd_utd if method.demos is not None else None,
         demos=str(demos.resolve()) if demos is not None else None,
         task_modules=list(task_modules),
     )

@@ -10,6 +10,7 @@ from typing import TYPE_CHECKING, Any
 
 from lgrl.cli import _explorllm
 from lgrl.cli._explorllm import add_eval_options
+from lgrl.cli.plan import add_plan_set_option
 
 if TYPE_CHECKING:  # torch loads only when a command runs, not for --help
     from lgrl.planning.schemas import Plan
@@ -55,8 +56,9 @@ def register(
     p.add_argument(
         "--plan",
         default=None,
-        help="plan JSON for --policy base (default: the task's shipped plan)",
+        help="plan JSON for --policy base (default: the task's plan in --plan-set)",
     )
+    add_plan_set_option(p)
     p.add_argument(
         "--alternative",
         action="append",
@@ -77,7 +79,9 @@ def run(args: argparse.Namespace) -> int:
     from lgrl.envs.registry import get_adapter
     from lgrl.errors import InvalidOptionError
     from lgrl.planning.store import load_plan
+    from lgrl.planning.store import plan_source as shipped_source
     from lgrl.train.evaluate import attach_agent, evaluate, make_eval_env
+    from lgrl.train.methods import get_method
 
     if args.episodes < 1:
         raise InvalidOptionError(f"--episodes must be >= 1, got {args.episodes}")
@@ -90,8 +94,10 @@ def run(args: argparse.Namespace) -> int:
     plan_source: str | None = args.plan
     selector_state: dict[str, Any] = {}
     if args.policy != "base":
-        if args.plan:
-            raise InvalidOptionError("--plan goes with --policy base; a run uses its own plan")
+        if args.plan or args.plan_set:
+            raise InvalidOptionError(
+                "--plan and --plan-set go with --policy base; a run uses its own plan"
+            )
         # Before the task lookup: a run reloads the task modules it was trained with.
         factory, config, plan_source, selector_state = _load_run(Path(args.policy), args.task)
     profile = get_adapter(args.task).profile()
@@ -99,9 +105,11 @@ def run(args: argparse.Namespace) -> int:
     if config is not None:
         residual, steps = config.residual or residual, steps or config.episode_steps
     steps = steps or profile.episode_steps
-    if config is not None and factory is not None and config.method != "lgrl":
+    if config is not None and factory is not None and not get_method(config.method).residual:
         return _evaluate_policy_alone(args, factory, steps)
-    plan = load_plan(plan_source or args.task, expected_task=args.task)
+    if plan_source is None or args.plan:
+        plan_source = shipped_source(args.task, args.plan, args.plan_set or "reference")
+    plan = load_plan(plan_source, expected_task=args.task)
     fixed = parse_alternatives(args.alternative, [len(p.alternatives) for p in plan.primitives])
     agent: Agent | None = None
     selector = None

@@ -15,6 +15,7 @@ from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
 from lgrl.errors import InvalidOptionError
+from lgrl.planning.plan_sets import DEFAULT_PLAN_SET, PLAN_SETS
 
 if TYPE_CHECKING:  # the LLM client (openai) and torch load only when a plan is made
     from lgrl.llm import CachedChat, CallStats
@@ -25,6 +26,18 @@ DEFAULT_MODEL = "gpt-4o"
 CACHE_MODES = ("use", "refresh", "off", "replay")
 #: The variables :func:`lgrl.llm.api_key_from_env` reads, in order.
 API_KEY_ENV_VARS = ("LGRL_LLM_API_KEY", "OPENAI_API_KEY")
+
+
+def add_plan_set_option(p: argparse._ActionsContainer) -> None:
+    """``--plan-set``: which shipped plans a command reads when no ``--plan`` file is given."""
+    p.add_argument(
+        "--plan-set",
+        choices=PLAN_SETS,
+        default=None,
+        help="shipped plans to use: reference (the lgrl developers', every task; default) or "
+        "gpt4o (the GPT-4o answers the LGRL paper trained on, from LLM-TALE's repository, "
+        "translated; six tasks)",
+    )
 
 
 def add_llm_options(p: argparse._ActionsContainer, llm_help: str) -> None:
@@ -95,6 +108,7 @@ def register(
     p.add_argument(
         "--plan", type=Path, metavar="FILE", help="with --llm replay: read this plan file"
     )
+    add_plan_set_option(p)
     p.add_argument("--out", type=Path, metavar="FILE", help="also write the plan JSON to FILE")
     p.add_argument("--json", action="store_true", help="print the plan as JSON")
     p.epilog = f"The API key is read from {' or '.join(API_KEY_ENV_VARS)}."
@@ -110,6 +124,10 @@ def run(args: argparse.Namespace) -> int:
     if args.all and (args.plan or args.out or args.instruction):
         raise InvalidOptionError("--all goes without --plan, --out and --instruction")
     tasks = task_ids() if args.all else [args.task]
+    if args.all and args.plan_set not in (None, DEFAULT_PLAN_SET):
+        from lgrl.planning.store import shipped_plans_dir
+
+        tasks = [t for t in tasks if (shipped_plans_dir() / args.plan_set / f"{t}.json").is_file()]
     plans, stats = [], CallStats()
     for task in tasks:
         plan, made = make_plan(task, args)
@@ -134,7 +152,7 @@ def make_plan(task: str, args: argparse.Namespace) -> tuple[Plan, CallStats]:
     """The task's plan as the options say: stored (replay) or made by the LLM planners."""
     from lgrl.llm import CallStats
     from lgrl.planning.planners import LLMPlanner
-    from lgrl.planning.store import load_plan, scene_for_task
+    from lgrl.planning.store import load_plan, plan_source, scene_for_task
 
     scene = scene_for_task(task)
     if args.llm == "replay":
@@ -142,9 +160,12 @@ def make_plan(task: str, args: argparse.Namespace) -> tuple[Plan, CallStats]:
             raise InvalidOptionError(
                 "--instruction needs --llm openai; a stored plan keeps its own"
             )
-        return load_plan(args.plan or task, scene=scene, expected_task=task), CallStats()
-    if args.plan:
-        raise InvalidOptionError("--plan needs --llm replay")
+        source = plan_source(
+            task, str(args.plan) if args.plan else None, args.plan_set or DEFAULT_PLAN_SET
+        )
+        return load_plan(source, scene=scene, expected_task=task), CallStats()
+    if args.plan or args.plan_set:
+        raise InvalidOptionError("--plan and --plan-set need --llm replay")
     chat = build_chat(args)
     return LLMPlanner(chat, model=args.model).plan(scene, args.instruction), chat.stats
 

@@ -5,11 +5,17 @@ from __future__ import annotations
 import argparse
 import json
 from pathlib import Path
-from typing import Literal
+from typing import TYPE_CHECKING, Literal, cast
 
+from lgrl.algorithms import ALGORITHMS
 from lgrl.cli import _explorllm
 from lgrl.cli._explorllm import add_train_options
-from lgrl.cli.plan import add_llm_options
+from lgrl.cli.plan import add_llm_options, add_plan_set_option
+from lgrl.planning.plan_sets import DEFAULT_PLAN_SET
+from lgrl.train.methods import METHODS
+
+if TYPE_CHECKING:
+    from lgrl.train.config import TrainConfig
 
 
 def register(
@@ -29,15 +35,17 @@ def register(
     p.add_argument("task", help="task id (see 'lgrl tasks')")
     p.add_argument(
         "--method",
-        choices=("lgrl", "sparse", "dense", "text2reward", "rlpd", "explorllm"),
+        choices=(*METHODS, "explorllm"),
         default="lgrl",
         help="LGRL or a baseline (default: lgrl); explorllm for the letters-and-bowls tasks",
     )
     p.add_argument(
         "--algo",
-        choices=("td3", "ppo", "sac"),
+        choices=tuple(ALGORITHMS),
         default=None,
-        help="learner (default: td3; sac for rlpd)",
+        help="learner (default: the method's first: "
+        + "; ".join(f"{m.name} {m.algos[0]}" for m in METHODS.values())
+        + ")",
     )
     p.add_argument(
         "--steps",
@@ -52,7 +60,10 @@ def register(
     p.add_argument(
         "--episode-steps", type=int, default=None, help="default: the task profile's length"
     )
-    p.add_argument("--plan", default=None, help="plan JSON (default: the task's shipped plan)")
+    p.add_argument(
+        "--plan", default=None, help="plan JSON (default: the task's plan in --plan-set)"
+    )
+    add_plan_set_option(p)
     p.add_argument("--eval-every", type=int, default=2_500)
     p.add_argument("--eval-episodes", type=int, default=20)
     p.add_argument("--final-eval-episodes", type=int, default=50)
@@ -81,6 +92,12 @@ def register(
         default=None,
         help="text2reward: reward code file (default: the task's shipped reference reward)",
     )
+    p.add_argument(
+        "--normalize-obs",
+        action=argparse.BooleanOptionalAction,
+        default=None,
+        help="normalise observations by running mean/std (default: the learner's own, PPO on)",
+    )
     p.add_argument("--save-buffer", action="store_true", help="checkpoint the replay buffer too")
     p.add_argument("--video-episodes", type=int, default=1)
     p.add_argument("--out", default=None, help="run directory (default: runs/TASK-ALGO-sSEED)")
@@ -88,6 +105,12 @@ def register(
         "--resume", action="store_true", help="continue the run in --out from its checkpoint"
     )
     p.add_argument("--json", action="store_true", help="print the result as one JSON object")
+    p.add_argument(
+        "--dry-run",
+        action="store_true",
+        help="print the fully resolved config of the run (with --json: as JSON) and exit "
+        "without training: what the method, the task profile and the options change",
+    )
     add_train_options(p)
     add_llm_options(
         p.add_argument_group("LLM (--method explorllm: who writes the code policy)"),
@@ -100,14 +123,16 @@ def register(
 def run(args: argparse.Namespace) -> int:
     from lgrl.errors import InvalidOptionError
     from lgrl.train.config import TrainConfig, config_from_dict
+    from lgrl.train.methods import get_method
     from lgrl.train.rundir import RunDir
     from lgrl.train.trainer import Trainer
 
     _explorllm.check_method_fits_task(args)
     if args.method == "explorllm":
         return _explorllm.train(args)
-    algo: Literal["td3", "ppo", "sac"] = args.algo or ("sac" if args.method == "rlpd" else "td3")
-    name = algo if args.method == "lgrl" else f"{args.method}-{algo}"
+    method = get_method(args.method)
+    algo = cast(Literal["td3", "ppo", "sac"], args.algo or method.algos[0])
+    name = algo if method.residual else f"{args.method}-{algo}"
     out = Path(args.out or f"runs/{args.task}-{name}-s{args.seed}")
     run_dir = RunDir(out)
     if args.resume:
@@ -127,6 +152,7 @@ def run(args: argparse.Namespace) -> int:
             seed=args.seed,
             episode_steps=args.episode_steps,
             plan=args.plan,
+            plan_set=args.plan_set or DEFAULT_PLAN_SET,
             eval_every=args.eval_every,
             eval_episodes=args.eval_episodes,
             final_eval_episodes=args.final_eval_episodes,
@@ -137,6 +163,7 @@ def run(args: argparse.Namespace) -> int:
             utd_ratio=args.utd,
             demos=args.demos,
             reward_file=args.reward_file,
+            normalize_obs=args.normalize_obs,
             task_modules=[
                 str(Path(m).resolve()) if m.endswith(".py") else m for m in args.task_module
             ],
@@ -144,16 +171,37 @@ def run(args: argparse.Namespace) -> int:
         if args.learning_starts is not None:
             config.td3.learning_starts = args.learning_starts
             config.sac.learning_starts = args.learning_starts
+    if args.dry_run:
+        return _print_resolved(config, args.json)
     result = Trainer(config, run_dir, resume=args.resume).run()
     if args.json:
         print(json.dumps(result.to_dict()))
     else:
-        from lgrl.train.methods import get_method
-
         label = get_method(config.method).run_label(config.algo)
         print(
             f"{config.task} {label}: evaluation success {result.success_rate:.2f} "
             f"(LLM-only {result.llm_only_success:.2f}) after {result.steps} env steps"
         )
         print(f"plot: {result.plot}")
+    return 0
+
+
+def _print_resolved(config: TrainConfig, as_json: bool) -> int:
+    """``--dry-run``: the config the trainer would save as ``config.json``, nothing trained."""
+    from lgrl.envs.registry import load_task_module
+    from lgrl.train.trainer import validate
+
+    for source in config.task_modules:
+        load_task_module(source)
+    validate(config)
+    resolved = config.resolved().to_dict()
+    if as_json:
+        print(json.dumps(resolved, indent=2, default=str))
+        return 0
+    for section, value in resolved.items():
+        if isinstance(value, dict):
+            for key, item in value.items():
+                print(f"{section}.{key} = {item!r}")
+        else:
+            print(f"{section} = {value!r}")
     return 0

@@ -209,6 +209,36 @@ def load_demos(
     return demos
 
 
+def within_horizon(demos: DemoSet, max_steps: int, source: str = "the demo file") -> DemoSet:
+    """The episodes of ``demos`` that take at most ``max_steps`` control steps.
+
+    A policy that copies a demonstration longer than its episode cannot succeed in time, so RLPD
+    learns only from the ones that fit (the issue that set up Fig. 3's baselines). No episode
+    fitting is a one-line error naming the length the run would need.
+    """
+    lengths = demos.episode_lengths
+    keep = [n <= max_steps for n in lengths]
+    if all(keep):
+        return demos
+    if not any(keep):
+        raise DemoFileError(
+            f"none of the {len(lengths)} demos in {source} fits a {max_steps}-step episode "
+            f"(they take {min(lengths)}-{max(lengths)} steps); train with --episode-steps "
+            f"{max(lengths)} or more"
+        )
+    ends = np.cumsum(lengths)
+    rows = np.concatenate(
+        [np.arange(end - n, end) for n, end, k in zip(lengths, ends, keep, strict=True) if k]
+    )
+    meta = dict(demos.metadata)
+    meta["episode_lengths"] = [n for n, k in zip(lengths, keep, strict=True) if k]
+    meta["seeds"] = [s for s, k in zip(demos.seeds, keep, strict=True) if k]
+    meta["dropped_longer_than"] = max_steps
+    meta["source_sha256"] = meta.pop("sha256", None)  # the subset is not the file's content
+    arrays = {name: getattr(demos, name)[rows] for name in ARRAY_NAMES}
+    return DemoSet(**arrays, metadata=meta)
+
+
 def _check_consistent(p: Path, demos: DemoSet, hint: str) -> None:
     """Shapes agree with each other and with the metadata (a file can be consistent with its
     checksum and still have been written wrong, e.g. by an older writer)."""

@@ -17,6 +17,7 @@ from pydantic import ValidationError
 from lgrl.envs.scene import SceneDescription
 from lgrl.errors import LgrlError
 from lgrl.fileio import atomic_write_text
+from lgrl.planning.plan_sets import DEFAULT_PLAN_SET, PLAN_SETS
 from lgrl.planning.scene_check import plan_problems
 from lgrl.planning.schemas import Plan, describe_validation_error
 
@@ -33,6 +34,29 @@ def shipped_plans_dir() -> Path:
 def shipped_plan_path(task_id: str) -> Path:
     """The plan file of a built-in task."""
     return shipped_plans_dir() / f"{task_id}.json"
+
+
+def plan_source(task_id: str, plan: str | None = None, plan_set: str = DEFAULT_PLAN_SET) -> str:
+    """What :func:`load_plan` should read for a run: ``plan`` (a file) if given, else the plan of
+    ``task_id`` in the shipped ``plan_set``."""
+    if plan_set not in PLAN_SETS:
+        raise PlanFileError(f"unknown plan set {plan_set!r}; choose from {', '.join(PLAN_SETS)}")
+    if plan is not None:
+        if plan_set != DEFAULT_PLAN_SET:
+            raise PlanFileError(
+                f"--plan {plan} and --plan-set {plan_set} both name a plan; give one of them"
+            )
+        return plan
+    if plan_set == DEFAULT_PLAN_SET:
+        return task_id
+    path = shipped_plans_dir() / plan_set / f"{task_id}.json"
+    if not path.is_file():
+        have = sorted(p.stem for p in path.parent.glob("*-v*.json"))
+        raise PlanFileError(
+            f"the {plan_set} plan set has no plan for {task_id} (it covers {', '.join(have)}); "
+            "use --plan-set reference"
+        )
+    return str(path)
 
 
 def plan_to_json(plan: Plan) -> str:

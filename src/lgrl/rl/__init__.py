@@ -6,6 +6,7 @@ from typing import Any, Protocol
 
 import torch
 
+from lgrl.algorithms import ALGORITHMS, Algorithm, get_algorithm
 from lgrl.rl.base import Agent
 from lgrl.rl.ppo import PPOAgent, PPOConfig
 from lgrl.rl.sac import SACAgent, SACConfig
@@ -21,14 +22,6 @@ class AgentFactory(Protocol):
     ) -> Agent: ...
 
 
-#: Algorithm name -> (agent class, config class), for the CLI and trainer.
-AGENTS: dict[str, tuple[AgentFactory, type[object]]] = {
-    "td3": (TD3Agent, TD3Config),
-    "ppo": (PPOAgent, PPOConfig),
-    "sac": (SACAgent, SACConfig),
-}
-
-
 def make_agent(
     algo: str,
     obs_dim: int,
@@ -36,10 +29,11 @@ def make_agent(
     config: object | None = None,
     device: torch.device | str = "cpu",
 ) -> Agent:
-    """Build the agent named ``algo`` (a key of :data:`AGENTS`) with ``config`` (its defaults if None)."""
-    if algo not in AGENTS:
-        raise ValueError(f"unknown algorithm {algo!r}; choose from {sorted(AGENTS)}")
-    agent_cls, config_cls = AGENTS[algo]
+    """Build the agent named ``algo`` (see :mod:`lgrl.algorithms`) with ``config`` (its defaults
+    if None)."""
+    registered = get_algorithm(algo)
+    agent_cls: AgentFactory = registered.agent_class
+    config_cls = registered.config_class
     config = config if config is not None else config_cls()
     if not isinstance(config, config_cls):
         raise TypeError(f"{algo} needs a {config_cls.__name__}, got {type(config).__name__}")
@@ -47,13 +41,15 @@ def make_agent(
 
 
 __all__ = [
-    "AGENTS",
+    "ALGORITHMS",
     "Agent",
+    "Algorithm",
     "PPOAgent",
     "PPOConfig",
     "SACAgent",
     "SACConfig",
     "TD3Agent",
     "TD3Config",
+    "get_algorithm",
     "make_agent",
 ]

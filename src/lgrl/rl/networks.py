@@ -52,11 +52,19 @@ def mlp(
 
 
 class DeterministicActor(nn.Module):
-    """TD3 actor: a_re = tanh(MLP(obs)); output layer zero-initialised, so a_re = 0 at init."""
+    """TD3 actor: a_re = tanh(MLP(obs)); with ``zero_init_output`` (the residual's default) the
+    output layer is zero-initialised, so a_re = 0 at init."""
 
-    def __init__(self, obs_dim: int, act_dim: int, hidden_sizes: Sequence[int], activation: str):
+    def __init__(
+        self,
+        obs_dim: int,
+        act_dim: int,
+        hidden_sizes: Sequence[int],
+        activation: str,
+        zero_init_output: bool = True,
+    ):
         super().__init__()
-        self.net = mlp(obs_dim, act_dim, hidden_sizes, activation, zero_init_output=True)
+        self.net = mlp(obs_dim, act_dim, hidden_sizes, activation, zero_init_output)
 
     def forward(self, obs: Tensor) -> Tensor:
         return torch.tanh(self.net(obs))

@@ -71,6 +71,15 @@ class TD3Config:
     """weight of mean(a_re^2) in the actor loss (Q is scale-normalised, as in TD3+BC): keeps the
     residual a correction of the base policy unless the critic finds a clear gain. 0.1 let the
     first actor updates halve PickCube's success in one of two runs (docs/benchmarks.md)"""
+    scale_free_actor_loss: bool = True
+    """divide Q by its mean magnitude (above 1) in the actor loss, so ``residual_penalty`` means
+    the same at any reward scale; False is TD3's plain -Q loss (Fujimoto et al., 2018)"""
+    zero_init_actor: bool = True
+    """zero-initialise the actor's output layer (a_re = 0 at init: the agent starts as the base
+    policy); False is PyTorch's default init, TD3 from scratch"""
+    uniform_warmup: bool = False
+    """act uniformly at random in [-1, 1] until ``learning_starts`` transitions are stored (TD3's
+    ``start_timesteps``, Fujimoto et al., 2018); False acts with the actor plus noise"""
     hidden_sizes: tuple[int, ...] = (256, 256)
     """hidden layer widths of the actor and of each critic"""
     activation: str = "relu"
@@ -107,7 +116,9 @@ class TD3Agent(OffPolicyAgent):
         self._setup(obs_dim, act_dim, device, c.seed, c.normalize_obs)
         # Built on the CPU under a private seed: the same seed gives the same weights on any device.
         with seeded_torch(derive_seed(c.seed, "td3/init")):
-            actor = DeterministicActor(obs_dim, act_dim, c.hidden_sizes, c.activation)
+            actor = DeterministicActor(
+                obs_dim, act_dim, c.hidden_sizes, c.activation, c.zero_init_actor
+            )
             critic = TwinQ(obs_dim, act_dim, c.hidden_sizes, c.activation)
         self.actor = actor.to(self.device)
         self.critic = critic.to(self.device)
@@ -129,10 +140,14 @@ class TD3Agent(OffPolicyAgent):
 
     @torch.no_grad()
     def act(self, obs: Tensor, deterministic: bool = False) -> Tensor:
-        """Actor output, plus N(0, exploration_noise) unless ``deterministic``; clipped to [-1, 1]."""
+        """Actor output, plus N(0, exploration_noise) unless ``deterministic``; clipped to [-1, 1].
+        Uniform in [-1, 1] before ``learning_starts`` when ``uniform_warmup``."""
         action = self.actor(self._normalize(self._obs(obs)))
         if deterministic:
             return action
+        if self.config.uniform_warmup and len(self.buffer) < self.config.learning_starts:
+            uniform = torch.rand(action.shape, generator=self._act_generator, device=self.device)
+            return uniform.mul_(2.0).sub_(1.0)
         noise = torch.randn(action.shape, generator=self._act_generator, device=self.device).mul_(
             self.config.exploration_noise
         )
@@ -219,7 +234,9 @@ class TD3Agent(OffPolicyAgent):
         c = self.config
         residual = self.actor(obs)
         q = self.critic.q1_value(obs, residual)
-        loss = -q.mean() / q.abs().mean().detach().clamp_min(1.0)
+        loss = -q.mean()
+        if c.scale_free_actor_loss:
+            loss = loss / q.abs().mean().detach().clamp_min(1.0)
         loss = loss + c.residual_penalty * residual.pow(2).sum(-1).mean()
         self.actor_optimizer.zero_grad(set_to_none=True)
         loss.backward()

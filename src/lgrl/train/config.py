@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import dataclasses
 from dataclasses import dataclass, field
-from typing import Any, Literal
+from typing import Any, Literal, TypeVar
 
 from lgrl.residual.config import ResidualConfig
 from lgrl.residual.rewards import RewardConfig
@@ -12,6 +12,8 @@ from lgrl.rl.ppo import PPOConfig
 from lgrl.rl.sac import SACConfig
 from lgrl.rl.td3 import TD3Config
 from lgrl.selector import SelectorConfig
+
+AlgoConfig = TypeVar("AlgoConfig", TD3Config, PPOConfig, SACConfig)
 
 
 @dataclass
@@ -33,7 +35,10 @@ class TrainConfig:
     episode_steps: int | None = None
     """Control steps per episode; default = the task profile's (the LGRL reference's length)."""
     plan: str | None = None
-    """Plan file; default = the shipped plan of the task."""
+    """Plan file; default = the task's plan in ``plan_set``."""
+    plan_set: str = "reference"
+    """Shipped plan set the plan comes from when ``plan`` is None: ``reference`` or ``gpt4o``
+    (``lgrl.planning.store.PLAN_SETS``)."""
     eval_every: int = 2_500
     """Evaluate every this many env steps (and at step 0, and at the end)."""
     eval_episodes: int = 20
@@ -52,15 +57,20 @@ class TrainConfig:
     ppo: PPOConfig = field(default_factory=PPOConfig)
     sac: SACConfig = field(default_factory=SACConfig)
     utd_ratio: float | None = None
-    """Off-policy critic updates per collected transition; default: the learner's own (1), RLPD's
-    ``lgrl.train.methods.RLPD_UTD``. Resolved into ``td3`` / ``sac``."""
+    """Off-policy critic updates per collected transition; default: the method's
+    (``Method.default_utd``: RLPD's ``lgrl.train.methods.RLPD_UTD``), else the learner's own (1).
+    Resolved into ``td3`` / ``sac``."""
     demos: str | None = None
     """Demonstration file (``lgrl demos``) for RLPD."""
     reward_file: str | None = None
     """Text2Reward reward file; default: the task's shipped reference reward."""
     residual: ResidualConfig | None = None
-    """The residual MDP (λ, rewards, executor); default = the task profile's. Saved resolved."""
+    """The residual MDP (λ, rewards, executor); default = the task profile's for LGRL, none for a
+    baseline (its policy acts alone). Saved resolved."""
     selector: SelectorConfig = field(default_factory=SelectorConfig)
+    normalize_obs: bool | None = None
+    """Normalise observations by running mean/std; default: the learner's own (PPO on, TD3 and
+    SAC off). Resolved into ``td3`` / ``ppo`` / ``sac``."""
     discount: float | None = None
     """The learner's discount γ; default: the task profile's, else the learner's own (TD3 0.95,
     PPO 0.99). Resolved into ``td3.gamma`` / ``ppo.gamma``."""
@@ -71,52 +81,64 @@ class TrainConfig:
         return dataclasses.asdict(self)
 
     def resolved(self) -> TrainConfig:
-        """A copy with every task-dependent default filled in from the task's profile."""
+        """A copy with every task- and method-dependent default filled in: the task profile's
+        length, residual and discount, then the method's learner settings
+        (:meth:`lgrl.train.methods.Method.tune`), then the options given explicitly."""
+        from lgrl.algorithms import get_algorithm
         from lgrl.envs.registry import get_adapter
         from lgrl.errors import InvalidOptionError
-        from lgrl.train.methods import get_method, rlpd_sac
+        from lgrl.train.methods import get_method
 
         profile = get_adapter(self.task).profile()
-        residual = self.residual
-        if residual is None:
-            residual = profile.residual
-            if self.algo == "ppo":
-                # The reference's on-policy success bonus: 10 + 3 x remaining steps (SPEC §2).
-                bonus = RewardConfig(success_bonus=10.0, bonus_per_remaining_step=3.0)
-                residual = dataclasses.replace(residual, reward=bonus)
         method = get_method(self.method)
-        if self.algo not in method.algos:
-            raise InvalidOptionError(
-                f"--method {method.name} trains with --algo {' or '.join(method.algos)}, "
-                f"not {self.algo}"
-            )
+        get_algorithm(self.algo)
+        method.check_algo(self.algo)
+        residual = self.residual
+        if residual is None and method.residual:
+            residual = profile.residual
+            if not get_algorithm(self.algo).off_policy:
+                residual = dataclasses.replace(residual, reward=on_policy_reward(residual.reward))
         discount = self.discount if self.discount is not None else profile.discount
-        td3, ppo, sac = self.td3, self.ppo, self.sac
-        if discount is not None:
-            if not 0.0 < discount < 1.0:
-                raise InvalidOptionError(f"discount must be in (0, 1), got {discount}")
-            td3 = dataclasses.replace(td3, gamma=discount)
-            ppo = dataclasses.replace(ppo, gamma=discount)
-            sac = dataclasses.replace(sac, gamma=discount)
+        if discount is not None and not 0.0 < discount < 1.0:
+            raise InvalidOptionError(f"discount must be in (0, 1), got {discount}")
         if self.utd_ratio is not None and self.utd_ratio <= 0:
             raise InvalidOptionError(f"--utd must be > 0, got {self.utd_ratio}")
-        if method.name == "rlpd":
-            sac = rlpd_sac(sac, self.utd_ratio)
-        elif not method.residual:  # a plain policy: random actions first, no zero residual
-            sac = dataclasses.replace(sac, uniform_warmup=True, zero_init_mean=False)
-        if self.utd_ratio is not None:
-            td3 = dataclasses.replace(td3, utd_ratio=self.utd_ratio)
-            sac = dataclasses.replace(sac, utd_ratio=self.utd_ratio)
+        utd = self.utd_ratio if self.utd_ratio is not None else method.default_utd
+
+        def tuned(algo: str, config: AlgoConfig) -> AlgoConfig:
+            config = method.tune(algo, config)
+            if discount is not None:
+                config = dataclasses.replace(config, gamma=discount)
+            if self.normalize_obs is not None:
+                config = dataclasses.replace(config, normalize_obs=self.normalize_obs)
+            if utd is not None and not isinstance(config, PPOConfig):
+                config = dataclasses.replace(config, utd_ratio=utd)
+            return config
+
         return dataclasses.replace(
             self,
             residual=residual,
             episode_steps=self.episode_steps or profile.episode_steps,
             discount=discount,
-            td3=td3,
-            ppo=ppo,
-            sac=sac,
-            utd_ratio=sac.utd_ratio if method.name == "rlpd" else self.utd_ratio,
+            td3=tuned("td3", self.td3),
+            ppo=tuned("ppo", self.ppo),
+            sac=tuned("sac", self.sac),
+            utd_ratio=utd,
         )
+
+    def algo_config(self) -> TD3Config | PPOConfig | SACConfig:
+        """The settings of the learner this run trains with (``td3``, ``ppo`` or ``sac``)."""
+        config: TD3Config | PPOConfig | SACConfig = getattr(self, self.algo)
+        return config
+
+
+def on_policy_reward(reward: RewardConfig) -> RewardConfig:
+    """The LGRL reference's on-policy success bonus, 10 + 3 x remaining steps, over the task's
+    reward: only the bonus changes, so the task's weights stay, and a task that set its own
+    success bonus (PutBoxInCupboard's 500) keeps it, with the per-step part added."""
+    default_bonus = RewardConfig().success_bonus
+    bonus = 10.0 if reward.success_bonus == default_bonus else reward.success_bonus
+    return dataclasses.replace(reward, success_bonus=bonus, bonus_per_remaining_step=3.0)
 
 
 def config_from_dict(data: dict[str, Any]) -> TrainConfig:

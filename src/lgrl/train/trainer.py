@@ -23,33 +23,30 @@ from torch.utils.tensorboard import SummaryWriter
 from tqdm import tqdm
 
 from lgrl import provenance
+from lgrl.algorithms import get_algorithm
 from lgrl.envs.batched import BatchedEnv, StepResult, make_env
 from lgrl.envs.registry import get_adapter, load_task_module
 from lgrl.errors import InvalidOptionError
 from lgrl.fileio import atomic_torch_save, atomic_write_text
 from lgrl.planning.schemas import Plan
-from lgrl.planning.store import load_plan, plan_to_json
+from lgrl.planning.store import load_plan, plan_source, plan_to_json
 from lgrl.report.plots import plot_selector, plot_success
 from lgrl.report.video import write_mp4
 from lgrl.residual.config import ResidualConfig
 from lgrl.residual.env import ResidualEnv
-from lgrl.rl import AGENTS, make_agent
+from lgrl.rl import make_agent
 from lgrl.rl.base import Agent
-from lgrl.rl.ppo import PPOConfig
-from lgrl.rl.sac import SACConfig
 from lgrl.rl.seeding import capture_rng_state, restore_rng_state, seed_everything
-from lgrl.rl.td3 import TD3Config
 from lgrl.selector import AffordanceSelector
 from lgrl.train.config import TrainConfig
 from lgrl.train.evaluate import evaluate, make_eval_env
-from lgrl.train.methods import get_method
+from lgrl.train.methods import RunContext, get_method
 from lgrl.train.rundir import RunDir, RunDirError
 
 
 def validate(config: TrainConfig) -> None:
     get_adapter(config.task)
-    if config.algo not in AGENTS:
-        raise InvalidOptionError(f"--algo must be one of {', '.join(AGENTS)}, got {config.algo!r}")
+    get_algorithm(config.algo)
     for name in ("total_steps", "num_envs", "eval_every", "eval_episodes", "checkpoint_every"):
         if getattr(config, name) < 1:
             raise InvalidOptionError(
@@ -59,14 +56,7 @@ def validate(config: TrainConfig) -> None:
 
 def build_agent(config: TrainConfig, obs_dim: int, act_dim: int, device: torch.device) -> Agent:
     """The configured learner, seeded by the run's seed."""
-    algo_config: TD3Config | PPOConfig | SACConfig
-    if config.algo == "td3":
-        algo_config = config.td3
-    elif config.algo == "ppo":
-        algo_config = config.ppo
-    else:
-        algo_config = config.sac
-    seeded = dataclasses.replace(algo_config, seed=config.seed)
+    seeded = dataclasses.replace(config.algo_config(), seed=config.seed)
     return make_agent(config.algo, obs_dim, act_dim, seeded, device)
 
 
@@ -161,7 +151,7 @@ class Trainer:
         self._prepare_run_dir()
         torch.set_num_threads(cfg.torch_threads)
         seed_everything(cfg.seed)
-        plan = load_plan(cfg.plan or cfg.task, expected_task=cfg.task)
+        plan = load_plan(plan_source(cfg.task, cfg.plan, cfg.plan_set), expected_task=cfg.task)
         if not self.resume:
             atomic_write_text(self.run_dir.plan, plan_to_json(plan))
         base = make_env(
@@ -170,21 +160,22 @@ class Trainer:
             cfg.backend,
             max_episode_steps=self.episode_steps,
             reward_mode=self.method.reward_mode,
+            ignore_terminations=self.method.bootstrap_through_success,
         )
         env: BatchedEnv = base
         selector: AffordanceSelector | None = None
+        context = RunContext(cfg.task, cfg.seed, self.episode_steps, cfg.demos, cfg.reward_file)
         if self.method.residual:
             selector = AffordanceSelector(
                 [len(p.alternatives) for p in plan.primitives], cfg.selector, seed=cfg.seed
             )
             env = ResidualEnv(base, plan, self.residual, selector=selector, selection="train")
-        elif self.method.name == "text2reward":
-            env = self._text2reward_env(base)
+        else:
+            env = self.method.wrap_env(base, context)
         agent = build_agent(cfg, env.obs_dim, env.action_dim, env.device)
         if isinstance(env, ResidualEnv):
             env.value_fn = agent.value
-        if self.method.name == "rlpd":
-            self._attach_demos(agent, base.obs_dim)
+        self.method.prepare_agent(agent, base, context)
         eval_env = self._eval_env(plan, agent, selector)
         try:
             return self._loop(env, eval_env, agent, selector, plan)
@@ -221,33 +212,6 @@ class Trainer:
             render_mode="rgb_array" if render else None,
         )
 
-    def _text2reward_env(self, base: BatchedEnv) -> BatchedEnv:
-        """The task env with its reward computed by the reward file, in the sandbox (the shipped
-        reference reward unless ``--reward-file``); the sandbox child closes with the env."""
-        from lgrl.envs.rewarded import RewardedEnv
-        from lgrl.text2reward import EnvAbstraction, RewardFunction, load_reward
-
-        code = load_reward(self.config.task, self.config.reward_file)
-        reward = RewardFunction(code.source, EnvAbstraction(base.adapter))
-        reward.start()  # a reward that cannot start fails here, before any training
-        return RewardedEnv(base, reward, on_close=reward.close)
-
-    def _attach_demos(self, agent: Agent, obs_dim: int) -> None:
-        """Give RLPD its offline half: the demonstrations, checked against this env."""
-        from lgrl.demos.buffer import demo_replay_buffer
-        from lgrl.demos.storage import load_demos
-        from lgrl.rl.sac import SACAgent
-
-        cfg = self.config
-        if cfg.demos is None:
-            raise InvalidOptionError(
-                f"--method rlpd needs --demos FILE; make one with "
-                f"`lgrl demos {cfg.task} --n 10 --out FILE`"
-            )
-        assert isinstance(agent, SACAgent)  # rlpd trains with sac only (TrainConfig.resolved)
-        demos = load_demos(cfg.demos, task=cfg.task, obs_dim=obs_dim, action_dim=agent.act_dim)
-        agent.set_offline_buffer(demo_replay_buffer(demos, "sparse", agent.device, cfg.seed))
-
     # ------------------------------------------------------------------ loop
     def _loop(
         self,
@@ -280,7 +244,7 @@ class Trainer:
             dynamic_ncols=True,
         )
         train_metrics: dict[str, float] = {}
-        off_policy = cfg.algo in ("td3", "sac")
+        off_policy = get_algorithm(cfg.algo).off_policy
         while True:
             if progress.step >= next_eval or progress.step >= cfg.total_steps:
                 final = progress.step >= cfg.total_steps
