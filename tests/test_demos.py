@@ -158,3 +158,29 @@ def test_cli_unknown_task_exits_2_with_one_line() -> None:
     (line,) = error_lines(proc)
     assert "NoSuchTask-v1" in line
     assert all(t in line for t in ("PickCube-v1", "StackCube-v1", "PegInsertionSide-v1"))
+
+
+def test_within_horizon_keeps_the_demos_that_fit_and_refuses_when_none_does() -> None:
+    import numpy as np
+
+    from lgrl.demos.storage import DemoFileError, DemoSet, within_horizon
+
+    lengths = [3, 5, 2]
+    n = sum(lengths)
+    rows = np.arange(n, dtype=np.float32)[:, None]
+    demos = DemoSet(
+        obs=rows,
+        action=rows,
+        reward_sparse=np.zeros(n),
+        reward_dense=np.zeros(n),
+        next_obs=rows + 1,
+        terminated=np.zeros(n, dtype=bool),
+        truncated=np.zeros(n, dtype=bool),
+        metadata={"task": "T", "episode_lengths": lengths, "seeds": [7, 8, 9], "sha256": "x"},
+    )
+    fit = within_horizon(demos, 3)
+    assert fit.episode_lengths == [3, 2] and fit.seeds == [7, 9]
+    assert fit.obs[:, 0].tolist() == [0, 1, 2, 8, 9]
+    assert within_horizon(demos, 5) is demos
+    with pytest.raises(DemoFileError, match="none of the 3 demos .* fits a 1-step episode"):
+        within_horizon(demos, 1)
