@@ -14,7 +14,7 @@ from ours by default, each as that reference sets it:
 - critics with LayerNorm (``q_layer_norm``), three hidden layers of 256 (its networks);
 - 4,000 uniform random steps before learning (``learning_starts``), update-to-data ratio 0.5 (its
   README's PickCube command, ``--utd=0.5``);
-- batch 1024, below its 4096, for a 1-core CPU learner; control mode ``pd_ee_delta_pose`` (lgrl's,
+- batch 256 (CleanRL's SAC), below its 4096, for a 1-core CPU learner; control mode ``pd_ee_delta_pose`` (lgrl's,
   where the reference defaults to joint control).
 """
 
@@ -36,7 +36,7 @@ REFERENCE_SAC = SACConfig(
     hidden_sizes=(256, 256, 256),
     learning_starts=4_000,
     utd_ratio=0.5,
-    batch_size=1024,
+    batch_size=256,
 )
 
 

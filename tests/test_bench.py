@@ -12,7 +12,8 @@ import pytest
 from lgrl.bench import runner
 from lgrl.bench.claim import claim
 from lgrl.bench.layout import BenchDir
-from lgrl.bench.results import read_run, write_report
+from lgrl.bench.report import write_report
+from lgrl.bench.results import read_run
 from lgrl.bench.spec import BenchSpec, build_spec, parse_method, record_or_check, train_config
 from lgrl.cli.main import main
 from lgrl.errors import InvalidOptionError
@@ -92,7 +93,10 @@ def test_an_unknown_method_is_refused_with_what_is_valid(label: str, expected: s
     [
         ({"tasks": ["NoSuchTask-v1"]}, "unknown task 'NoSuchTask-v1'"),
         ({"steps": 0}, "--steps must be >= 1, got 0"),
-        ({"seeds": 0}, "--seeds must be >= 1"),
+        ({"seeds": []}, "--seeds takes one or more seeds >= 0"),
+        ({"seeds": [-1]}, "--seeds takes one or more seeds >= 0"),
+        ({"plan_sets": ["gpt5"]}, "unknown plan set 'gpt5'"),
+        ({"episode_steps": ["StackCube-v1=50"]}, "--episode-steps names 'StackCube-v1'"),
         ({"eval_every": 0}, "--eval-every must be >= 1"),
         ({"methods": ["llm-only"]}, "add a trained method"),
         ({"steps_per_task": ["PickCube-v1"]}, "--steps-per-task takes TASK=N"),
@@ -126,7 +130,7 @@ def test_defaults_are_fig_3a_with_an_evaluation_every_tenth_of_a_task(tmp_path: 
     ]
     assert spec.steps == {PICK: 1000, STACK: 3000}
     assert spec.eval_every == {PICK: 100, STACK: 300}
-    assert (spec.eval_episodes, spec.final_eval_episodes, spec.seeds) == (20, 50, 1)
+    assert (spec.eval_episodes, spec.final_eval_episodes, spec.seeds) == (20, 50, [0])
     assert spec.rlpd_utd == RLPD_UTD  # recorded as the number used, not as "the default"
     per_task_only = build_spec(
         tasks=None, methods=None, steps=None, steps_per_task=[f"{PICK}=30", f"{STACK}=50"]
@@ -212,19 +216,36 @@ def synthetic(tmp_path: Path) -> tuple[BenchSpec, BenchDir]:
         tasks=[PICK, STACK],
         methods=["llm-only", "lgrl-td3", "td3-sparse"],
         steps=100,
-        seeds=2,
+        seeds=[0, 1],
         eval_every=20,
     )
     bench = BenchDir(tmp_path / "bench")
     record_or_check(bench, spec)
     points = [0, 20, 40, 60, 80, 100]
     # Seed 0 alone crosses 0.8 at step 40, the mean over seeds only at 60.
-    fake_run(bench.run(PICK, "lgrl-td3", 0), points, [0, 0.5, 0.9, 0.9, 1.0, 1.0], 0.6, 40.0)
-    fake_run(bench.run(PICK, "lgrl-td3", 1), points, [0, 0.3, 0.3, 0.8, 0.8, 0.9], 0.4, 60.0)
+    fake_run(
+        bench.run(PICK, "reference", "lgrl-td3", 0), points, [0, 0.5, 0.9, 0.9, 1.0, 1.0], 0.6, 40.0
+    )
+    fake_run(
+        bench.run(PICK, "reference", "lgrl-td3", 1), points, [0, 0.3, 0.3, 0.8, 0.8, 0.9], 0.4, 60.0
+    )
     # The final evaluation one env step past the budget (2 envs, odd batch): it still counts.
     sparse = [0, 20, 40, 60, 80, 101]
-    fake_run(bench.run(PICK, "td3-sparse", 0), sparse, [0, 0, 0.1, 0.1, 0.2, 0.3], 0.6, 100.0)
-    fake_run(bench.run(PICK, "td3-sparse", 1), points[:3], [1, 1, 1], 0.4, 100.0, finished=False)
+    fake_run(
+        bench.run(PICK, "reference", "td3-sparse", 0),
+        sparse,
+        [0, 0, 0.1, 0.1, 0.2, 0.3],
+        0.6,
+        100.0,
+    )
+    fake_run(
+        bench.run(PICK, "reference", "td3-sparse", 1),
+        points[:3],
+        [1, 1, 1],
+        0.4,
+        100.0,
+        finished=False,
+    )
     return spec, bench
 
 
@@ -240,15 +261,38 @@ def test_the_table_reads_budgets_threshold_llm_only_and_throughput(
     ]
     text = bench.table.read_text()
     header = next(line for line in text.splitlines() if line.startswith("| method"))
-    assert "25 (25%) | 50 (50%) | 75 (75%) | 100 (100%) | steps to 0.8 | env steps/s" in header
+    assert "| 25 | 50 | 75 | 100 | best | steps to 0.2 | steps to 0.5 | steps to 0.8 |" in header
     pick = table_rows(text, PICK)
-    # Budgets 25/50/75 read the evaluations at 20/40/60; means over the two seeds.
-    assert pick["lgrl-td3"] == ["2", "0.40", "0.60", "0.85", "0.95", "60", "50"]
-    assert pick["td3-sparse"] == ["1/2", "0.00", "0.10", "0.10", "0.30", "not reached", "100"]
+    # Budgets 25/50/75 read the evaluations at 20/40/60; means over the two seeds with their
+    # 95 % t-intervals (t = 12.71 with one degree of freedom), clipped to [0, 1].
+    assert pick["lgrl-td3"] == [
+        "0,1",
+        "0.40 [0.00, 1.00]",
+        "0.60 [0.00, 1.00]",
+        "0.85 [0.21, 1.00]",
+        "0.95 [0.31, 1.00]",
+        "0.95",
+        "20",
+        "40",
+        "60",
+        "50",
+    ]
+    # Only the finished seed counts; its final evaluation one step past the budget too.
+    assert pick["td3-sparse"] == [
+        "0",
+        "0.00",
+        "0.10",
+        "0.10",
+        "0.30",
+        "0.30",
+        "80",
+        "not reached",
+        "not reached",
+        "100",
+    ]
     # LLM-only per seed (0.6 and 0.4, however many runs measured each), then over seeds.
-    assert pick["llm-only"] == ["2", "0.50", "0.50", "0.50", "0.50", "—", "—"]
-    stack = table_rows(text, STACK)
-    assert stack["lgrl-td3"] == ["0/2", "—", "—", "—", "—", "—", "—"]
+    assert pick["llm-only"] == ["—"] + ["0.50"] * 5 + ["—"] * 4
+    assert f"## {STACK}" not in text  # no finished run yet
 
 
 def test_curves_hold_every_evaluation_of_the_finished_runs_and_the_figure_is_drawn(
@@ -258,10 +302,11 @@ def test_curves_hold_every_evaluation_of_the_finished_runs_and_the_figure_is_dra
     write_report(spec, bench)
     with bench.curves.open() as f:
         rows = list(csv.DictReader(f))
-    assert list(rows[0]) == ["task", "method", "seed", "step", "success_rate"]
+    assert list(rows[0]) == ["task", "plan_set", "method", "seed", "step", "success_rate"]
     assert len(rows) == 18  # 3 finished runs x 6 evaluations; the unfinished run is left out
     assert rows[9] == {
         "task": PICK,
+        "plan_set": "reference",
         "method": "lgrl-td3",
         "seed": "1",
         "step": "60",
@@ -275,7 +320,7 @@ def test_a_repeated_final_evaluation_counts_once(tmp_path: Path) -> None:
     """A run resumed from its final checkpoint evaluates its last step again."""
     path = tmp_path / "run"
     fake_run(path, [0, 50, 100, 100], [0.0, 0.5, 0.7, 0.9], 0.5, 10.0)
-    record = read_run(PICK, "lgrl-td3", 0, RunDir(path))
+    record = read_run(PICK, "reference", "lgrl-td3", 0, RunDir(path))
     assert record is not None
     assert (record.steps, record.success) == ([0, 50, 100], [0.0, 0.5, 0.9])
 
@@ -286,7 +331,7 @@ def test_report_only_regenerates_from_the_run_directories(
     _, bench = synthetic
     assert main(["bench", "sample-efficiency", "--out", str(bench.root), "--report-only"]) == 0
     out = capsys.readouterr().out
-    assert "| lgrl-td3 | 2 | 0.40 |" in out and "finished runs: 3" in out
+    assert "| lgrl-td3 | 0,1 | 0.40 [0.00, 1.00] |" in out and "finished runs: 3" in out
     assert bench.curves.exists() and bench.table.exists() and bench.plot.exists()
 
 
@@ -298,15 +343,28 @@ def test_finished_runs_are_skipped_checkpointed_ones_resumed_and_the_rest_starte
 ) -> None:
     bench = BenchDir(tmp_path / "bench")
     argv = ["bench", "sample-efficiency", "--tasks", PICK, "--methods", "llm-only", "lgrl-td3"]
-    argv += ["td3-sparse", "rlpd-10", "--steps", "100", "--seeds", "2", "--out", str(bench.root)]
+    argv += [
+        "td3-sparse",
+        "rlpd-10",
+        "--steps",
+        "100",
+        "--seeds",
+        "0",
+        "1",
+        "--out",
+        str(bench.root),
+    ]
     spec = build_spec(
-        tasks=[PICK], methods=["llm-only", "lgrl-td3", "td3-sparse", "rlpd-10"], steps=100, seeds=2
+        tasks=[PICK],
+        methods=["llm-only", "lgrl-td3", "td3-sparse", "rlpd-10"],
+        steps=100,
+        seeds=[0, 1],
     )
     record_or_check(bench, spec)
     # lgrl-td3 seed 0 finished; seed 1 was killed after a checkpoint (its config says 7 episodes,
     # which the resume must keep); the rest never started.
-    fake_run(bench.run(PICK, "lgrl-td3", 0), [0, 100], [0.2, 0.9], 0.5, 30.0)
-    killed = RunDir(bench.run(PICK, "lgrl-td3", 1))
+    fake_run(bench.run(PICK, "reference", "lgrl-td3", 0), [0, 100], [0.2, 0.9], 0.5, 30.0)
+    killed = RunDir(bench.run(PICK, "reference", "lgrl-td3", 1))
     started = train_config(spec, PICK, parse_method("lgrl-td3"), 1)
     killed.write_json(killed.config, {**started.to_dict(), "eval_episodes": 7})
     killed.checkpoint.parent.mkdir(parents=True)
@@ -348,11 +406,16 @@ def test_finished_runs_are_skipped_checkpointed_ones_resumed_and_the_rest_starte
         ("rlpd-10", "rlpd", 1, False, 20, demos),
     ]
     captured = capsys.readouterr()
-    assert "run 1/6: PickCube-v1 lgrl-td3 seed 0 (finished, skipped)" in captured.err
-    assert "run 2/6: PickCube-v1 lgrl-td3 seed 1 (resuming)" in captured.err
-    assert "run 6/6: PickCube-v1 rlpd-10 seed 1 (starting)" in captured.err
+    assert "run 1/6: PickCube-v1 reference plans lgrl-td3 seed 0 (finished, skipped)" in (
+        captured.err
+    )
+    assert "run 2/6: PickCube-v1 reference plans lgrl-td3 seed 1 (resuming)" in captured.err
+    assert "run 6/6: PickCube-v1 reference plans rlpd-10 seed 1 (starting)" in captured.err
     assert "6 runs: 1 already finished, 1 resumed, 4 started" in captured.out
-    assert "| rlpd-10 | 2 | 0.00 | 0.00 | 0.00 | 0.50 | not reached | 30 |" in captured.out
+    assert (
+        "| rlpd-10 | 0,1 | 0.00 | 0.00 | 0.00 | 0.50 | 0.50 | 100 | 100 | not reached | 30 |"
+        in (captured.out)
+    )
     # Everything is finished now: the same command trains nothing and makes no demos.
     calls.clear()
     made.clear()
@@ -377,14 +440,13 @@ def test_a_run_claimed_by_another_process_is_left_to_it(
     monkeypatch.setattr(runner, "train_run", train_run)
     # A lock held on another open file is what a second benchmark process holds (flock locks
     # belong to the open file, not to the process).
-    with claim(bench.run(PICK, "lgrl-td3", 0)) as held:
+    with claim(bench.run(PICK, "reference", "lgrl-td3", 0)) as held:
         assert held
         assert main(argv) == 0
     assert trained == ["td3-sparse"]
     captured = capsys.readouterr()
-    assert "run 1/2: PickCube-v1 lgrl-td3 seed 0 (training in another process, skipped)" in (
-        captured.err
-    )
+    skipped = "run 1/2: PickCube-v1 reference plans lgrl-td3 seed 0 (training in another process"
+    assert skipped in captured.err
     assert "2 runs: 0 already finished, 0 resumed, 1 started, 1 left to other processes" in (
         captured.out
     )
@@ -403,11 +465,11 @@ def test_a_tiny_real_bench_trains_and_reports(
     out = tmp_path / "bench"
     argv = ["bench", "sample-efficiency", "--tasks", PICK, "--methods", "llm-only", "lgrl-td3"]
     argv += ["td3-sparse", "--steps", "60", "--eval-every", "60", "--eval-episodes", "1"]
-    argv += ["--final-eval-episodes", "1", "--seeds", "1", "--out", str(out)]
+    argv += ["--final-eval-episodes", "1", "--seeds", "0", "--out", str(out)]
     assert main(argv) == 0
     bench = BenchDir(out)
     for method in ("lgrl-td3", "td3-sparse"):
-        result = json.loads((bench.run(PICK, method, 0) / "result.json").read_text())
+        result = json.loads((bench.run(PICK, "reference", method, 0) / "result.json").read_text())
         assert result["steps"] == 60
     with bench.curves.open() as f:
         rows = [(r["method"], r["step"]) for r in csv.DictReader(f)]
@@ -419,6 +481,9 @@ def test_a_tiny_real_bench_trains_and_reports(
     ]
     pick = table_rows(bench.table.read_text(), PICK)
     assert set(pick) == {"llm-only", "lgrl-td3", "td3-sparse"}
-    assert pick["lgrl-td3"][0] == "1" and pick["llm-only"][1] in ("0.00", "1.00")
+    assert pick["lgrl-td3"][0] == "0" and pick["llm-only"][1] in ("0.00", "1.00")
     assert bench.plot.stat().st_size > 0
-    assert "run 2/2: PickCube-v1 td3-sparse seed 0 (starting)" in capsys.readouterr().err
+    assert (
+        "run 2/2: PickCube-v1 reference plans td3-sparse seed 0 (starting)"
+        in capsys.readouterr().err
+    )

@@ -63,7 +63,20 @@ def test_residual_weight_shrinks_where_the_base_policy_is_precise() -> None:
     tcp = torch.zeros(4, 7)
     tcp[:, 0] = torch.tensor([0.20, 0.025, 0.001, 0.20])  # far, halfway in, at the target, far
     guarded = torch.tensor([False, False, False, True])
-    weights = residual_weights(config, target, tcp, guarded).squeeze(-1)
-    assert torch.allclose(weights, torch.tensor([0.5, 0.25, 0.05, 0.05]))
+    weights = residual_weights(config, target, tcp, guarded)
+    assert weights.shape == (4, 7)
+    assert torch.allclose(weights, torch.tensor([0.5, 0.25, 0.05, 0.05]).unsqueeze(-1).expand(4, 7))
     constant = residual_weights(ResidualConfig(precision_radius=0.0), target, tcp, guarded)
-    assert torch.equal(constant.squeeze(-1), torch.full((4,), 0.5))
+    assert torch.equal(constant, torch.full((4, 7), 0.5))
+
+
+def test_where_the_policy_may_release_its_residual_can_open_a_closed_gripper() -> None:
+    config = ResidualConfig(residual_scale=0.5, release_authority=2.0)
+    target, tcp = torch.zeros(2, 7), torch.zeros(2, 7)
+    guarded = torch.tensor([True, True])
+    release = torch.tensor([True, False])
+    weights = residual_weights(config, target, tcp, guarded, release)
+    base_gripper = -1.0  # closed
+    opened = (base_gripper + weights[:, 6] * 1.0).clamp(-1, 1)
+    assert torch.allclose(opened, torch.tensor([1.0, -0.95]))  # only where the phase allows it
+    assert torch.equal(weights[:, :6], torch.full((2, 6), 0.05))  # position untouched

@@ -45,6 +45,24 @@ def git_commit(path: Path | None = None) -> str | None:
     return f"{sha}+dirty" if dirty else sha
 
 
+def code_tree(commit: str = "HEAD", path: Path | None = None) -> str | None:
+    """The git tree hash of the library's sources (``src/lgrl``) at ``commit`` (a ``+dirty``
+    suffix is ignored): two results from the same library code share it, whatever else changed.
+    None outside git or for an unknown commit."""
+    where = str(path or Path(__file__).resolve().parent)
+    sha = commit.removesuffix("+dirty")
+    try:
+        return subprocess.run(
+            ["git", "-C", where, "rev-parse", f"{sha}:src/lgrl"],
+            capture_output=True,
+            text=True,
+            timeout=10,
+            check=True,
+        ).stdout.strip()
+    except (OSError, subprocess.SubprocessError):
+        return None
+
+
 def collect() -> dict[str, Any]:
     """The provenance record of this process's code and machine."""
     return {

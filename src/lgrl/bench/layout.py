@@ -3,8 +3,8 @@
 ```
 DIR/bench.json                 the settings the benchmark was started with (compared on re-runs)
 DIR/demos/TASK-nN.npz          RLPD's demonstrations, made once per task and count
-DIR/runs/TASK/METHOD/sSEED/    one ordinary run directory (lgrl.train.rundir) per run
-DIR/runs/TASK/METHOD/sSEED.lock  the claim of the process training it (lgrl.bench.claim)
+DIR/runs/TASK/PLANSET/METHOD/sSEED/    one ordinary run directory (lgrl.train.rundir) per run
+DIR/runs/TASK/PLANSET/METHOD/sSEED.lock  the claim of the process training it (lgrl.bench.claim)
 DIR/curves.csv                 every evaluation of every finished run
 DIR/table.md                   success at fixed budgets, steps to the threshold, LLM-only, steps/s
 DIR/sample_efficiency.png      the Fig. 3-style figure
@@ -36,8 +36,8 @@ class BenchDir:
     def plot(self) -> Path:
         return self.root / "sample_efficiency.png"
 
-    def run(self, task: str, method: str, seed: int) -> Path:
-        return self.root / "runs" / task / method / f"s{seed}"
+    def run(self, task: str, plan_set: str, method: str, seed: int) -> Path:
+        return self.root / "runs" / task / plan_set / method / f"s{seed}"
 
     def demos(self, task: str, n: int) -> Path:
         return self.root / "demos" / f"{task}-n{n}.npz"

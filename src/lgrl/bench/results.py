@@ -1,57 +1,61 @@
-"""The benchmark's numbers, read back from its run directories: ``curves.csv`` and ``table.md``.
+"""The benchmark's numbers as plain data: finished runs, curves over seeds, the table's cells.
 
 Only finished runs (with ``result.json``) count: a run still training would pull the late
 evaluation points of its method's mean towards fewer seeds. Everything is recomputed from the
 files each time, so the report of a resumed or half-finished benchmark is the same as if it had run
-in one go.
+in one go. Nothing here draws or writes (:mod:`lgrl.bench.report` does).
 
 How the table reads a curve:
 
 - **success at a budget** (25/50/75/100 % of the task's steps): per seed, the last evaluation at or
-  before the budget, then the mean over seeds. "At or before" allows one batch of env steps
-  (``num_envs - 1``) past the budget, because the trainer's counter moves ``num_envs`` at a time
-  and the final evaluation of a budget that is not a multiple of it lands just after it.
-- **steps to 0.8**: the first evaluation point at which the mean over seeds reaches 0.8.
-- **mean over seeds** at a step: each seed's last evaluation at or before it (the seeds of a
-  method share one evaluation schedule, so this is the plain mean; carrying a value forward only
-  matters for a run resumed off the schedule).
+  before the budget, then the mean over seeds with its 95 % confidence interval (Student's t over
+  seeds; none with one seed). "At or before" allows one batch of env steps (``num_envs - 1``) past
+  the budget, because the trainer's counter moves ``num_envs`` at a time.
+- **steps to 0.2 / 0.5 / 0.8**: the first evaluation point at which the mean over seeds reaches it.
+- **best**: the highest mean over seeds at any evaluation point.
+- **mean over seeds** at a step: each seed's last evaluation at or before it.
 - **LLM-only**: the base policy's success every run measures before training (``result.json``'s
-  ``llm_only_success``), averaged per seed and then over seeds.
-- **env steps/s**: the trainer's own throughput (evaluations included: the ``sps`` of the final
-  row of ``metrics.csv``, measured since the run's last start or resume), mean over seeds.
+  ``llm_only_success``), per seed and then over seeds, per plan set.
+- **env steps/s**: the trainer's own throughput (the ``sps`` of the final row of ``metrics.csv``).
 """
 
 from __future__ import annotations
 
 import csv
 import io
+import math
 import statistics
 from collections.abc import Sequence
-from dataclasses import dataclass
+from dataclasses import asdict, dataclass
+from typing import Any
 
 from lgrl.bench.layout import BenchDir
-from lgrl.bench.spec import LLM_ONLY, BenchSpec
-from lgrl.fileio import atomic_write_text
+from lgrl.bench.spec import BenchSpec
 from lgrl.train.rundir import RunDir
 
 #: Budgets of the table's success columns, as fractions of the task's steps.
 BUDGETS = (0.25, 0.5, 0.75, 1.0)
-#: The success rate whose first crossing the table reports.
-THRESHOLD = 0.8
-CURVE_COLUMNS = ("task", "method", "seed", "step", "success_rate")
+#: The success rates whose first crossing the table reports.
+THRESHOLDS = (0.2, 0.5, 0.8)
+CURVE_COLUMNS = ("task", "plan_set", "method", "seed", "step", "success_rate")
 
 
 @dataclass(frozen=True)
 class RunRecord:
-    """What the report needs of one finished run."""
+    """What the report needs of one finished run (also what a recorded row holds)."""
 
     task: str
+    plan_set: str
     method: str
     seed: int
+    #: The run's budget in env steps.
+    budget: int
     steps: list[int]
     success: list[float]
     llm_only: float
     sps: float | None
+    #: The commit that started the run (``provenance.json``), None when unknown.
+    commit: str | None = None
 
     def value_at(self, budget: int) -> float | None:
         """Success at the last evaluation at or before ``budget`` (None before the first)."""
@@ -62,17 +66,26 @@ class RunRecord:
             found = value
         return found
 
+    def to_dict(self) -> dict[str, Any]:
+        return asdict(self)
+
+    @classmethod
+    def from_dict(cls, data: dict[str, Any]) -> RunRecord:
+        return cls(**data)
+
 
 @dataclass(frozen=True)
 class CurvePoint:
     step: int
     mean: float
+    #: The 95 % confidence interval of the mean over seeds, clipped to [0, 1] (the mean itself
+    #: with one seed).
     low: float
     high: float
     seeds: int
 
 
-def read_run(task: str, method: str, seed: int, run_dir: RunDir) -> RunRecord | None:
+def read_run(task: str, plan_set: str, method: str, seed: int, run_dir: RunDir) -> RunRecord | None:
     """A finished run's evaluations (one per step: a repeated step keeps its last row, as a run
     resumed after its final checkpoint evaluates that step again); None if it has not finished."""
     if not run_dir.result.exists():
@@ -84,32 +97,57 @@ def read_run(task: str, method: str, seed: int, run_dir: RunDir) -> RunRecord | 
     sps = rows[-1].get("sps") if rows else None
     if sps is None and result.get("wall_s"):
         sps = float(result["steps"]) / float(result["wall_s"])
+    starts = run_dir.read_json(run_dir.provenance) if run_dir.provenance.exists() else []
     return RunRecord(
         task=task,
+        plan_set=plan_set,
         method=method,
         seed=seed,
+        budget=int(
+            run_dir.read_json(run_dir.config)["total_steps"]
+            if run_dir.config.exists()
+            else result["steps"]
+        ),
         steps=steps,
         success=[by_step[s]["success_rate"] for s in steps],
         llm_only=float(result["llm_only_success"]),
         sps=sps,
+        commit=starts[0].get("git_commit") if starts else None,
     )
 
 
 def collect(spec: BenchSpec, bench: BenchDir) -> list[RunRecord]:
-    """The finished runs of the benchmark, in the order of the spec (task, method, seed)."""
+    """The finished runs of the benchmark, in the order of the spec."""
     records = []
     for task in spec.tasks:
-        for method in spec.trained_methods:
-            for seed in range(spec.seeds):
-                path = bench.run(task, method.label, seed)
-                record = read_run(task, method.label, seed, RunDir(path))
-                if record is not None:
-                    records.append(record)
+        for plan_set in spec.plan_sets:
+            for method in spec.trained_methods:
+                for seed in spec.seeds:
+                    path = bench.run(task, plan_set, method.label, seed)
+                    record = read_run(task, plan_set, method.label, seed, RunDir(path))
+                    if record is not None:
+                        records.append(record)
     return records
 
 
+def t_quantile_975(df: int) -> float:
+    """Student's t 97.5 % quantile with ``df`` degrees of freedom (a two-sided 95 % interval)."""
+    from scipy.stats import t
+
+    return float(t.ppf(0.975, df))
+
+
+def mean_interval(values: Sequence[float]) -> tuple[float, float, float]:
+    """Mean and its 95 % t-interval over seeds, clipped to [0, 1]; one value: no width."""
+    mean = statistics.fmean(values)
+    if len(values) < 2:
+        return mean, mean, mean
+    half = t_quantile_975(len(values) - 1) * statistics.stdev(values) / math.sqrt(len(values))
+    return mean, max(0.0, mean - half), min(1.0, mean + half)
+
+
 def mean_curve(records: Sequence[RunRecord]) -> list[CurvePoint]:
-    """Mean, min and max over seeds at every evaluation step of any of them."""
+    """Mean and 95 % interval over seeds at every evaluation step of any of them."""
     points = []
     for step in sorted({s for r in records for s in r.steps}):
         values = [
@@ -119,21 +157,27 @@ def mean_curve(records: Sequence[RunRecord]) -> list[CurvePoint]:
             if (v := r.value_at(step)) is not None
         ]
         if values:
-            points.append(
-                CurvePoint(step, statistics.fmean(values), min(values), max(values), len(values))
-            )
+            mean, low, high = mean_interval(values)
+            points.append(CurvePoint(step, mean, low, high, len(values)))
     return points
 
 
-def steps_to(records: Sequence[RunRecord], threshold: float = THRESHOLD) -> int | None:
+def steps_to(records: Sequence[RunRecord], threshold: float) -> int | None:
     """The first evaluation step at which the mean over seeds reaches ``threshold``."""
     return next((p.step for p in mean_curve(records) if p.mean >= threshold), None)
 
 
-def success_at(records: Sequence[RunRecord], budget: int, slack: int = 0) -> float | None:
-    """Mean over seeds of each seed's success at the last evaluation at or before the budget."""
+def best_success(records: Sequence[RunRecord]) -> float | None:
+    return max((p.mean for p in mean_curve(records)), default=None)
+
+
+def success_at(
+    records: Sequence[RunRecord], budget: int, slack: int = 0
+) -> tuple[float, float, float] | None:
+    """Mean over seeds (with its 95 % interval) of each seed's success at the last evaluation at
+    or before the budget."""
     values = [v for r in records if (v := r.value_at(budget + slack)) is not None]
-    return statistics.fmean(values) if values else None
+    return mean_interval(values) if values else None
 
 
 def llm_only(records: Sequence[RunRecord]) -> float | None:
@@ -155,70 +199,114 @@ def curves_csv(records: Sequence[RunRecord]) -> str:
     writer.writerow(CURVE_COLUMNS)
     for r in records:
         for step, value in zip(r.steps, r.success, strict=True):
-            writer.writerow([r.task, r.method, r.seed, step, f"{value:.6g}"])
+            writer.writerow([r.task, r.plan_set, r.method, r.seed, step, f"{value:.6g}"])
     return out.getvalue()
+
+
+def groups(records: Sequence[RunRecord]) -> dict[tuple[str, str], dict[str, list[RunRecord]]]:
+    """Records by (task, plan set), then by method, in the order first seen."""
+    out: dict[tuple[str, str], dict[str, list[RunRecord]]] = {}
+    for r in records:
+        out.setdefault((r.task, r.plan_set), {}).setdefault(r.method, []).append(r)
+    return out
+
+
+def summary(
+    records: Sequence[RunRecord], current_code: str | None = None, slack: int = 0
+) -> list[dict[str, Any]]:
+    """One row per (task, plan set, method): what ``lgrl bench report --json`` prints and the
+    table shows. ``older_code`` lists the seeds whose run was made by other library code than
+    ``current_code`` (a tree hash, :func:`lgrl.provenance.code_tree`; a run with no recorded
+    commit cannot be checked and is listed under ``commits`` as unknown); None: not checked."""
+    from lgrl.provenance import code_tree
+
+    rows = []
+    for (task, plan_set), by_method in groups(records).items():
+        everyone = [r for rs in by_method.values() for r in rs]
+        base = llm_only(everyone)
+        # One budget per panel: the trainer's counter may overshoot by a batch (``slack``).
+        budget = min(r.budget for r in everyone)
+        for method, mine in by_method.items():
+            cells = {}
+            for mark in budgets(budget):
+                value = success_at(mine, mark, slack)
+                cells[str(mark)] = (
+                    None
+                    if value is None
+                    else dict(zip(("mean", "low", "high"), value, strict=True))
+                )
+            older = None
+            if current_code is not None:
+                older = [r.seed for r in mine if r.commit and code_tree(r.commit) != current_code]
+            rows.append(
+                {
+                    "task": task,
+                    "plan_set": plan_set,
+                    "method": method,
+                    "seeds": sorted(r.seed for r in mine),
+                    "budget": budget,
+                    "success": cells,
+                    "best": best_success(mine),
+                    "steps_to": {f"{t:g}": steps_to(mine, t) for t in THRESHOLDS},
+                    "llm_only": base,
+                    "sps": statistics.fmean(s) if (s := [r.sps for r in mine if r.sps]) else None,
+                    "commits": sorted({r.commit or "unknown" for r in mine}),
+                    "older_code": older,
+                }
+            )
+    return rows
 
 
 def _cell(value: float | None, digits: int = 2) -> str:
     return "—" if value is None else f"{value:.{digits}f}"
 
 
-def table_markdown(spec: BenchSpec, records: Sequence[RunRecord]) -> str:
-    """Per task, one row per method: success at the budgets, steps to the threshold, LLM-only,
-    throughput; a method with unfinished seeds says how many of them have finished."""
-    rlpd = any(m.method == "rlpd" for m in spec.method_specs)
+def _interval_cell(cell: dict[str, float] | None) -> str:
+    if cell is None:
+        return "—"
+    if cell["low"] == cell["high"]:
+        return _cell(cell["mean"])
+    return f"{cell['mean']:.2f} [{cell['low']:.2f}, {cell['high']:.2f}]"
+
+
+def table_markdown(rows: Sequence[dict[str, Any]], preamble: str = "") -> str:
+    """Per task and plan set, one row per method (and the LLM-only line): success at the
+    budgets with 95 % intervals, the best, env steps to each threshold, seeds, env steps/s."""
     lines = [
         "# Sample efficiency (Fig. 3(a))",
         "",
-        f"Evaluation success rate, mean over seeds 0-{spec.seeds - 1}, at fixed env-step budgets "
-        "(each seed's last evaluation at or before the budget); "
-        f'"steps to {THRESHOLD:g}": the first evaluation at which the mean over seeds reaches '
-        f"{THRESHOLD:g}. Episodes per evaluation: {spec.eval_episodes} "
-        f"({spec.final_eval_episodes} at the end of a run and for the LLM-only figure), "
-        f"{spec.num_envs} envs per run"
-        + (f", RLPD update-to-data ratio {spec.rlpd_utd:g}. " if rlpd else ". ")
-        + "env steps/s: each run's own throughput, evaluations included.",
+        "Evaluation success rate, mean over seeds [95 % t-interval] at fixed env-step budgets "
+        "(each seed's last evaluation at or before the budget); best: the highest mean at any "
+        "evaluation; steps to X: the first evaluation at which the mean reaches X. A method "
+        "marked * has seeds made by older library code (listed)."
+        + (f" {preamble}" if preamble else ""),
     ]
-    for task in spec.tasks:
-        steps = spec.steps[task]
-        marks = budgets(steps)
-        head = [f"{b} ({f:.0%})" for b, f in zip(marks, BUDGETS, strict=True)]
+    by_group: dict[tuple[str, str], list[dict[str, Any]]] = {}
+    for row in rows:
+        by_group.setdefault((row["task"], row["plan_set"]), []).append(row)
+    for (task, plan_set), mine in by_group.items():
+        marks = list(mine[0]["success"])
+        heads = [f"{m}" for m in marks] + ["best"] + [f"steps to {t:g}" for t in THRESHOLDS]
         lines += [
             "",
-            f"## {task} ({steps} env steps, evaluated every {spec.eval_every[task]})",
+            f"## {task}, {plan_set} plans ({mine[0]['budget']} env steps)",
             "",
-            "| method | seeds | " + " | ".join(head) + f" | steps to {THRESHOLD:g} | env steps/s |",
-            "|---|---|" + "---|" * len(head) + "---|---|",
+            "| method | seeds | " + " | ".join(heads) + " | env steps/s |",
+            "|---|---|" + "---|" * len(heads) + "---|",
         ]
-        task_records = [r for r in records if r.task == task]
-        for method in spec.method_specs:
-            if not method.trained:
-                value = _cell(llm_only(task_records))
-                seeds = len({r.seed for r in task_records})
-                cells = [value] * len(marks) + ["—", "—"]
-                lines.append(f"| {LLM_ONLY} | {seeds} | " + " | ".join(cells) + " |")
-                continue
-            mine = [r for r in task_records if r.method == method.label]
-            seeds_cell = str(len(mine)) if len(mine) == spec.seeds else f"{len(mine)}/{spec.seeds}"
-            cells = [_cell(success_at(mine, b, spec.num_envs - 1)) for b in marks]
-            reached = steps_to(mine)
-            if not mine:
-                cells.append("—")
-            else:
-                cells.append("not reached" if reached is None else str(reached))
-            rates = [r.sps for r in mine if r.sps is not None]
-            cells.append(_cell(statistics.fmean(rates) if rates else None, 0))
-            lines.append(f"| {method.label} | {seeds_cell} | " + " | ".join(cells) + " |")
+        base = _cell(mine[0]["llm_only"])
+        llm_cells = [base] * (len(marks) + 1) + ["—"] * len(THRESHOLDS) + ["—"]
+        lines.append("| llm-only | — | " + " | ".join(llm_cells) + " |")
+        for row in mine:
+            older = row["older_code"] or []
+            name = row["method"] + (f" * (seeds {', '.join(map(str, older))})" if older else "")
+            cells = [_interval_cell(row["success"].get(m)) for m in marks]
+            cells.append(_cell(row["best"]))
+            cells += [
+                "not reached" if (s := row["steps_to"][f"{t:g}"]) is None else str(s)
+                for t in THRESHOLDS
+            ]
+            cells.append(_cell(row["sps"], 0))
+            seeds = ",".join(map(str, row["seeds"]))
+            lines.append(f"| {name} | {seeds} | " + " | ".join(cells) + " |")
     return "\n".join(lines) + "\n"
-
-
-def write_report(spec: BenchSpec, bench: BenchDir) -> list[RunRecord]:
-    """Regenerate ``curves.csv``, ``table.md`` and the figure from the run directories
-    (atomically: a reader never sees half a file); returns the finished runs."""
-    from lgrl.bench.plot import plot_sample_efficiency
-
-    records = collect(spec, bench)
-    atomic_write_text(bench.curves, curves_csv(records))
-    atomic_write_text(bench.table, table_markdown(spec, records))
-    plot_sample_efficiency(spec, records, bench.plot)
-    return records

@@ -29,6 +29,7 @@ State = Literal["done", "resume", "start", "busy"]
 @dataclass(frozen=True)
 class PlannedRun:
     task: str
+    plan_set: str
     method: MethodSpec
     seed: int
     path: Path
@@ -48,13 +49,14 @@ def run_state(run_dir: RunDir) -> State:
 
 
 def planned_runs(spec: BenchSpec, bench: BenchDir) -> list[PlannedRun]:
-    """Every trained run, task by task, then method by method, then seed by seed: a task's
-    figure fills up before the next task starts."""
+    """Every trained run, task by task, plan set by plan set, then method by method, then seed
+    by seed: a task's figure fills up before the next task starts."""
     return [
-        PlannedRun(task, method, seed, bench.run(task, method.label, seed))
+        PlannedRun(task, plan_set, method, seed, bench.run(task, plan_set, method.label, seed))
         for task in spec.tasks
+        for plan_set in spec.plan_sets
         for method in spec.trained_methods
-        for seed in range(spec.seeds)
+        for seed in spec.seeds
     ]
 
 
@@ -139,7 +141,8 @@ def run_bench(
             state: State = run.state if mine else "busy"  # read once claimed: it may be done now
             counts[state] += 1
             _say(
-                f"run {i}/{len(runs)}: {run.task} {run.method.label} seed {run.seed} "
+                f"run {i}/{len(runs)}: {run.task} {run.plan_set} plans {run.method.label} "
+                f"seed {run.seed} "
                 f"({_WHAT[state]})"
             )
             if state in ("done", "busy"):
@@ -149,7 +152,9 @@ def run_bench(
                 config = config_from_dict(run_dir.read_json(run_dir.config))
             else:
                 demo_file = demos.get((run.task, run.method.demos or 0))
-                config = train_config(spec, run.task, run.method, run.seed, demo_file, task_modules)
+                config = train_config(
+                    spec, run.task, run.method, run.seed, run.plan_set, demo_file, task_modules
+                )
             train_run(config, run_dir, state == "resume")
             if after_run is not None:
                 after_run()

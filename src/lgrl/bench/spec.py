@@ -18,13 +18,14 @@ from __future__ import annotations
 import dataclasses
 import json
 from collections.abc import Sequence
-from dataclasses import dataclass
+from dataclasses import MISSING, dataclass
 from pathlib import Path
 from typing import Any, Literal, cast
 
 from lgrl.bench.layout import BenchDir
 from lgrl.errors import InvalidOptionError, UnknownTaskError
 from lgrl.fileio import atomic_write_text
+from lgrl.planning.plan_sets import DEFAULT_PLAN_SET, PLAN_SETS
 from lgrl.train.config import TrainConfig
 
 LLM_ONLY = "llm-only"
@@ -118,7 +119,8 @@ class BenchSpec:
     methods: list[str]
     #: Env steps per run, by task.
     steps: dict[str, int]
-    seeds: int
+    #: Seeds of every trained method (the same list for each, so the episodes compare).
+    seeds: list[int]
     #: Env steps between evaluations, by task.
     eval_every: dict[str, int]
     eval_episodes: int
@@ -128,6 +130,16 @@ class BenchSpec:
     #: change a benchmark half-way.
     rlpd_utd: float
     num_envs: int
+    #: Shipped plan sets every method runs with (``lgrl.planning.plan_sets``): each its own
+    #: LLM-only line and curves.
+    plan_sets: list[str] = dataclasses.field(default_factory=lambda: [DEFAULT_PLAN_SET])
+    #: Control steps per episode by task, the same for every method of the figure (training and
+    #: evaluation); a task not named keeps its profile's length.
+    episode_steps: dict[str, int] = dataclasses.field(default_factory=dict)
+    #: Each trained method's learner settings as its registration resolves them (the
+    #: ``td3``/``ppo``/``sac`` section it trains with), recorded so that a method whose settings
+    #: changed in the code is not mixed into a figure made with the old ones.
+    method_settings: dict[str, dict[str, Any]] = dataclasses.field(default_factory=dict)
 
     @property
     def method_specs(self) -> list[MethodSpec]:
@@ -143,10 +155,14 @@ class BenchSpec:
     @classmethod
     def from_dict(cls, data: dict[str, Any]) -> BenchSpec:
         fields = {f.name for f in dataclasses.fields(cls)}
-        if set(data) != fields:
+        optional = {f.name for f in dataclasses.fields(cls) if f.default_factory is not MISSING}
+        if not fields - optional <= set(data) <= fields:
             raise InvalidOptionError(
                 f"bench.json settings have keys {sorted(data)}, expected {sorted(fields)}"
             )
+        data = dict(data)
+        if isinstance(data.get("seeds"), int):  # benchmarks before seed lists: seeds 0..K-1
+            data["seeds"] = list(range(data["seeds"]))
         return cls(**data)
 
 
@@ -166,19 +182,21 @@ def _at_least(name: str, value: float, low: float) -> None:
         raise InvalidOptionError(f"{name} must be >= {low:g}, got {value:g}")
 
 
-def parse_steps_per_task(items: Sequence[str], tasks: Sequence[str]) -> dict[str, int]:
+def parse_steps_per_task(
+    items: Sequence[str], tasks: Sequence[str], option: str = "--steps-per-task"
+) -> dict[str, int]:
     """``TASK=N`` items -> {task: N}, for tasks of the benchmark only."""
     steps: dict[str, int] = {}
     for item in items:
         task, sep, value = item.partition("=")
         if not sep or not value.strip().lstrip("-").isdigit():
-            raise InvalidOptionError(f"--steps-per-task takes TASK=N, got {item!r}")
+            raise InvalidOptionError(f"{option} takes TASK=N, got {item!r}")
         if task not in tasks:
             raise InvalidOptionError(
-                f"--steps-per-task names {task!r}, which is not in --tasks ({', '.join(tasks)})"
+                f"{option} names {task!r}, which is not in --tasks ({', '.join(tasks)})"
             )
         steps[task] = int(value)
-        _at_least(f"--steps-per-task {task}", steps[task], 1)
+        _at_least(f"{option} {task}", steps[task], 1)
     return steps
 
 
@@ -188,12 +206,14 @@ def build_spec(
     methods: Sequence[str] | None,
     steps: int | None,
     steps_per_task: Sequence[str] = (),
-    seeds: int = 1,
+    seeds: Sequence[int] = (0,),
     eval_every: int | None = None,
     eval_episodes: int = 20,
     final_eval_episodes: int = 50,
     rlpd_utd: float | None = None,
     num_envs: int = 2,
+    plan_sets: Sequence[str] = (DEFAULT_PLAN_SET,),
+    episode_steps: Sequence[str] = (),
 ) -> BenchSpec:
     """Validated settings from the command line's values (None: the experiment's default)."""
     task_list = list(dict.fromkeys(tasks or DEFAULT_TASKS))
@@ -207,7 +227,15 @@ def build_spec(
         )
     if steps is not None:
         _at_least("--steps", steps, 1)
-    _at_least("--seeds", seeds, 1)
+    seed_list = list(dict.fromkeys(seeds))
+    if not seed_list or min(seed_list) < 0:
+        raise InvalidOptionError(f"--seeds takes one or more seeds >= 0, got {list(seeds)}")
+    plan_set_list = list(dict.fromkeys(plan_sets))
+    for plan_set in plan_set_list:
+        if plan_set not in PLAN_SETS:
+            raise InvalidOptionError(
+                f"unknown plan set {plan_set!r}; choose from {', '.join(PLAN_SETS)}"
+            )
     _at_least("--eval-episodes", eval_episodes, 1)
     _at_least("--final-eval-episodes", final_eval_episodes, 1)
     _at_least("--num-envs", num_envs, 1)
@@ -225,11 +253,13 @@ def build_spec(
             "--steps-per-task TASK=N for each (give only --out to continue a benchmark)"
         )
     per_task = {task: per_task.get(task, steps or 0) for task in task_list}
+    horizons = parse_steps_per_task(episode_steps, task_list, "--episode-steps")
+    settings = {m.label: resolved_settings(m) for m in specs if m.trained}
     return BenchSpec(
         tasks=task_list,
         methods=labels,
         steps=per_task,
-        seeds=seeds,
+        seeds=seed_list,
         eval_every={
             task: eval_every or max(1, n // DEFAULT_EVALUATIONS) for task, n in per_task.items()
         },
@@ -237,7 +267,20 @@ def build_spec(
         final_eval_episodes=final_eval_episodes,
         rlpd_utd=float(RLPD_UTD if rlpd_utd is None else rlpd_utd),
         num_envs=num_envs,
+        plan_sets=plan_set_list,
+        episode_steps=horizons,
+        method_settings=settings,
     )
+
+
+def resolved_settings(method: MethodSpec) -> dict[str, Any]:
+    """The learner section a trained method's registration resolves to (PickCube's profile, as
+    the tasks' profiles change only the discount, which the runs' configs record)."""
+    algo = cast(Literal["td3", "ppo", "sac"], method.algo)
+    config = TrainConfig(method=method.method, algo=algo).resolved()
+    section: dict[str, Any] = json.loads(json.dumps(dataclasses.asdict(config.algo_config())))
+    section.pop("seed", None)
+    return section
 
 
 def load_recorded(bench: BenchDir) -> BenchSpec:
@@ -293,6 +336,7 @@ def train_config(
     task: str,
     method: MethodSpec,
     seed: int,
+    plan_set: str = DEFAULT_PLAN_SET,
     demos: Path | None = None,
     task_modules: Sequence[str] = (),
 ) -> TrainConfig:
@@ -310,6 +354,8 @@ def train_config(
         total_steps=spec.steps[task],
         num_envs=spec.num_envs,
         seed=seed,
+        plan_set=plan_set,
+        episode_steps=spec.episode_steps.get(task),
         eval_every=every,
         eval_episodes=spec.eval_episodes,
         final_eval_episodes=spec.final_eval_episodes,

@@ -6,6 +6,7 @@ import argparse
 from pathlib import Path
 
 from lgrl.cli.main import subcommand_task_module_option
+from lgrl.planning.plan_sets import DEFAULT_PLAN_SET, PLAN_SETS
 
 #: The options that make up a benchmark's settings (compared with DIR/bench.json).
 SETTINGS = (
@@ -19,6 +20,8 @@ SETTINGS = (
     "final_eval_episodes",
     "utd",
     "num_envs",
+    "plan_sets",
+    "episode_steps",
 )
 
 
@@ -38,11 +41,12 @@ def register(
     se = experiments.add_parser(
         "sample-efficiency",
         help="success vs env steps per method and task (Fig. 3(a))",
-        description="Train each method on each task for --steps env steps with --seeds seeds "
-        "(0..K-1), one after another in this process, into DIR/runs/TASK/METHOD/sSEED, then "
-        "write DIR/curves.csv (task, method, seed, step, success_rate), DIR/table.md (success "
-        "at 25/50/75/100% of the steps, env steps to reach 0.8, LLM-only, env steps/s; means "
-        "over seeds) and DIR/sample_efficiency.png (a panel per task, mean with min-max band, "
+        description="Train each method on each task and plan set for --steps env steps with "
+        "each of --seeds, one after another in this process, into "
+        "DIR/runs/TASK/PLANSET/METHOD/sSEED, then write DIR/curves.csv (task, plan set, method, "
+        "seed, step, success_rate), DIR/table.md (success at 25/50/75/100% of the steps with "
+        "95% intervals, the best, env steps to reach 0.2/0.5/0.8, LLM-only, env steps/s) and "
+        "DIR/sample_efficiency.png (a panel per task and plan set, mean with a 95% band, "
         "LLM-only dashed). Methods: llm-only (not trained: the base policy's success every run "
         "measures), lgrl-ALGO, ALGO-sparse, ALGO-dense, text2reward-ALGO with ALGO td3, ppo or "
         "sac, and rlpd-N (RLPD, i.e. SAC with 10 LayerNorm critics and half-demo batches, on N "
@@ -68,7 +72,30 @@ def register(
         metavar="TASK=N",
         help="env steps per run of TASK instead of --steps; repeatable",
     )
-    se.add_argument("--seeds", type=int, metavar="K", help="seeds 0..K-1 per method (default: 1)")
+    se.add_argument(
+        "--seeds", type=int, nargs="+", metavar="S", help="seeds of every method (default: 0)"
+    )
+    se.add_argument(
+        "--plan-sets",
+        nargs="+",
+        choices=PLAN_SETS,
+        metavar="SET",
+        help="shipped plan sets to run every method with: reference, gpt4o (default: reference)",
+    )
+    se.add_argument(
+        "--episode-steps",
+        nargs="+",
+        action="extend",
+        metavar="TASK=N",
+        help="control steps per episode of TASK for every method, training and evaluation "
+        "(default: the task profile's); RLPD learns from the demos that fit",
+    )
+    se.add_argument(
+        "--record",
+        metavar="ROWS",
+        help="also record every finished run as a row under ROWS (e.g. benchmarks/results/fig3), "
+        "with the commit that made it; 'lgrl bench report ROWS' rebuilds the table from them",
+    )
     se.add_argument("--out", required=True, metavar="DIR", help="the benchmark folder")
     se.add_argument(
         "--eval-every",
@@ -99,11 +126,23 @@ def register(
         help="train nothing: regenerate curves.csv, table.md and the figure from DIR's runs",
     )
     se.set_defaults(func=run_sample_efficiency)
+    report = experiments.add_parser(
+        "report",
+        help="print the table of a benchmark folder or of recorded rows",
+        description="Print, per task, plan set and method: the seeds, success at 25/50/75/100% "
+        "of the budget (mean over seeds with its 95% t-interval), the best success reached, the "
+        "env steps to reach 0.2, 0.5 and 0.8, LLM-only and env steps/s. DIR is a benchmark "
+        "folder (with bench.json) or a folder of rows ('sample-efficiency --record'). Rows made "
+        "by other library code than this checkout's are marked.",
+    )
+    report.add_argument("dir", metavar="DIR")
+    report.add_argument("--json", action="store_true", help="one JSON list of the table's rows")
+    report.set_defaults(func=run_report)
 
 
 def run_sample_efficiency(args: argparse.Namespace) -> int:
     from lgrl.bench.layout import BenchDir
-    from lgrl.bench.results import write_report
+    from lgrl.bench.report import write_report
     from lgrl.bench.runner import run_bench
     from lgrl.bench.spec import (
         BenchSpec,
@@ -123,7 +162,7 @@ def run_sample_efficiency(args: argparse.Namespace) -> int:
             methods=args.methods,
             steps=args.steps,
             steps_per_task=args.steps_per_task or (),
-            seeds=1 if args.seeds is None else args.seeds,
+            seeds=[0] if args.seeds is None else args.seeds,
             eval_every=args.eval_every,
             eval_episodes=20 if args.eval_episodes is None else args.eval_episodes,
             final_eval_episodes=50
@@ -131,6 +170,8 @@ def run_sample_efficiency(args: argparse.Namespace) -> int:
             else args.final_eval_episodes,
             rlpd_utd=args.utd,
             num_envs=2 if args.num_envs is None else args.num_envs,
+            plan_sets=args.plan_sets or [DEFAULT_PLAN_SET],
+            episode_steps=args.episode_steps or (),
         )
         if args.report_only:
             check_recorded(bench, spec)
@@ -140,13 +181,30 @@ def run_sample_efficiency(args: argparse.Namespace) -> int:
         task_modules = [
             str(Path(m).resolve()) if m.endswith(".py") else m for m in args.task_module
         ]
-        counts = run_bench(spec, bench, task_modules, after_run=lambda: write_report(spec, bench))
+        rows = Path(args.record) if args.record else None
+        counts = run_bench(
+            spec, bench, task_modules, after_run=lambda: write_report(spec, bench, rows)
+        )
         print(
             f"{sum(counts.values())} runs: {counts['done']} already finished, "
             f"{counts['resume']} resumed, {counts['start']} started"
             + (f", {counts['busy']} left to other processes" if counts["busy"] else "")
         )
-    records = write_report(spec, bench)
+    records = write_report(spec, bench, Path(args.record) if args.record else None)
     print(bench.table.read_text(encoding="utf-8"), end="")
     print(f"finished runs: {len(records)}; curves: {bench.curves}; plot: {bench.plot}")
+    return 0
+
+
+def run_report(args: argparse.Namespace) -> int:
+    import json
+
+    from lgrl.bench.report import load_records, report_rows
+    from lgrl.bench.results import table_markdown
+
+    rows = report_rows(load_records(Path(args.dir)))
+    if args.json:
+        print(json.dumps(rows, indent=1))
+    else:
+        print(table_markdown(rows), end="")
     return 0

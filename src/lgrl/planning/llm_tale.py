@@ -16,7 +16,10 @@ Field by field, as LLM-TALE's executor reads it:
 - A pick's ``gripper position`` / ``gripper ori z_axis`` / ``gripper ori x_axis`` are our
   ``position`` / ``z_axis`` / ``x_axis``; both projects' gripper x runs along the jaws (the
   fingers close along y). LLM-TALE's DEFAULT x is a fixed top-down hand with the fingers closing
-  along world y, whatever the object's yaw: ``WORLD_X`` here (our DEFAULT would follow the object).
+  along world y, whatever the object's yaw; ours is the object's face axis nearest the hand's
+  current x. DEFAULT stays DEFAULT: LLM-TALE's fixed hand is a 90° turn of the wrist from this
+  robot's rest pose (fingers closing along world x), which our executor's pick does not complete
+  on StackCube (the wrist stalls, measured), and the mistake under study is the placement.
 - A transport's ``"Obj.kp": "Target.kp"`` entry is our keypoint pair, an ``"Obj.axis":
   "Target.axis"`` entry an aligned-axes pair. ``orientation: TRANSLATION`` keeps the hand's
   orientation, and ``DEFAULT`` returns it to the top-down hand the pick already holds: both are
@@ -73,15 +76,6 @@ class TaskTranslation:
     renames: tuple[Rename, ...]
 
 
-def _default_x(within: str = "pick") -> Rename:
-    return Rename(
-        "DEFAULT",
-        "WORLD_X",
-        "LLM-TALE's DEFAULT gripper x is a fixed top-down hand, fingers closing along world y",
-        within,
-    )
-
-
 RENAMES: dict[str, TaskTranslation] = {
     t.task: t
     for t in (
@@ -92,14 +86,13 @@ RENAMES: dict[str, TaskTranslation] = {
             (
                 Rename("CubeA", "Cube", "PickCube's only cube is called Cube here"),
                 Rename("target", "Goal", "the goal marker is called Goal here"),
-                _default_x(),
             ),
         ),
         TaskTranslation(
             "StackCube-v1",
             "stackcube",
             "Pick up the red cube A and stack it on top of the green cube B.",
-            (_default_x(),),
+            (),
         ),
         TaskTranslation(
             "PegInsertionSide-v1",
@@ -160,10 +153,7 @@ RENAMES: dict[str, TaskTranslation] = {
             "TakeLidOffSaucepan-v1",
             "takelid",
             "Take the lid off the saucepan.",
-            (
-                Rename("Lid.lid_handle", "Lid.knob", "the lid's handle is its knob here"),
-                _default_x(),
-            ),
+            (Rename("Lid.lid_handle", "Lid.knob", "the lid's handle is its knob here"),),
         ),
         TaskTranslation(
             "OpenDrawer-v1",

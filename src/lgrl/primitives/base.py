@@ -68,6 +68,12 @@ class PhaseRow:
     distance: float
     gripper: float
     speed: Speed = "free"
+    #: The policy may open the gripper here: the residual's gripper weight becomes
+    #: ``ResidualConfig.release_authority``, enough to override the closed command, and an
+    #: opening the policy commands ends the phase as a release. The plan's goal may be out of
+    #: reach (a cube placed "centroid on centroid" cannot get there); LLM-TALE's place hands the
+    #: gripper to the policy after contact for the same reason.
+    policy_release: bool = False
 
 
 @dataclass(frozen=True)
@@ -96,6 +102,8 @@ class StepContext:
     object_position: Tensor  # (N, 3) the current step's object
     object_speed: Tensor  # (N,) m per control step of that object
     opening: Tensor  # (N,) m between the fingers
+    #: (N,) the last applied action opened the gripper in a ``policy_release`` phase.
+    policy_opened: Tensor
     approach: Tensor  # (N, 3) approach direction of the current step
     goal: Tensor  # (N, 7) EE goal of the current step
     slots: dict[str, Tensor]  # the executor's per-env slots (writable)

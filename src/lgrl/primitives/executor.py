@@ -88,6 +88,11 @@ class PlanExecutor:
                 self.slots.setdefault(name, torch.zeros(n, width, device=d))
         #: (N,) True where the last action was a guarded (slow, precise) approach.
         self.guarded = torch.zeros(n, dtype=torch.bool, device=d)
+        #: (N,) True where the current phase lets the policy open the gripper
+        #: (``PhaseRow.policy_release``), and where the last applied action did so: set by the
+        #: driver that applies residuals (:meth:`note_applied`).
+        self.policy_release = torch.zeros(n, dtype=torch.bool, device=d)
+        self.policy_opened = torch.zeros(n, dtype=torch.bool, device=d)
         self._tables = self._phase_tables()
         #: Number of times step j has started in any env (for logging).
         self.starts = torch.zeros(self.num_primitives, dtype=torch.long)
@@ -97,6 +102,12 @@ class PlanExecutor:
     def finished(self) -> torch.Tensor:
         """(N,) True where every step has completed."""
         return self.primitive >= self.num_primitives
+
+    def note_applied(self, action: torch.Tensor) -> None:
+        """The action (N, 7) actually sent to the env: where the phase lets the policy release
+        and it commanded the gripper open, the next :meth:`act` ends the phase as a release."""
+        opened = action[:, self.robot.gripper_index].to(self.device) > 0.0
+        self.policy_opened = self.policy_release & opened
 
     def reset(self, state: TaskState, mask: torch.Tensor | None = None) -> None:
         """Start the plan from its first step in the envs of ``mask`` (all when None)."""
@@ -122,6 +133,9 @@ class PlanExecutor:
         current = self.primitive.clamp(max=self.num_primitives - 1)
         speed_class = torch.where(self.finished, 0, self._tables["speed"][current, self.phase])
         self.guarded = speed_class > 0
+        release = self._tables["release"][current, self.phase]
+        self.policy_release = release & ~self.finished
+        self.policy_opened = torch.zeros_like(self.policy_opened)  # read by this step only
         speeds = self._speed_values()[speed_class]
         axis = torch.where(
             self.guarded.unsqueeze(-1), self.approach, torch.zeros_like(self.approach)
@@ -178,6 +192,7 @@ class PlanExecutor:
             object_position=objects,
             object_speed=(objects - self.previous_object).norm(dim=-1),
             opening=state.gripper_opening.to(self.device),
+            policy_opened=self.policy_opened,
             approach=self.approach,
             goal=self.goal,
             slots=self.slots,
@@ -204,6 +219,7 @@ class PlanExecutor:
                 self.slots[name][sub] = value[rows, choice] if value.dim() == 3 else value
             self.chosen[sub, j] = choice
         self.phase[idx] = Phase.PRE
+        self.policy_opened[idx] = False
         self.phase_steps[idx] = 0
         self.previous_object[idx] = self._object_positions(state)[idx]
 
@@ -213,13 +229,15 @@ class PlanExecutor:
         shape = (self.num_primitives, len(Phase))
         distance, gripper = torch.zeros(shape), torch.zeros(shape)
         speed = torch.zeros(shape, dtype=torch.long)
+        release = torch.zeros(shape, dtype=torch.bool)
         for j, (primitive, step, params) in enumerate(self._bound()):
             rows = primitive.phase_rows(step, params, self.robot)
             for phase in Phase:
                 row = rows[phase]
                 distance[j, phase], gripper[j, phase] = row.distance, row.gripper
                 speed[j, phase] = _SPEED_CLASSES.index(row.speed)
-        tables = {"distance": distance, "gripper": gripper, "speed": speed}
+                release[j, phase] = row.policy_release
+        tables = {"distance": distance, "gripper": gripper, "speed": speed, "release": release}
         return {k: v.to(self.device) for k, v in tables.items()}
 
     def _speed_values(self) -> torch.Tensor:

@@ -10,7 +10,8 @@ as named. The EE goal is ``T_obj_goal * inv(T_obj_in_ee)``; the approach directi
 axis signed to point from the keypoint's current position towards its goal.
 
 Modes and phases: DEFAULT moves the held object to its goal and ends when it is reached and static;
-PLACE goes through a pre-place pose, descends guarded, opens the gripper and retreats; INSERT stops
+PLACE goes through a pre-place pose, descends guarded (the policy may release there: a goal out of
+reach is the plan's mistake to correct), opens the gripper and retreats; INSERT stops
 ``pre_insert_distance`` short of the goal along the approach axis, waits there until the held object
 is aligned within ``insert_tolerance`` / ``insert_rotation_tolerance``, then slides in at insertion
 speed. While it moves, the EE goal follows the object through the grasp as it is now (closed loop
@@ -254,7 +255,9 @@ class Transport(Primitive[TransportStep, TransportSpec, TransportParams]):
         pre, speed = approach[step.mode]
         return {
             Phase.PRE: PhaseRow(pre, robot.gripper_closed),
-            Phase.APPROACH: PhaseRow(0.0, robot.gripper_closed, speed),
+            Phase.APPROACH: PhaseRow(
+                0.0, robot.gripper_closed, speed, policy_release=step.mode is TransportMode.PLACE
+            ),
             Phase.GRIP: PhaseRow(0.0, robot.gripper_open),
             Phase.LIFT: PhaseRow(params.retreat_distance, robot.gripper_open),
         }
@@ -320,7 +323,7 @@ class Transport(Primitive[TransportStep, TransportSpec, TransportParams]):
             return
         pre_reached = ctx.reached(tol.reach_tolerance, tol.pre_rotation_tolerance)
         ctx.go(here, Phase.PRE, pre_reached, Phase.APPROACH)
-        ctx.go(here, Phase.APPROACH, fine, Phase.GRIP)
+        ctx.go(here, Phase.APPROACH, fine | ctx.policy_opened, Phase.GRIP)
         ctx.go(here, Phase.GRIP, ctx.phase_steps >= params.release_steps, Phase.LIFT)
         ctx.finish(here & (ctx.phase == Phase.LIFT), reached)
 

@@ -19,5 +19,9 @@ class ResidualConfig:
     #: and a small learned residual biases it by more than the clearance. 0 = a constant λ.
     precision_radius: float = 0.05
     precision_min_fraction: float = 0.1
+    #: The residual's weight on the gripper command where the phase lets the policy release
+    #: (``PhaseRow.policy_release``, a PLACE's guarded descent): 2 lets a residual of +1 open a
+    #: gripper the base keeps closed (-1), while a zero residual leaves it closed.
+    release_authority: float = 2.0
     reward: RewardConfig = field(default_factory=RewardConfig)
     executor: ExecutorConfig = field(default_factory=ExecutorConfig)

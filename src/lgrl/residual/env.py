@@ -29,6 +29,7 @@ from lgrl.residual.config import ResidualConfig
 from lgrl.residual.draws import BalancedDraws
 from lgrl.residual.rewards import success_bonus, velocity_penalty
 from lgrl.rl.seeding import derive_seed
+from lgrl.robot import PANDA, RobotDescription
 from lgrl.selector import AffordanceSelector
 
 ValueFn = Callable[[torch.Tensor], torch.Tensor]
@@ -37,15 +38,27 @@ NUM_PHASES = len(Phase)
 
 
 def residual_weights(
-    config: ResidualConfig, target: torch.Tensor, tcp_pose: torch.Tensor, guarded: torch.Tensor
+    config: ResidualConfig,
+    target: torch.Tensor,
+    tcp_pose: torch.Tensor,
+    guarded: torch.Tensor,
+    release: torch.Tensor | None = None,
+    robot: RobotDescription = PANDA,
 ) -> torch.Tensor:
-    """(N, 1) λ per env for the next action: full in free motion, small where the base is precise."""
+    """(N, A) λ per env and action dimension for the next action: full in free motion, small
+    where the base is precise; on the gripper ``release_authority`` where the policy may release."""
+    n = len(target)
     if config.precision_radius <= 0:
-        return torch.full((len(target), 1), config.residual_scale, device=target.device)
-    distance = (target[:, :3] - tcp_pose[:, :3]).norm(dim=-1)
-    fraction = (distance / config.precision_radius).clamp(config.precision_min_fraction, 1.0)
-    fraction = torch.where(guarded, config.precision_min_fraction, fraction)
-    return (config.residual_scale * fraction).unsqueeze(-1)
+        fraction = torch.ones(n, device=target.device)
+    else:
+        distance = (target[:, :3] - tcp_pose[:, :3]).norm(dim=-1)
+        fraction = (distance / config.precision_radius).clamp(config.precision_min_fraction, 1.0)
+        fraction = torch.where(guarded, config.precision_min_fraction, fraction)
+    weights = (config.residual_scale * fraction).unsqueeze(-1).expand(n, robot.action_dim).clone()
+    if release is not None:
+        gripper = weights[:, robot.gripper_index]
+        weights[:, robot.gripper_index] = torch.where(release, config.release_authority, gripper)
+    return weights
 
 
 class ResidualEnv(EnvWrapper):
@@ -170,6 +183,7 @@ class ResidualEnv(EnvWrapper):
     def step_async(self, action: torch.Tensor) -> None:
         residual = action.to(self.device).clamp(-1.0, 1.0)
         applied = (self._base_action + self._residual_weight * residual).clamp(-1.0, 1.0)
+        self.executor.note_applied(applied)
         self._features_before = self._plan_features
         self.inner.step_async(applied)
 
@@ -206,7 +220,10 @@ class ResidualEnv(EnvWrapper):
 
     def _residual_weights(self, state: TaskState) -> torch.Tensor:
         ex = self.executor
-        return residual_weights(self.config, ex.target, state.tcp_pose.to(self.device), ex.guarded)
+        tcp = state.tcp_pose.to(self.device)
+        return residual_weights(
+            self.config, ex.target, tcp, ex.guarded, ex.policy_release, ex.robot
+        )
 
     def _reward(self, out: StepResult) -> torch.Tensor:
         """Intrinsic reward of the step that was acting, on the state the step reached, plus the
