@@ -37,6 +37,7 @@ from lgrl.explorllm.train import (
     evaluate_policy,
 )
 from lgrl.fileio import atomic_write_text
+from lgrl.provenance import code_tree, git_commit
 
 COLUMNS = {
     "SH-NO": ("PlaceLetterInBowl-v1", "NO", 25_000),
@@ -61,11 +62,13 @@ RECORDED = Path(__file__).parent / "results" / "explorllm"
 
 
 def recorded_result(
-    cfg: ExplorllmConfig, name: str, recorded: Path | None
+    cfg: ExplorllmConfig, name: str, recorded: Path | None, accept_older: bool = False
 ) -> dict[str, Any] | None:
-    """The recorded result of row ``name`` if one was trained with ``cfg``. A field added to the
-    config after the row was recorded counts as its default, so a new option does not force every
-    recorded row to be trained again."""
+    """The recorded result of row ``name`` if one was trained with ``cfg`` by this checkout's
+    library code (``src/lgrl`` at the row's ``commit``, :func:`lgrl.provenance.code_tree`). A
+    field added to the config after the row was recorded counts as its default, so a new option
+    does not force every recorded row to be trained again. A row from other library code is
+    refused (trained again) unless ``accept_older``; then it says so in ``older_code``."""
     if recorded is None or not (recorded / name / "result.json").exists():
         return None
     try:
@@ -75,16 +78,23 @@ def recorded_result(
     if kept_cfg != cfg:
         return None
     result: dict[str, Any] = json.loads((recorded / name / "result.json").read_text())
+    commit = result.get("commit")
+    if commit is None or code_tree(commit) != code_tree():
+        if not accept_older:
+            return None
+        result["older_code"] = commit or "unknown"
     result["recorded"] = str(recorded / name)
     return result
 
 
-def train_row(cfg: ExplorllmConfig, out: Path, recorded: Path | None = None) -> dict[str, Any]:
+def train_row(
+    cfg: ExplorllmConfig, out: Path, recorded: Path | None = None, accept_older: bool = False
+) -> dict[str, Any]:
     result_file = out / "result.json"
     if result_file.exists():
         result: dict[str, Any] = json.loads(result_file.read_text())
         return result
-    kept = recorded_result(cfg, out.name, recorded)
+    kept = recorded_result(cfg, out.name, recorded, accept_older)
     if kept is not None:
         return kept
     started = time.perf_counter()
@@ -94,12 +104,13 @@ def train_row(cfg: ExplorllmConfig, out: Path, recorded: Path | None = None) -> 
     finally:
         trainer.close()
     result["wall_s"] = time.perf_counter() - started
+    result["commit"] = git_commit()
     atomic_write_text(result_file, json.dumps(result, indent=2))
     return result
 
 
 def train_rows(
-    rows: dict[Path, ExplorllmConfig], recorded: Path | None
+    rows: dict[Path, ExplorllmConfig], recorded: Path | None, accept_older: bool = False
 ) -> dict[Path, dict[str, Any]]:
     """Every row's result: first the rows no other process holds, then, waiting for each, the
     ones another process was training."""
@@ -107,11 +118,11 @@ def train_rows(
     for out, cfg in rows.items():
         with claim(out) as mine:
             if mine:
-                results[out] = train_row(cfg, out, recorded)
+                results[out] = train_row(cfg, out, recorded, accept_older)
     for out, cfg in rows.items():
         if out not in results:
             with claim(out, wait=True):
-                results[out] = train_row(cfg, out, recorded)
+                results[out] = train_row(cfg, out, recorded, accept_older)
     return results
 
 
@@ -132,6 +143,12 @@ def main() -> None:
         "--retrain",
         action="store_true",
         help=f"train every row, even one recorded with the same config in {RECORDED.name}/",
+    )
+    parser.add_argument(
+        "--accept-older-rows",
+        action="store_true",
+        help=f"use a row recorded in {RECORDED.name}/ by other library code than this checkout's "
+        "(marked * in the table) instead of training it again",
     )
     args = parser.parse_args()
     base = ExplorllmConfig(
@@ -155,7 +172,7 @@ def main() -> None:
         for eps in epsilons
         if (name, eps) not in NOT_IN_PAPER
     }
-    results = train_rows(rows, None if args.retrain else RECORDED)
+    results = train_rows(rows, None if args.retrain else RECORDED, args.accept_older_rows)
     lines = ["| method | " + " | ".join(columns) + " |", "|---" * (len(columns) + 1) + "|"]
     notes = []
     for eps in epsilons:
@@ -167,6 +184,8 @@ def main() -> None:
                 continue
             r = results[out]
             cells.append(cell(r["success_rate"], r["low_level_error_rate"]))
+            if "older_code" in r:
+                cells[-1] += f" * (older code, {r['older_code'][:7]})"
             if args.table == 2:
                 cells[-1] += (
                     f"; training return {r.get('train_return_mean', float('nan')):.2f} mean, "

@@ -487,3 +487,34 @@ def test_a_tiny_real_bench_trains_and_reports(
         "run 2/2: PickCube-v1 reference plans td3-sparse seed 0 (starting)"
         in capsys.readouterr().err
     )
+
+
+def test_recorded_rows_rebuild_the_table_and_mark_older_code(
+    synthetic: tuple[BenchSpec, BenchDir], tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    import subprocess
+
+    spec, bench = synthetic
+    rows = tmp_path / "fig3"
+    write_report(spec, bench, rows)
+    files = sorted(p.relative_to(rows).as_posix() for p in rows.rglob("*.json"))
+    assert files == [
+        "PickCube-v1/reference/lgrl-td3/s0.json",
+        "PickCube-v1/reference/lgrl-td3/s1.json",
+        "PickCube-v1/reference/td3-sparse/s0.json",
+    ]
+    assert main(["bench", "report", str(rows), "--json"]) == 0
+    from_rows = json.loads(capsys.readouterr().out)
+    assert main(["bench", "report", str(bench.root), "--json"]) == 0
+    assert json.loads(capsys.readouterr().out) == from_rows
+    lgrl = next(r for r in from_rows if r["method"] == "lgrl-td3")
+    assert lgrl["seeds"] == [0, 1] and lgrl["steps_to"] == {"0.2": 20, "0.5": 40, "0.8": 60}
+    assert lgrl["best"] == pytest.approx(0.95) and lgrl["older_code"] == []
+    # A row made by the repository's first commit is other library code: marked, not hidden.
+    first = subprocess.run(
+        ["git", "rev-list", "--max-parents=0", "HEAD"], capture_output=True, text=True, check=True
+    ).stdout.split()[0]
+    row = rows / "PickCube-v1/reference/td3-sparse/s0.json"
+    row.write_text(json.dumps({**json.loads(row.read_text()), "commit": first}))
+    assert main(["bench", "report", str(rows)]) == 0
+    assert "| td3-sparse * (seeds 0) |" in capsys.readouterr().out

@@ -314,3 +314,25 @@ def test_the_open_loop_code_policy_calls_one_pick_and_one_place_per_move(
     assert cap["mean_steps"] <= 2 * moves
     assert cap["success_rate"] <= closed["success_rate"]
     assert cap["picks"] <= moves * cap["episodes"]
+
+
+@pytest.mark.sim
+def test_evaluation_leaves_the_training_env_alone(tmp_path) -> None:
+    """An evaluation on the training env would end the episode in flight (issue 20, bug 1)."""
+    from lgrl.explorllm.train import ExplorllmConfig, ExplorllmTrainer
+
+    cfg = ExplorllmConfig(
+        task="PlaceLetterInBowl-v1", steps=2, warmup_steps=0, eval_episodes=1,
+        candidate_episodes=1,
+    )  # fmt: skip
+    trainer = ExplorllmTrainer(cfg, tmp_path / "run")
+    try:
+
+        def refuse(*args: object, **kwargs: object) -> None:
+            raise AssertionError("evaluation stepped the training env")
+
+        trainer.env.step = refuse  # type: ignore[method-assign]
+        trainer.env.reset = refuse  # type: ignore[method-assign]
+        assert 0.0 <= trainer.evaluate().success_rate <= 1.0
+    finally:
+        trainer.close()

@@ -225,6 +225,13 @@ class ExplorllmTrainer:
         self.builder = ObservationBuilder(
             self.env.unwrapped, cfg.crop_radius, cfg.crop_pixels, seed=cfg.seed
         )
+        # Evaluations (and the code policy's scoring) run on an env and detector of their own:
+        # on the training env they would end the episode in flight, and the next stored
+        # transition would join its stale observation to an evaluation episode's end.
+        self.eval_env = make_tabletop(cfg.task, cfg.layout, cfg.split)
+        self.eval_builder = ObservationBuilder(
+            self.eval_env.unwrapped, cfg.crop_radius, cfg.crop_pixels, seed=cfg.seed
+        )
         torch.manual_seed(cfg.seed)
         # A run never stores more than its steps: no need to hold (GBs of) crops it cannot fill.
         sac = replace(cfg.sac, buffer_size=min(cfg.sac.buffer_size, cfg.total_steps))
@@ -244,15 +251,19 @@ class ExplorllmTrainer:
         else:
             self.run.root.mkdir(parents=True, exist_ok=True)
             self.run.write_json(self.run.config, asdict(cfg))
-        self.code, self.code_info = choose_code_policy(cfg, self.env, self.builder)
+        self.code, self.code_info = choose_code_policy(cfg, self.eval_env, self.eval_builder)
         self.code_result = run_episodes(
-            self.env, self.builder, code_actor(self.code), cfg.eval_episodes, 20_000 + cfg.seed
+            self.eval_env,
+            self.eval_builder,
+            code_actor(self.code),
+            cfg.eval_episodes,
+            20_000 + cfg.seed,
         )
 
     def evaluate(self) -> EvalResult:
         actor = agent_actor(self.agent, deterministic=True)
         return run_episodes(
-            self.env, self.builder, actor, self.cfg.eval_episodes, 20_000 + self.cfg.seed
+            self.eval_env, self.eval_builder, actor, self.cfg.eval_episodes, 20_000 + self.cfg.seed
         )
 
     def _checkpoint(self) -> None:
@@ -368,6 +379,7 @@ class ExplorllmTrainer:
     def close(self) -> None:
         self.code.close()
         self.env.close()
+        self.eval_env.close()
 
 
 def config_from_dict(data: dict[str, Any]) -> ExplorllmConfig:
