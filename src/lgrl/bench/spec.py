@@ -87,7 +87,10 @@ def _trained_labels() -> dict[str, tuple[str, str]]:
 
 def valid_methods() -> list[str]:
     """Every label ``--methods`` accepts, for the error that lists them."""
-    return [LLM_ONLY, *_trained_labels(), "rlpd-N (N demonstrations, e.g. rlpd-10)"]
+    from lgrl.train.methods import METHODS
+
+    with_demos = [f"{m.name}-N (N demonstrations)" for m in METHODS.values() if m.needs_demos]
+    return [LLM_ONLY, *_trained_labels(), *with_demos]
 
 
 def parse_method(text: str) -> MethodSpec:
@@ -95,12 +98,16 @@ def parse_method(text: str) -> MethodSpec:
     label = text.strip().lower()
     if label == LLM_ONLY:
         return MethodSpec(LLM_ONLY, LLM_ONLY)
+    from lgrl.train.methods import METHODS
+
     head, _, tail = label.partition("-")
-    if head == "rlpd":
+    demo_method = METHODS.get(head)
+    if demo_method is not None and demo_method.needs_demos:
         if tail.isdigit() and int(tail) >= 1:
-            return MethodSpec(f"rlpd-{int(tail)}", "rlpd", "sac", int(tail))
+            n = int(tail)
+            return MethodSpec(f"{head}-{n}", head, demo_method.algos[0], n)
         raise InvalidOptionError(
-            f"method {text!r}: RLPD is named by its number of demonstrations, e.g. rlpd-10"
+            f"method {text!r}: {head} is named by its number of demonstrations, e.g. {head}-10"
         )
     labels = _trained_labels()
     for candidate in (label, f"{tail}-{head}"):
@@ -140,6 +147,8 @@ class BenchSpec:
     #: ``td3``/``ppo``/``sac`` section it trains with), recorded so that a method whose settings
     #: changed in the code is not mixed into a figure made with the old ones.
     method_settings: dict[str, dict[str, Any]] = dataclasses.field(default_factory=dict)
+    #: Simulator backend of every run: ``cpu`` (a worker process per env) or ``gpu``.
+    backend: str = "cpu"
 
     @property
     def method_specs(self) -> list[MethodSpec]:
@@ -214,6 +223,7 @@ def build_spec(
     num_envs: int = 2,
     plan_sets: Sequence[str] = (DEFAULT_PLAN_SET,),
     episode_steps: Sequence[str] = (),
+    backend: str = "cpu",
 ) -> BenchSpec:
     """Validated settings from the command line's values (None: the experiment's default)."""
     task_list = list(dict.fromkeys(tasks or DEFAULT_TASKS))
@@ -227,6 +237,8 @@ def build_spec(
         )
     if steps is not None:
         _at_least("--steps", steps, 1)
+    if backend not in ("cpu", "gpu"):
+        raise InvalidOptionError(f"--backend must be cpu or gpu, got {backend!r}")
     seed_list = list(dict.fromkeys(seeds))
     if not seed_list or min(seed_list) < 0:
         raise InvalidOptionError(f"--seeds takes one or more seeds >= 0, got {list(seeds)}")
@@ -270,6 +282,7 @@ def build_spec(
         plan_sets=plan_set_list,
         episode_steps=horizons,
         method_settings=settings,
+        backend=backend,
     )
 
 
@@ -356,6 +369,7 @@ def train_config(
         seed=seed,
         plan_set=plan_set,
         episode_steps=spec.episode_steps.get(task),
+        backend=cast(Literal["cpu", "gpu"], spec.backend),
         eval_every=every,
         eval_episodes=spec.eval_episodes,
         final_eval_episodes=spec.final_eval_episodes,

@@ -22,6 +22,7 @@ SETTINGS = (
     "num_envs",
     "plan_sets",
     "episode_steps",
+    "backend",
 )
 
 
@@ -89,6 +90,12 @@ def register(
         metavar="TASK=N",
         help="control steps per episode of TASK for every method, training and evaluation "
         "(default: the task profile's); RLPD learns from the demos that fit",
+    )
+    se.add_argument(
+        "--backend",
+        choices=("cpu", "gpu"),
+        help="simulator backend of every run (default: cpu; gpu: ManiSkill's GPU simulation, "
+        "--num-envs envs in one process)",
     )
     se.add_argument(
         "--record",
@@ -172,6 +179,7 @@ def run_sample_efficiency(args: argparse.Namespace) -> int:
             num_envs=2 if args.num_envs is None else args.num_envs,
             plan_sets=args.plan_sets or [DEFAULT_PLAN_SET],
             episode_steps=args.episode_steps or (),
+            backend=args.backend or "cpu",
         )
         if args.report_only:
             check_recorded(bench, spec)
