@@ -75,8 +75,8 @@ def one_line(err: pytest.ExceptionInfo[InvalidOptionError]) -> str:
         ("oracle", "unknown method 'oracle'; valid: llm-only, lgrl-td3"),
         ("lgrl-adam", "unknown method 'lgrl-adam'"),
         ("rlpd-td3", "RLPD is named by its number of demonstrations, e.g. rlpd-10"),
-        ("rlpd-0", "RLPD is named by its number of demonstrations"),
-        ("rlpd", "RLPD is named by its number of demonstrations"),
+        ("rlpd-0", "rlpd is named by its number of demonstrations"),
+        ("rlpd", "rlpd is named by its number of demonstrations"),
     ],
 )
 def test_an_unknown_method_is_refused_with_what_is_valid(label: str, expected: str) -> None:
