@@ -74,7 +74,7 @@ def one_line(err: pytest.ExceptionInfo[InvalidOptionError]) -> str:
     [
         ("oracle", "unknown method 'oracle'; valid: llm-only, lgrl-td3"),
         ("lgrl-adam", "unknown method 'lgrl-adam'"),
-        ("rlpd-td3", "RLPD is named by its number of demonstrations, e.g. rlpd-10"),
+        ("rlpd-td3", "rlpd is named by its number of demonstrations, e.g. rlpd-10"),
         ("rlpd-0", "rlpd is named by its number of demonstrations"),
         ("rlpd", "rlpd is named by its number of demonstrations"),
     ],
