@@ -518,3 +518,15 @@ def test_recorded_rows_rebuild_the_table_and_mark_older_code(
     row.write_text(json.dumps({**json.loads(row.read_text()), "commit": first}))
     assert main(["bench", "report", str(rows)]) == 0
     assert "| td3-sparse * (seeds 0) |" in capsys.readouterr().out
+
+
+def test_a_bench_json_from_before_plan_sets_and_seed_lists_still_reads() -> None:
+    spec = build_spec(tasks=[PICK], methods=["lgrl-td3"], steps=100, seeds=[0, 1])
+    old = spec.to_dict()
+    for newer in ("plan_sets", "episode_steps", "method_settings", "backend"):
+        old.pop(newer)
+    old["seeds"] = 2  # a count, as it was recorded then
+    read = BenchSpec.from_dict(old)
+    assert read.seeds == [0, 1] and read.plan_sets == ["reference"] and read.backend == "cpu"
+    with pytest.raises(InvalidOptionError, match="bench.json settings have keys"):
+        BenchSpec.from_dict({**spec.to_dict(), "surprise": 1})

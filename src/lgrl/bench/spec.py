@@ -164,7 +164,11 @@ class BenchSpec:
     @classmethod
     def from_dict(cls, data: dict[str, Any]) -> BenchSpec:
         fields = {f.name for f in dataclasses.fields(cls)}
-        optional = {f.name for f in dataclasses.fields(cls) if f.default_factory is not MISSING}
+        optional = {
+            f.name
+            for f in dataclasses.fields(cls)
+            if f.default is not MISSING or f.default_factory is not MISSING
+        }
         if not fields - optional <= set(data) <= fields:
             raise InvalidOptionError(
                 f"bench.json settings have keys {sorted(data)}, expected {sorted(fields)}"
