@@ -26,6 +26,7 @@ from pathlib import Path
 from typing import TYPE_CHECKING
 
 from lgrl.errors import LgrlError, UnknownTaskError
+from lgrl.registration import check_new
 
 if TYPE_CHECKING:
     from lgrl.envs.adapters.base import TaskAdapter
@@ -44,13 +45,16 @@ class TaskModuleError(LgrlError, ImportError):
     """A task module that is missing or fails to import."""
 
 
-def register_adapter(cls: type[TaskAdapter]) -> type[TaskAdapter]:
-    """Add a task's adapter class (usable as a class decorator); a later one replaces it.
+def register_adapter(cls: type[TaskAdapter], *, replace: bool = False) -> type[TaskAdapter]:
+    """Add a task's adapter class (usable as a class decorator). Another class under a task id
+    already registered (a built-in such as ``PickCube-v1``, or another file's) is refused in one
+    line unless ``replace=True`` (:mod:`lgrl.registration`).
 
     Discovery runs first, so the built-in and installed tasks keep their places in the listing
     whatever module registers first.
     """
     _discover()
+    check_new("task", cls.task_id, _ADAPTERS.get(cls.task_id), cls, replace)
     if cls.task_id not in _ADAPTERS:
         _TASK_IDS.append(cls.task_id)
     _ADAPTERS[cls.task_id] = cls

@@ -15,6 +15,7 @@ from pydantic import Field, TypeAdapter
 from lgrl.errors import LgrlError
 from lgrl.planning.schemas import PlanStep, PrimitiveCall
 from lgrl.primitives.base import Primitive
+from lgrl.registration import check_new
 
 _PRIMITIVES: dict[str, Primitive[Any, Any, Any]] = {}
 _BUILTINS_LOADED = False
@@ -32,9 +33,15 @@ def _load_builtins() -> None:
         from lgrl.primitives import pick, transport  # noqa: F401  (they register themselves)
 
 
-def register_primitive(cls: type[Primitive[Any, Any, Any]]) -> type[Primitive[Any, Any, Any]]:
-    """Add a primitive class (usable as a decorator); a later one of the same name replaces it."""
+def register_primitive(
+    cls: type[Primitive[Any, Any, Any]], *, replace: bool = False
+) -> type[Primitive[Any, Any, Any]]:
+    """Add a primitive class (usable as a decorator). Another class under a name already
+    registered (a built-in such as ``pick``, or another file's) is refused in one line unless
+    ``replace=True`` (:mod:`lgrl.registration`)."""
     _load_builtins()
+    existing = _PRIMITIVES.get(cls.name)
+    check_new("primitive", cls.name, type(existing) if existing else None, cls, replace)
     _PRIMITIVES[cls.name] = cls()
     _adapters.cache_clear()
     return cls
