@@ -65,9 +65,11 @@ def test_residual_weight_shrinks_where_the_base_policy_is_precise() -> None:
     guarded = torch.tensor([False, False, False, True])
     weights = residual_weights(config, target, tcp, guarded)
     assert weights.shape == (4, 7)
-    assert torch.allclose(weights, torch.tensor([0.5, 0.25, 0.05, 0.05]).unsqueeze(-1).expand(4, 7))
+    expected = torch.tensor([0.5, 0.25, 0.05, 0.05]).unsqueeze(-1).expand(4, 6)
+    assert torch.allclose(weights[:, :6], expected)
+    assert torch.equal(weights[:, 6], torch.zeros(4))  # the gripper is the base policy's
     constant = residual_weights(ResidualConfig(precision_radius=0.0), target, tcp, guarded)
-    assert torch.equal(constant, torch.full((4, 7), 0.5))
+    assert torch.equal(constant[:, :6], torch.full((4, 6), 0.5))
 
 
 def test_where_the_policy_may_release_its_residual_can_open_a_closed_gripper() -> None:
@@ -78,5 +80,5 @@ def test_where_the_policy_may_release_its_residual_can_open_a_closed_gripper() -
     weights = residual_weights(config, target, tcp, guarded, release)
     base_gripper = -1.0  # closed
     opened = (base_gripper + weights[:, 6] * 1.0).clamp(-1, 1)
-    assert torch.allclose(opened, torch.tensor([1.0, -0.95]))  # only where the phase allows it
+    assert torch.equal(opened, torch.tensor([1.0, -1.0]))  # only where the phase allows it
     assert torch.equal(weights[:, :6], torch.full((2, 6), 0.05))  # position untouched

@@ -46,7 +46,9 @@ def residual_weights(
     robot: RobotDescription = PANDA,
 ) -> torch.Tensor:
     """(N, A) λ per env and action dimension for the next action: full in free motion, small
-    where the base is precise; on the gripper ``release_authority`` where the policy may release."""
+    where the base is precise. The gripper is the base policy's (its logic is complete) except
+    where the phase lets the policy release, where its weight is ``release_authority``: a
+    residual that could also loosen a grasp elsewhere would make the release hard to learn."""
     n = len(target)
     if config.precision_radius <= 0:
         fraction = torch.ones(n, device=target.device)
@@ -55,9 +57,8 @@ def residual_weights(
         fraction = (distance / config.precision_radius).clamp(config.precision_min_fraction, 1.0)
         fraction = torch.where(guarded, config.precision_min_fraction, fraction)
     weights = (config.residual_scale * fraction).unsqueeze(-1).expand(n, robot.action_dim).clone()
-    if release is not None:
-        gripper = weights[:, robot.gripper_index]
-        weights[:, robot.gripper_index] = torch.where(release, config.release_authority, gripper)
+    release = torch.zeros(n, dtype=torch.bool, device=target.device) if release is None else release
+    weights[:, robot.gripper_index] = torch.where(release, config.release_authority, 0.0)
     return weights
 
 
