@@ -199,3 +199,15 @@ def test_residual_penalty_pulls_an_unrewarded_residual_to_zero() -> None:
         while agent.ready_to_update():
             agent.update()
     assert agent.act(obs, deterministic=True).abs().mean().item() < 0.5 * start
+
+
+def test_the_residual_penalty_leaves_the_gripper_free(monkeypatch: pytest.MonkeyPatch) -> None:
+    """Only the motion dimensions are pulled towards zero: the gripper's residual acts only where
+    the plan lets the policy release, and a penalty there undoes a learned release."""
+    agent = TD3Agent(4, 7, small_config(residual_penalty=1.0, zero_init_actor=False))
+    obs = torch.randn(16, 4)
+    monkeypatch.setattr(agent.critic, "q1_value", lambda o, a: torch.zeros(o.shape[0]))
+    with torch.no_grad():
+        residual = agent.actor(obs)
+    loss = agent._actor_step(obs)
+    assert torch.isclose(loss, residual[:, :6].pow(2).sum(-1).mean())

@@ -71,6 +71,11 @@ class TD3Config:
     """weight of mean(a_re^2) in the actor loss (Q is scale-normalised, as in TD3+BC): keeps the
     residual a correction of the base policy unless the critic finds a clear gain. 0.1 let the
     first actor updates halve PickCube's success in one of two runs (docs/benchmarks.md)"""
+    unpenalized_dims: tuple[int, ...] = (6,)
+    """action dimensions the residual penalty leaves free: the gripper (index 6 of
+    ``pd_ee_delta_pose``), whose residual acts only where the plan lets the policy release
+    (``ResidualConfig.release_authority``). Penalised, a learned release decays back under its
+    threshold (StackCube with the gpt4o plan: 0.75 success at 15k, 0 at 25k)"""
     scale_free_actor_loss: bool = True
     """divide Q by its mean magnitude (above 1) in the actor loss, so ``residual_penalty`` means
     the same at any reward scale; False is TD3's plain -Q loss (Fujimoto et al., 2018)"""
@@ -134,6 +139,8 @@ class TD3Agent(OffPolicyAgent):
         self.num_critic_updates = 0
         self.num_actor_updates = 0
         self._update_credit = 0.0
+        free = [d for d in c.unpenalized_dims if d < act_dim]
+        self._free_dims = torch.tensor(free, dtype=torch.long, device=self.device)
         self._last_actor_loss = math.nan
 
     # Acting ---------------------------------------------------------------------------------------
@@ -237,7 +244,11 @@ class TD3Agent(OffPolicyAgent):
         loss = -q.mean()
         if c.scale_free_actor_loss:
             loss = loss / q.abs().mean().detach().clamp_min(1.0)
-        loss = loss + c.residual_penalty * residual.pow(2).sum(-1).mean()
+        if c.residual_penalty:
+            penalised = residual.pow(2)
+            if len(self._free_dims):
+                penalised = penalised.index_fill(-1, self._free_dims, 0.0)
+            loss = loss + c.residual_penalty * penalised.sum(-1).mean()
         self.actor_optimizer.zero_grad(set_to_none=True)
         loss.backward()
         self.actor_optimizer.step()
