@@ -74,7 +74,8 @@ def _preamble(spec: BenchSpec) -> str:
     horizons = ", ".join(f"{t} {n} steps" for t, n in spec.episode_steps.items())
     return (
         f"Episodes per evaluation: {spec.eval_episodes} ({spec.final_eval_episodes} at the end of "
-        f"a run and for LLM-only); {spec.num_envs} envs per run; RLPD update-to-data ratio "
+        f"a run); LLM-only: each run's measurement on its periodic evaluations' "
+        f"{spec.eval_episodes} episodes; {spec.num_envs} envs per run; RLPD update-to-data ratio "
         f"{spec.rlpd_utd:g}; episode lengths: {horizons or 'each task profile'}."
     )
 
