@@ -7,6 +7,7 @@ resumed run whose code has changed since it started says so instead of silently 
 from __future__ import annotations
 
 import datetime
+import hashlib
 import importlib.metadata
 import os
 import platform
@@ -45,22 +46,33 @@ def git_commit(path: Path | None = None) -> str | None:
     return f"{sha}+dirty" if dirty else sha
 
 
+#: Parts of the library that do not change what a run measures (the benchmark's report and the
+#: command line): a change there does not make earlier results "other code".
+NOT_TRAINING_CODE = ("bench", "cli")
+
+
 def code_tree(commit: str = "HEAD", path: Path | None = None) -> str | None:
-    """The git tree hash of the library's sources (``src/lgrl``) at ``commit`` (a ``+dirty``
-    suffix is ignored): two results from the same library code share it, whatever else changed.
-    None outside git or for an unknown commit."""
+    """A hash of the library's training code (``src/lgrl`` without :data:`NOT_TRAINING_CODE`) at
+    ``commit`` (a ``+dirty`` suffix is ignored): two results made by the same training code share
+    it, whatever else changed. None outside git or for an unknown commit."""
     where = str(path or Path(__file__).resolve().parent)
     sha = commit.removesuffix("+dirty")
     try:
-        return subprocess.run(
-            ["git", "-C", where, "rev-parse", f"{sha}:src/lgrl"],
+        listing = subprocess.run(
+            ["git", "-C", where, "ls-tree", "--full-tree", sha, "src/lgrl/"],
             capture_output=True,
             text=True,
             timeout=10,
             check=True,
-        ).stdout.strip()
+        ).stdout
     except (OSError, subprocess.SubprocessError):
         return None
+    kept = [
+        line for line in listing.splitlines() if line.rsplit("/", 1)[-1] not in NOT_TRAINING_CODE
+    ]
+    if not kept:
+        return None
+    return hashlib.sha256("\n".join(kept).encode()).hexdigest()
 
 
 def collect() -> dict[str, Any]:

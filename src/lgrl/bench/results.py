@@ -278,7 +278,7 @@ def table_markdown(rows: Sequence[dict[str, Any]], preamble: str = "") -> str:
         "Evaluation success rate, mean over seeds [95 % t-interval] at fixed env-step budgets "
         "(each seed's last evaluation at or before the budget); best: the highest mean at any "
         "evaluation; steps to X: the first evaluation at which the mean reaches X. A method "
-        "marked * has seeds made by older library code (listed)."
+        "marked * has seeds made by other training code than this checkout's (listed)."
         + (f" {preamble}" if preamble else ""),
     ]
     by_group: dict[tuple[str, str], list[dict[str, Any]]] = {}
