@@ -46,9 +46,10 @@ def git_commit(path: Path | None = None) -> str | None:
     return f"{sha}+dirty" if dirty else sha
 
 
-#: Parts of the library that do not change what a run measures (the benchmark's report and the
-#: command line): a change there does not make earlier results "other code".
-NOT_TRAINING_CODE = ("bench", "cli")
+#: Parts of the library that do not change what a run measures (the benchmark's report, the
+#: command line, this record of versions): a change there does not make earlier results
+#: "other code".
+NOT_TRAINING_CODE = ("bench", "cli", "provenance.py")
 
 
 def code_tree(commit: str = "HEAD", path: Path | None = None) -> str | None:
