@@ -503,8 +503,10 @@ def test_recorded_rows_rebuild_the_table_and_mark_older_code(
         "PickCube-v1/reference/lgrl-td3/s1.json",
         "PickCube-v1/reference/td3-sparse/s0.json",
     ]
-    assert main(["bench", "report", str(rows), "--json"]) == 0
+    figure = tmp_path / "fig3.png"
+    assert main(["bench", "report", str(rows), "--json", "--plot", str(figure)]) == 0
     from_rows = json.loads(capsys.readouterr().out)
+    assert figure.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
     assert main(["bench", "report", str(bench.root), "--json"]) == 0
     assert json.loads(capsys.readouterr().out) == from_rows
     lgrl = next(r for r in from_rows if r["method"] == "lgrl-td3")

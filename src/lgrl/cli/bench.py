@@ -144,6 +144,11 @@ def register(
     )
     report.add_argument("dir", metavar="DIR")
     report.add_argument("--json", action="store_true", help="one JSON list of the table's rows")
+    report.add_argument(
+        "--plot",
+        metavar="FILE",
+        help="also draw the figure (a panel per task and plan set, 95%% bands) into FILE (.png)",
+    )
     report.set_defaults(func=run_report)
 
 
@@ -208,9 +213,14 @@ def run_report(args: argparse.Namespace) -> int:
     import json
 
     from lgrl.bench.report import load_records, report_rows
-    from lgrl.bench.results import table_markdown
+    from lgrl.bench.results import groups, table_markdown
 
-    rows = report_rows(load_records(Path(args.dir)))
+    records = load_records(Path(args.dir))
+    rows = report_rows(records)
+    if args.plot:
+        from lgrl.bench.plot import plot_sample_efficiency
+
+        plot_sample_efficiency(records, Path(args.plot), list(groups(records)))
     if args.json:
         print(json.dumps(rows, indent=1))
     else:
