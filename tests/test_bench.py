@@ -4,6 +4,7 @@ directories (no training), skip/resume/start with the trainer replaced, and one 
 from __future__ import annotations
 
 import csv
+import dataclasses
 import json
 from pathlib import Path
 
@@ -14,8 +15,16 @@ from lgrl.bench.claim import claim
 from lgrl.bench.layout import BenchDir
 from lgrl.bench.report import write_report
 from lgrl.bench.results import read_run
-from lgrl.bench.spec import BenchSpec, build_spec, parse_method, record_or_check, train_config
+from lgrl.bench.spec import (
+    NO_PLAN,
+    BenchSpec,
+    build_spec,
+    parse_method,
+    record_or_check,
+    train_config,
+)
 from lgrl.cli.main import main
+from lgrl.envs.registry import get_adapter
 from lgrl.errors import InvalidOptionError
 from lgrl.train.config import TrainConfig
 from lgrl.train.methods import RLPD_UTD
@@ -187,9 +196,12 @@ def fake_run(
     llm_only: float,
     sps: float,
     finished: bool = True,
+    episode_steps: int = 30,
 ) -> None:
     """What the trainer leaves in a run directory, without training."""
     run_dir = RunDir(path)
+    if not run_dir.config.exists():
+        run_dir.write_json(run_dir.config, {"episode_steps": episode_steps})
     rows = [
         {"step": s, "success_rate": v, "mean_return": 0.0, "sps": sps}
         for s, v in zip(steps, success, strict=True)
@@ -231,15 +243,17 @@ def synthetic(tmp_path: Path) -> tuple[BenchSpec, BenchDir]:
     )
     # The final evaluation one env step past the budget (2 envs, odd batch): it still counts.
     sparse = [0, 20, 40, 60, 80, 101]
+    # A baseline uses no plan: one run per seed, whatever the plan sets; the LLM-only figure its
+    # run measured (of the default plans) is not the panel's.
     fake_run(
-        bench.run(PICK, "reference", "td3-sparse", 0),
+        bench.run(PICK, NO_PLAN, "td3-sparse", 0),
         sparse,
         [0, 0, 0.1, 0.1, 0.2, 0.3],
-        0.6,
+        0.0,
         100.0,
     )
     fake_run(
-        bench.run(PICK, "reference", "td3-sparse", 1),
+        bench.run(PICK, NO_PLAN, "td3-sparse", 1),
         points[:3],
         [1, 1, 1],
         0.4,
@@ -290,8 +304,9 @@ def test_the_table_reads_budgets_threshold_llm_only_and_throughput(
         "not reached",
         "100",
     ]
-    # LLM-only per seed (0.6 and 0.4, however many runs measured each), then over seeds.
+    # LLM-only per seed (0.6 and 0.4) over the plan-using runs, then over seeds.
     assert pick["llm-only"] == ["—"] + ["0.50"] * 5 + ["—"] * 4
+    assert f"## {PICK}, reference plans, 30-step episodes (100 env steps)" in text
     assert f"## {STACK}" not in text  # no finished run yet
 
 
@@ -370,10 +385,10 @@ def test_finished_runs_are_skipped_checkpointed_ones_resumed_and_the_rest_starte
     killed.checkpoint.parent.mkdir(parents=True)
     killed.checkpoint.write_bytes(b"checkpoint")
 
-    made: list[tuple[str, int]] = []
+    made: list[tuple[str, int, int]] = []
 
-    def make_demos(task: str, n: int, path: Path) -> Path:
-        made.append((task, n))
+    def make_demos(task: str, n: int, path: Path, fits: int) -> Path:
+        made.append((task, n, fits))
         path.parent.mkdir(parents=True, exist_ok=True)
         path.write_bytes(b"demos")
         return path
@@ -397,7 +412,7 @@ def test_finished_runs_are_skipped_checkpointed_ones_resumed_and_the_rest_starte
     monkeypatch.setattr(runner, "train_run", train_run)
     assert main(argv) == 0
     demos = str(bench.demos(PICK, 10).resolve())
-    assert made == [(PICK, 10)]
+    assert made == [(PICK, 10, get_adapter(PICK).profile().episode_steps)]
     assert calls == [
         ("lgrl-td3", "lgrl", 1, True, 7, None),
         ("td3-sparse", "sparse", 0, False, 20, None),
@@ -410,7 +425,7 @@ def test_finished_runs_are_skipped_checkpointed_ones_resumed_and_the_rest_starte
         captured.err
     )
     assert "run 2/6: PickCube-v1 reference plans lgrl-td3 seed 1 (resuming)" in captured.err
-    assert "run 6/6: PickCube-v1 reference plans rlpd-10 seed 1 (starting)" in captured.err
+    assert "run 6/6: PickCube-v1 without a plan rlpd-10 seed 1 (starting)" in captured.err
     assert "6 runs: 1 already finished, 1 resumed, 4 started" in captured.out
     assert (
         "| rlpd-10 | 0,1 | 0.00 | 0.00 | 0.00 | 0.50 | 0.50 | 100 | 100 | not reached | 30 |"
@@ -468,8 +483,8 @@ def test_a_tiny_real_bench_trains_and_reports(
     argv += ["--final-eval-episodes", "1", "--seeds", "0", "--out", str(out)]
     assert main(argv) == 0
     bench = BenchDir(out)
-    for method in ("lgrl-td3", "td3-sparse"):
-        result = json.loads((bench.run(PICK, "reference", method, 0) / "result.json").read_text())
+    for plan_set, method in (("reference", "lgrl-td3"), (NO_PLAN, "td3-sparse")):
+        result = json.loads((bench.run(PICK, plan_set, method, 0) / "result.json").read_text())
         assert result["steps"] == 60
     with bench.curves.open() as f:
         rows = [(r["method"], r["step"]) for r in csv.DictReader(f)]
@@ -484,7 +499,7 @@ def test_a_tiny_real_bench_trains_and_reports(
     assert pick["lgrl-td3"][0] == "0" and pick["llm-only"][1] in ("0.00", "1.00")
     assert bench.plot.stat().st_size > 0
     assert (
-        "run 2/2: PickCube-v1 reference plans td3-sparse seed 0 (starting)"
+        "run 2/2: PickCube-v1 without a plan td3-sparse seed 0 (starting)"
         in capsys.readouterr().err
     )
 
@@ -499,9 +514,9 @@ def test_recorded_rows_rebuild_the_table_and_mark_older_code(
     write_report(spec, bench, rows)
     files = sorted(p.relative_to(rows).as_posix() for p in rows.rglob("*.json"))
     assert files == [
+        "PickCube-v1/none/td3-sparse/s0.json",
         "PickCube-v1/reference/lgrl-td3/s0.json",
         "PickCube-v1/reference/lgrl-td3/s1.json",
-        "PickCube-v1/reference/td3-sparse/s0.json",
     ]
     figure = tmp_path / "fig3.png"
     assert main(["bench", "report", str(rows), "--json", "--plot", str(figure)]) == 0
@@ -516,7 +531,7 @@ def test_recorded_rows_rebuild_the_table_and_mark_older_code(
     first = subprocess.run(
         ["git", "rev-list", "--max-parents=0", "HEAD"], capture_output=True, text=True, check=True
     ).stdout.split()[0]
-    row = rows / "PickCube-v1/reference/td3-sparse/s0.json"
+    row = rows / "PickCube-v1/none/td3-sparse/s0.json"
     row.write_text(json.dumps({**json.loads(row.read_text()), "commit": first}))
     assert main(["bench", "report", str(rows)]) == 0
     assert "| td3-sparse * (seeds 0) |" in capsys.readouterr().out
@@ -532,3 +547,41 @@ def test_a_bench_json_from_before_plan_sets_and_seed_lists_still_reads() -> None
     assert read.seeds == [0, 1] and read.plan_sets == ["reference"] and read.backend == "cpu"
     with pytest.raises(InvalidOptionError, match="bench.json settings have keys"):
         BenchSpec.from_dict({**spec.to_dict(), "surprise": 1})
+
+
+def test_a_baseline_runs_once_and_is_shown_beside_each_plan_set_at_its_own_length(
+    tmp_path: Path,
+) -> None:
+    from lgrl.bench.report import spec_panels
+    from lgrl.bench.results import collect, groups, summary
+
+    spec = build_spec(
+        tasks=[PICK],
+        methods=["llm-only", "lgrl-td3", "td3-dense"],
+        steps=100,
+        plan_sets=["reference", "gpt4o"],
+        episode_steps=[f"{PICK}=100"],
+    )
+    bench = BenchDir(tmp_path / "bench")
+    planned = [(p, m.label) for _, p, m, _ in spec.runs()]
+    assert planned == [("reference", "lgrl-td3"), ("gpt4o", "lgrl-td3"), (NO_PLAN, "td3-dense")]
+    assert spec_panels(spec) == [(PICK, "reference", 100), (PICK, "gpt4o", 100)]
+    fake_run(bench.run(PICK, "reference", "lgrl-td3", 0), [0, 100], [1.0, 1.0], 1.0, 9.0, True, 100)
+    fake_run(bench.run(PICK, "gpt4o", "lgrl-td3", 0), [0, 100], [0.2, 0.8], 0.2, 9.0, True, 100)
+    fake_run(bench.run(PICK, NO_PLAN, "td3-dense", 0), [0, 100], [0.0, 0.4], 0.7, 9.0, True, 100)
+    records = collect(spec, bench)
+    assert [r.episode_steps for r in records] == [100, 100, 100]
+    # A row of the same task at another episode length joins no panel of these.
+    short = dataclasses.replace(records[2], episode_steps=30)
+    panels = groups([*records, short])
+    assert list(panels) == [(PICK, "reference", 100), (PICK, "gpt4o", 100), (PICK, NO_PLAN, 30)]
+    assert [list(m) for m in panels.values()] == [
+        ["lgrl-td3", "td3-dense"],
+        ["lgrl-td3", "td3-dense"],
+        ["td3-dense"],
+    ]
+    rows = {(r["plan_set"], r["method"]): r for r in summary(records)}
+    # Each panel's LLM-only is its own plan's; the baseline's own measurement counts nowhere.
+    assert rows["reference", "td3-dense"]["llm_only"] == 1.0
+    assert rows["gpt4o", "td3-dense"]["llm_only"] == pytest.approx(0.2)
+    assert rows["gpt4o", "td3-dense"]["success"]["100"]["mean"] == pytest.approx(0.4)

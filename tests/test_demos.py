@@ -22,12 +22,16 @@ pytestmark = pytest.mark.sim
 
 TASK = "PickCube-v1"
 N = 2
+#: The fixture's demos must fit this many control steps (PickCube's take 47-84).
+FITS = 80
 
 
 @pytest.fixture(scope="module")
 def demo_file(tmp_path_factory: pytest.TempPathFactory) -> Path:
     out = tmp_path_factory.mktemp("demos") / "pick.npz"
-    proc = run_lgrl("demos", TASK, "--n", str(N), "--seed", "0", "--out", str(out))
+    proc = run_lgrl(
+        "demos", TASK, "--n", str(N), "--seed", "0", "--max-steps", str(FITS), "--out", str(out)
+    )
     assert proc.returncode == 0, proc.stderr
     assert f"kept {N}/" in proc.stdout and str(out) in proc.stdout
     return out
@@ -184,3 +188,22 @@ def test_within_horizon_keeps_the_demos_that_fit_and_refuses_when_none_does() ->
     assert within_horizon(demos, 5) is demos
     with pytest.raises(DemoFileError, match="none of the 3 demos .* fits a 1-step episode"):
         within_horizon(demos, 1)
+
+
+def test_kept_demos_fit_the_requested_episode_length(demos: DemoSet) -> None:
+    assert all(n <= FITS for n in demos.episode_lengths)
+    assert demos.metadata["kept_at_most_steps"] == FITS
+
+
+def test_no_demo_fitting_writes_nothing_and_says_why(tmp_path: Path) -> None:
+    out = tmp_path / "short.npz"
+    proc = run_lgrl(
+        "demos", TASK, "--n", "1", "--max-steps", "5", "--max-attempts", "1", "--out", str(out)
+    )
+    assert proc.returncode != 0 and not out.exists()
+    line = proc.stderr.strip().splitlines()[-1]  # after the progress bar
+    assert (
+        line.startswith("lgrl demos: error: kept 0 of 1")
+        and "(too long 1)" in line
+        and "--max-steps" in line
+    )

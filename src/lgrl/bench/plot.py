@@ -16,17 +16,24 @@ import matplotlib
 matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 
-from lgrl.bench.results import RunRecord, groups, llm_only, mean_curve  # noqa: E402
+from lgrl.bench.results import (  # noqa: E402
+    Panel,
+    RunRecord,
+    groups,
+    llm_only,
+    mean_curve,
+    panel_title,
+)
 from lgrl.fileio import atomic_write_bytes  # noqa: E402
 
 
 def plot_sample_efficiency(
     records: Sequence[RunRecord],
     path: Path,
-    panels: Sequence[tuple[str, str]],
+    panels: Sequence[Panel],
     labels: dict[str, str] | None = None,
 ) -> Path:
-    """Draw a panel per (task, plan set) of ``panels`` (even before any run has finished) and
+    """Draw a panel per (task, plan set, episode length) of ``panels`` (even before any run has finished) and
     write the figure atomically; ``labels`` maps a method's name to its legend entry."""
     labels = labels or {}
     fig, axes = plt.subplots(1, len(panels), figsize=(5.6 * len(panels), 4.3), squeeze=False)
@@ -34,8 +41,8 @@ def plot_sample_efficiency(
     by_group = groups(records)
     methods = list(dict.fromkeys(r.method for r in records))
     most_seeds = 1
-    for ax, (task, plan_set) in zip(axes[0], panels, strict=True):
-        mine = by_group.get((task, plan_set), {})
+    for ax, panel in zip(axes[0], panels, strict=True):
+        mine = by_group.get(panel, {})
         for method, runs in mine.items():
             curve = mean_curve(runs)
             colour = colours[methods.index(method) % len(colours)]
@@ -54,7 +61,7 @@ def plot_sample_efficiency(
             xlabel="environment steps",
             ylabel="evaluation success rate",
             ylim=(-0.02, 1.02),
-            title=f"{task}, {plan_set} plans",
+            title=panel_title(panel),
         )
         if not mine:
             ax.text(0.5, 0.5, "no finished runs yet", ha="center", transform=ax.transAxes)

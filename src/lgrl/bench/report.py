@@ -16,8 +16,8 @@ from typing import Any
 
 from lgrl.bench.layout import BenchDir
 from lgrl.bench.plot import plot_sample_efficiency
-from lgrl.bench.results import RunRecord, collect, curves_csv, summary, table_markdown
-from lgrl.bench.spec import BenchSpec
+from lgrl.bench.results import Panel, RunRecord, collect, curves_csv, summary, table_markdown
+from lgrl.bench.spec import NO_PLAN, BenchSpec
 from lgrl.errors import InvalidOptionError
 from lgrl.fileio import atomic_write_text
 from lgrl.provenance import code_tree
@@ -56,13 +56,20 @@ def write_report(spec: BenchSpec, bench: BenchDir, rows: Path | None = None) -> 
     records = collect(spec, bench)
     if rows is not None:
         record_rows(records, rows)
-    panels = [(t, p) for t in spec.tasks for p in spec.plan_sets]
+    panels = spec_panels(spec)
     labels = {m.label: m.display for m in spec.trained_methods}
     atomic_write_text(bench.curves, curves_csv(records))
     table = table_markdown(report_rows(records, spec.num_envs - 1), _preamble(spec))
     atomic_write_text(bench.table, table)
     plot_sample_efficiency(records, bench.plot, panels, labels)
     return records
+
+
+def spec_panels(spec: BenchSpec) -> list[Panel]:
+    """The figure's panels: a task's plan sets (``none`` when no method uses a plan)."""
+    uses_plan = any(m.uses_plan for m in spec.trained_methods)
+    plan_sets = spec.plan_sets if uses_plan else [NO_PLAN]
+    return [(t, p, spec.horizon(t)) for t in spec.tasks for p in plan_sets]
 
 
 def report_rows(records: Sequence[RunRecord], slack: int = 0) -> list[dict[str, Any]]:

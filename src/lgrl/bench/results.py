@@ -30,7 +30,7 @@ from dataclasses import asdict, dataclass
 from typing import Any
 
 from lgrl.bench.layout import BenchDir
-from lgrl.bench.spec import BenchSpec
+from lgrl.bench.spec import NO_PLAN, BenchSpec
 from lgrl.train.rundir import RunDir
 
 #: Budgets of the table's success columns, as fractions of the task's steps.
@@ -38,6 +38,10 @@ BUDGETS = (0.25, 0.5, 0.75, 1.0)
 #: The success rates whose first crossing the table reports.
 THRESHOLDS = (0.2, 0.5, 0.8)
 CURVE_COLUMNS = ("task", "plan_set", "method", "seed", "step", "success_rate")
+
+
+#: A figure panel and a table: task, plan set and episode length (runs of one length only).
+Panel = tuple[str, str, int | None]
 
 
 @dataclass(frozen=True)
@@ -56,6 +60,13 @@ class RunRecord:
     sps: float | None
     #: The commit that started the run (``provenance.json``), None when unknown.
     commit: str | None = None
+    #: Control steps per episode, training and evaluation (None: a row from before it was
+    #: recorded).
+    episode_steps: int | None = None
+
+    @property
+    def panel(self) -> Panel:
+        return (self.task, self.plan_set, self.episode_steps)
 
     def value_at(self, budget: int) -> float | None:
         """Success at the last evaluation at or before ``budget`` (None before the first)."""
@@ -98,35 +109,30 @@ def read_run(task: str, plan_set: str, method: str, seed: int, run_dir: RunDir) 
     if sps is None and result.get("wall_s"):
         sps = float(result["steps"]) / float(result["wall_s"])
     starts = run_dir.read_json(run_dir.provenance) if run_dir.provenance.exists() else []
+    config = run_dir.read_json(run_dir.config) if run_dir.config.exists() else {}
     return RunRecord(
         task=task,
         plan_set=plan_set,
         method=method,
         seed=seed,
-        budget=int(
-            run_dir.read_json(run_dir.config)["total_steps"]
-            if run_dir.config.exists()
-            else result["steps"]
-        ),
+        budget=int(config.get("total_steps", result["steps"])),
         steps=steps,
         success=[by_step[s]["success_rate"] for s in steps],
         llm_only=float(result["llm_only_success"]),
         sps=sps,
         commit=starts[0].get("git_commit") if starts else None,
+        episode_steps=config.get("episode_steps"),
     )
 
 
 def collect(spec: BenchSpec, bench: BenchDir) -> list[RunRecord]:
     """The finished runs of the benchmark, in the order of the spec."""
     records = []
-    for task in spec.tasks:
-        for plan_set in spec.plan_sets:
-            for method in spec.trained_methods:
-                for seed in spec.seeds:
-                    path = bench.run(task, plan_set, method.label, seed)
-                    record = read_run(task, plan_set, method.label, seed, RunDir(path))
-                    if record is not None:
-                        records.append(record)
+    for task, plan_set, method, seed in spec.runs():
+        path = bench.run(task, plan_set, method.label, seed)
+        record = read_run(task, plan_set, method.label, seed, RunDir(path))
+        if record is not None:
+            records.append(record)
     return records
 
 
@@ -181,10 +187,12 @@ def success_at(
 
 
 def llm_only(records: Sequence[RunRecord]) -> float | None:
-    """The LLM-only success: per seed (every method's run measures the same base policy), then
-    the mean over seeds."""
+    """The LLM-only success: per seed (every plan-using run measures the same base policy), then
+    the mean over seeds; None without a plan-using run."""
     per_seed: dict[int, list[float]] = {}
     for r in records:
+        if r.plan_set == NO_PLAN:  # a baseline's run measured some plan, not the panel's
+            continue
         per_seed.setdefault(r.seed, []).append(r.llm_only)
     return statistics.fmean(statistics.fmean(v) for v in per_seed.values()) if per_seed else None
 
@@ -203,12 +211,26 @@ def curves_csv(records: Sequence[RunRecord]) -> str:
     return out.getvalue()
 
 
-def groups(records: Sequence[RunRecord]) -> dict[tuple[str, str], dict[str, list[RunRecord]]]:
-    """Records by (task, plan set), then by method, in the order first seen."""
-    out: dict[tuple[str, str], dict[str, list[RunRecord]]] = {}
+def groups(records: Sequence[RunRecord]) -> dict[Panel, dict[str, list[RunRecord]]]:
+    """Records by panel (task, plan set, episode length), then by method, in the order first
+    seen. A run that used no plan joins every plan set's panel of its task and episode length
+    (alone, a panel of its own); runs of other lengths never share a panel."""
+    out: dict[Panel, dict[str, list[RunRecord]]] = {}
     for r in records:
-        out.setdefault((r.task, r.plan_set), {}).setdefault(r.method, []).append(r)
+        if r.plan_set != NO_PLAN:
+            out.setdefault(r.panel, {}).setdefault(r.method, []).append(r)
+    for r in records:
+        if r.plan_set == NO_PLAN:
+            shared = [k for k in out if k[0] == r.task and k[2] == r.episode_steps]
+            for key in shared or [r.panel]:
+                out.setdefault(key, {}).setdefault(r.method, []).append(r)
     return out
+
+
+def panel_title(panel: Panel) -> str:
+    task, plan_set, horizon = panel
+    plans = "no plan" if plan_set == NO_PLAN else f"{plan_set} plans"
+    return f"{task}, {plans}" + (f", {horizon}-step episodes" if horizon else "")
 
 
 def summary(
@@ -221,7 +243,7 @@ def summary(
     from lgrl.provenance import code_tree
 
     rows = []
-    for (task, plan_set), by_method in groups(records).items():
+    for (task, plan_set, horizon), by_method in groups(records).items():
         everyone = [r for rs in by_method.values() for r in rs]
         base = llm_only(everyone)
         # One budget per panel: the trainer's counter may overshoot by a batch (``slack``).
@@ -242,6 +264,7 @@ def summary(
                 {
                     "task": task,
                     "plan_set": plan_set,
+                    "episode_steps": horizon,
                     "method": method,
                     "seeds": sorted(r.seed for r in mine),
                     "budget": budget,
@@ -281,15 +304,15 @@ def table_markdown(rows: Sequence[dict[str, Any]], preamble: str = "") -> str:
         "marked * has seeds made by other training code than this checkout's (listed)."
         + (f" {preamble}" if preamble else ""),
     ]
-    by_group: dict[tuple[str, str], list[dict[str, Any]]] = {}
+    by_group: dict[Panel, list[dict[str, Any]]] = {}
     for row in rows:
-        by_group.setdefault((row["task"], row["plan_set"]), []).append(row)
-    for (task, plan_set), mine in by_group.items():
+        by_group.setdefault((row["task"], row["plan_set"], row["episode_steps"]), []).append(row)
+    for panel, mine in by_group.items():
         marks = list(mine[0]["success"])
         heads = [f"{m}" for m in marks] + ["best"] + [f"steps to {t:g}" for t in THRESHOLDS]
         lines += [
             "",
-            f"## {task}, {plan_set} plans ({mine[0]['budget']} env steps)",
+            f"## {panel_title(panel)} ({mine[0]['budget']} env steps)",
             "",
             "| method | seeds | " + " | ".join(heads) + " | env steps/s |",
             "|---|---|" + "---|" * len(heads) + "---|",

@@ -19,7 +19,7 @@ from typing import Literal
 
 from lgrl.bench.claim import claim
 from lgrl.bench.layout import BenchDir
-from lgrl.bench.spec import BenchSpec, MethodSpec, train_config
+from lgrl.bench.spec import NO_PLAN, BenchSpec, MethodSpec, train_config
 from lgrl.train.config import TrainConfig
 from lgrl.train.rundir import RunDir
 
@@ -49,14 +49,10 @@ def run_state(run_dir: RunDir) -> State:
 
 
 def planned_runs(spec: BenchSpec, bench: BenchDir) -> list[PlannedRun]:
-    """Every trained run, task by task, plan set by plan set, then method by method, then seed
-    by seed: a task's figure fills up before the next task starts."""
+    """Every trained run, in the order of :meth:`BenchSpec.runs`."""
     return [
         PlannedRun(task, plan_set, method, seed, bench.run(task, plan_set, method.label, seed))
-        for task in spec.tasks
-        for plan_set in spec.plan_sets
-        for method in spec.trained_methods
-        for seed in spec.seeds
+        for task, plan_set, method, seed in spec.runs()
     ]
 
 
@@ -67,9 +63,10 @@ def _say(line: str) -> None:
     tqdm.write(line, file=sys.stderr)
 
 
-def make_demos(task: str, n: int, path: Path) -> Path:
-    """RLPD's demonstrations for ``task``, made with ``lgrl.demos`` from seeds 0, 1, ... and
-    written atomically (an interrupted generation leaves no file and is redone)."""
+def make_demos(task: str, n: int, path: Path, fits: int) -> Path:
+    """RLPD's demonstrations for ``task``, made with ``lgrl.demos`` from seeds 0, 1, ..., each
+    within the benchmark's ``fits``-step episode, and written atomically (an interrupted
+    generation leaves no file and is redone)."""
     from tqdm import tqdm
 
     from lgrl.demos.generate import Attempt, DemoGenerationError, generate_demos, solver_for
@@ -81,11 +78,13 @@ def make_demos(task: str, n: int, path: Path) -> Path:
         def progress(attempt: Attempt) -> None:
             bar.update(attempt.outcome == "kept")
 
-        result = generate_demos(task, n, seed=0, on_attempt=progress)
+        result = generate_demos(task, n, seed=0, on_attempt=progress, fits=fits)
     if result.demos is None or result.kept < n:
         raise DemoGenerationError(
-            f"kept {result.kept} of {n} demos of {task} in {result.attempted} attempts; "
-            f"make them with `lgrl demos {task} --n {n} --max-attempts M --out {path}`"
+            f"kept {result.kept} of {n} demos of {task} within {fits} steps in "
+            f"{result.attempted} attempts ({result.failures}); raise --episode-steps {task}=N, "
+            f"or make them with `lgrl demos {task} --n {n} --max-steps {fits} --max-attempts M "
+            f"--out {path}`"
         )
     return save_demos(path, result.demos)
 
@@ -102,7 +101,7 @@ def ensure_demos(spec: BenchSpec, bench: BenchDir) -> dict[tuple[str, int], Path
             with claim(path, wait=True):  # a second process waits, then reuses
                 if not path.exists():
                     _say(f"making {method.demos} demos of {task} for {method.label}: {path}")
-                    make_demos(task, method.demos, path)
+                    make_demos(task, method.demos, path, spec.horizon(task))
             files[task, method.demos] = path
     return files
 
@@ -113,6 +112,10 @@ _WHAT: dict[State, str] = {
     "start": "starting",
     "busy": "training in another process, skipped",
 }
+
+
+def _plans(plan_set: str) -> str:
+    return "without a plan" if plan_set == NO_PLAN else f"{plan_set} plans"
 
 
 def train_run(config: TrainConfig, run_dir: RunDir, resume: bool) -> None:
@@ -141,7 +144,7 @@ def run_bench(
             state: State = run.state if mine else "busy"  # read once claimed: it may be done now
             counts[state] += 1
             _say(
-                f"run {i}/{len(runs)}: {run.task} {run.plan_set} plans {run.method.label} "
+                f"run {i}/{len(runs)}: {run.task} {_plans(run.plan_set)} {run.method.label} "
                 f"seed {run.seed} "
                 f"({_WHAT[state]})"
             )

@@ -29,6 +29,9 @@ from lgrl.planning.plan_sets import DEFAULT_PLAN_SET, PLAN_SETS
 from lgrl.train.config import TrainConfig
 
 LLM_ONLY = "llm-only"
+#: The plan-set folder (and a row's ``plan_set``) of a method that uses no plan (every baseline):
+#: it trains once per task and seed, and the report shows that run in each plan set's panel.
+NO_PLAN = "none"
 #: The experiment's default tasks and methods: the paper's Fig. 3(a).
 DEFAULT_TASKS = ("PickCube-v1", "StackCube-v1")
 DEFAULT_METHODS = (
@@ -60,6 +63,14 @@ class MethodSpec:
     @property
     def trained(self) -> bool:
         return self.method != LLM_ONLY
+
+    @property
+    def uses_plan(self) -> bool:
+        """LGRL's residual and LLM-only run the plan; a baseline's run is the same whatever the
+        plan set (it measures LLM-only, with the default plan set, but the report ignores it)."""
+        from lgrl.train.methods import get_method
+
+        return not self.trained or get_method(self.method).residual
 
     @property
     def display(self) -> str:
@@ -150,6 +161,14 @@ class BenchSpec:
     #: Simulator backend of every run: ``cpu`` (a worker process per env) or ``gpu``.
     backend: str = "cpu"
 
+    def horizon(self, task: str) -> int:
+        """Control steps per episode of ``task`` in every run (its profile's when not set)."""
+        if task in self.episode_steps:
+            return self.episode_steps[task]
+        from lgrl.envs.registry import get_adapter
+
+        return get_adapter(task).profile().episode_steps
+
     @property
     def method_specs(self) -> list[MethodSpec]:
         return [parse_method(m) for m in self.methods]
@@ -157,6 +176,17 @@ class BenchSpec:
     @property
     def trained_methods(self) -> list[MethodSpec]:
         return [m for m in self.method_specs if m.trained]
+
+    def runs(self) -> list[tuple[str, str, MethodSpec, int]]:
+        """Every trained (task, plan set, method, seed), task by task, plan set by plan set, then
+        method by method, then seed by seed: a task's figure fills up before the next task
+        starts, and a method using no plan runs once per task, under :data:`NO_PLAN`."""
+        planned = [m for m in self.trained_methods if m.uses_plan]
+        plan_free = [m for m in self.trained_methods if not m.uses_plan]
+        order = [(p, m) for p in self.plan_sets for m in planned] + [
+            (NO_PLAN, m) for m in plan_free
+        ]
+        return [(t, p, m, s) for t in self.tasks for p, m in order for s in self.seeds]
 
     def to_dict(self) -> dict[str, Any]:
         return dataclasses.asdict(self)
@@ -371,7 +401,7 @@ def train_config(
         total_steps=spec.steps[task],
         num_envs=spec.num_envs,
         seed=seed,
-        plan_set=plan_set,
+        plan_set=DEFAULT_PLAN_SET if plan_set == NO_PLAN else plan_set,
         episode_steps=spec.episode_steps.get(task),
         backend=cast(Literal["cpu", "gpu"], spec.backend),
         eval_every=every,

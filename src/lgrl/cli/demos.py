@@ -34,6 +34,13 @@ def register(
         metavar="M",
         help="seeds to try at most before giving up (default: 4 N + 10)",
     )
+    p.add_argument(
+        "--max-steps",
+        type=int,
+        metavar="T",
+        help="keep only demos of at most T control steps: the episode length of the runs they "
+        "are for (default: any length)",
+    )
     p.set_defaults(func=run)
 
 
@@ -44,6 +51,8 @@ def run(args: argparse.Namespace) -> int:
         raise InvalidOptionError(
             f"--max-attempts ({args.max_attempts}) must be at least --n ({args.n})"
         )
+    if args.max_steps is not None and args.max_steps < 1:
+        raise InvalidOptionError(f"--max-steps must be >= 1, got {args.max_steps}")
     from tqdm import tqdm
 
     from lgrl.demos.generate import Attempt, DemoGenerationError, generate_demos, solver_for
@@ -60,12 +69,15 @@ def run(args: argparse.Namespace) -> int:
             bar.set_postfix(attempted=attempted, refresh=False)
             bar.update(attempt.outcome == "kept")
 
-        result = generate_demos(args.task, args.n, args.seed, args.max_attempts, progress)
+        result = generate_demos(
+            args.task, args.n, args.seed, args.max_attempts, progress, fits=args.max_steps
+        )
     if result.demos is None or result.kept < args.n:
         failed = ", ".join(f"{k.replace('_', ' ')} {v}" for k, v in result.failures.items())
         raise DemoGenerationError(
             f"kept {result.kept} of {args.n} requested demos of {args.task} in "
             f"{result.attempted} attempts ({failed}); nothing written: raise --max-attempts"
+            + (" or --max-steps" if args.max_steps is not None else "")
         )
     path = save_demos(out, result.demos)
     per_demo = result.seconds / result.attempted

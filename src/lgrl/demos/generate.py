@@ -48,7 +48,7 @@ OBS_MODE = "state"
 #: tasks (PegInsertionSide's reach 185), so a demo ends by succeeding, never by a time limit.
 REPLAY_MAX_EPISODE_STEPS = 1000
 
-Outcome = Literal["kept", "plan_failed", "conversion_failed", "replay_failed"]
+Outcome = Literal["kept", "plan_failed", "conversion_failed", "replay_failed", "too_long"]
 Solver = Callable[..., Any]
 
 
@@ -217,8 +217,11 @@ class DemoGenerator(Closing):
         self.convert_env.close()  # type: ignore[no-untyped-call]
         self.replay_env.close()
 
-    def attempt(self, seed: int) -> tuple[Attempt, dict[str, NDArray[Any]] | None]:
-        """Plan, convert and replay the episode of ``seed``; the arrays only if it is kept."""
+    def attempt(
+        self, seed: int, fits: int | None = None
+    ) -> tuple[Attempt, dict[str, NDArray[Any]] | None]:
+        """Plan, convert and replay the episode of ``seed``; the arrays only if it is kept (and,
+        with ``fits``, takes at most that many control steps)."""
         start = time.perf_counter()
         outcome: Outcome
         episode = None
@@ -233,6 +236,8 @@ class DemoGenerator(Closing):
                 episode = self._replay(seed, ee_actions)
                 outcome = "kept" if episode is not None else "replay_failed"
         length = None if episode is None else len(episode["obs"])
+        if length is not None and fits is not None and length > fits:
+            outcome, episode = "too_long", None
         return Attempt(seed, outcome, time.perf_counter() - start, length), episode
 
     def _plan(self, seed: int) -> list[NDArray[Any]] | None:
@@ -302,10 +307,13 @@ def generate_demos(
     seed: int = 0,
     max_attempts: int | None = None,
     on_attempt: Callable[[Attempt], None] | None = None,
+    fits: int | None = None,
 ) -> GenerationResult:
     """Try seeds ``seed, seed + 1, ...`` until ``n`` demos are kept or ``max_attempts`` (default
-    ``4 n + 10``: PegInsertionSide keeps about half) are used up. Never raises for too few kept:
-    the caller decides (the CLI refuses to write a short file)."""
+    ``4 n + 10``: PegInsertionSide keeps about half) are used up. With ``fits``, a demo longer
+    than that many control steps is not kept (outcome ``too_long``): a policy copying it could
+    not succeed within the episode it is for. Never raises for too few kept: the caller decides
+    (the CLI refuses to write a short file)."""
     from lgrl.provenance import collect, package_version
 
     limit = max_attempts if max_attempts is not None else 4 * n + 10
@@ -316,7 +324,7 @@ def generate_demos(
         for s in range(seed, seed + limit):
             if len(episodes) >= n:
                 break
-            attempt, episode = gen.attempt(s)
+            attempt, episode = gen.attempt(s, fits)
             result.attempts.append(attempt)
             if episode is not None:
                 episodes.append(episode)
@@ -350,6 +358,7 @@ def generate_demos(
         "failures": result.failures,
         "seconds": round(result.seconds, 2),
         "replay_max_episode_steps": max_steps,
+        "kept_at_most_steps": fits,
         "maniskill_episode_steps": adapter.default_episode_steps,
         "lgrl_episode_steps": adapter.profile().episode_steps,
         "source": (
