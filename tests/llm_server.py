@@ -18,7 +18,7 @@ from dataclasses import dataclass, field
 from http.server import BaseHTTPRequestHandler, ThreadingHTTPServer
 from typing import Any
 
-from lgrl.planning.schemas import Plan
+from lgrl.planning.plan import Plan
 
 #: Phrase opening each planner's system prompt, to tell the planners apart.
 PLANNER_MARKERS = {

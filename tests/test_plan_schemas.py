@@ -11,8 +11,8 @@ from lgrl.envs.registry import task_ids
 from lgrl.errors import UnknownTaskError
 from lgrl.llm.jsonparse import NoJSONError, extract_json
 from lgrl.planning import PlanFileError, load_plan, plan_to_json
-from lgrl.planning.scene_check import plan_problems, task_plan_problems
-from lgrl.planning.schemas import ModalityAnswer, Plan, TaskPlanAnswer, describe_validation_error
+from lgrl.planning.plan import Plan, TaskPlanAnswer, plan_problems, task_plan_problems
+from lgrl.planning.schemas import ModalityAnswer, describe_validation_error
 from lgrl.planning.store import scene_for_task, shipped_plan_path
 from lgrl.primitives.pick import Pick, PickCall, PickSpec
 from lgrl.primitives.transport import Transport, TransportCall, TransportMode, TransportSpec

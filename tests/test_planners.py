@@ -9,8 +9,9 @@ import pytest
 from lgrl.envs.registry import task_ids
 from lgrl.llm import CachedChat, CacheMode, DiskCache, OpenAIChatBackend, RetryPolicy
 from lgrl.planning import LLMPlanner, Plan, PlanningError, load_plan
+from lgrl.planning.plan import TaskPlanAnswer
 from lgrl.planning.planners import PROMPTS
-from lgrl.planning.schemas import ModalityAnswer, TaskPlanAnswer
+from lgrl.planning.schemas import ModalityAnswer
 from lgrl.planning.store import scene_for_task
 from lgrl.planning.templates import load_prompt
 from lgrl.primitives.pick import PickSpec

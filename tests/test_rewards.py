@@ -8,15 +8,10 @@ import pytest
 import torch
 
 from lgrl.geometry import axis_angle_to_quat
+from lgrl.primitives.pick import pick_reward
+from lgrl.primitives.transport import transport_reward
 from lgrl.residual.env import ResidualConfig, residual_weights
-from lgrl.residual.rewards import (
-    RewardConfig,
-    pick_reward,
-    pose_errors,
-    success_bonus,
-    transport_reward,
-    velocity_penalty,
-)
+from lgrl.residual.rewards import RewardConfig, pose_errors, success_bonus, velocity_penalty
 
 CFG = RewardConfig()
 

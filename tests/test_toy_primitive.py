@@ -29,12 +29,11 @@ from lgrl.envs.scene import ObjectFrames, Role, SceneDescription, resolve_keypoi
 from lgrl.envs.state import TaskState
 from lgrl.llm import CachedChat, CacheMode, OpenAIChatBackend, RetryPolicy
 from lgrl.planning import LLMPlanner
-from lgrl.planning.parser import world_axis
+from lgrl.planning.plan import Plan
 from lgrl.planning.scene_check import keypoint_problems, role_problems
 from lgrl.planning.schemas import (
     MAX_ALTERNATIVES,
     Alternative,
-    Plan,
     PlanStep,
     PrimitiveCall,
     Ref,
@@ -47,6 +46,7 @@ from lgrl.primitives import registry
 from lgrl.primitives.base import Candidates, Phase, PhaseRow, Primitive, StepContext
 from lgrl.primitives.config import ExecutorConfig
 from lgrl.primitives.executor import PlanExecutor
+from lgrl.primitives.goal_geometry import world_axis
 from lgrl.primitives.registry import primitives, register_primitive
 from lgrl.residual.rewards import RewardConfig
 from lgrl.robot import PANDA, RobotDescription

@@ -13,7 +13,7 @@ from lgrl.cli._explorllm import add_eval_options
 from lgrl.cli.plan import add_plan_set_option
 
 if TYPE_CHECKING:  # torch loads only when a command runs, not for --help
-    from lgrl.planning.schemas import Plan
+    from lgrl.planning.plan import Plan
     from lgrl.rl.base import Agent
     from lgrl.rollout import RolloutResult
     from lgrl.train.config import TrainConfig

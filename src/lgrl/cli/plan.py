@@ -19,7 +19,7 @@ from lgrl.planning.plan_sets import DEFAULT_PLAN_SET, PLAN_SETS
 
 if TYPE_CHECKING:  # the LLM client (openai) and torch load only when a plan is made
     from lgrl.llm import CachedChat, CallStats
-    from lgrl.planning.schemas import Plan
+    from lgrl.planning.plan import Plan
 
 DEFAULT_MODEL = "gpt-4o"
 #: The values of :class:`lgrl.llm.CacheMode` (spelt out so that ``--help`` imports no client).

@@ -1,5 +1,5 @@
-"""LGRL planning: LLM planners (task, modality, affordance), plan schemas and files, and the shared
-geometry of symbolic pose specs. Names are loaded on first use, so importing the package is cheap."""
+"""LGRL planning: LLM planners (task, modality, affordance), plan schemas, plans and their files.
+Names are loaded on first use, so importing the package is cheap."""
 
 from __future__ import annotations
 
@@ -9,7 +9,7 @@ from typing import Any
 _EXPORTS = {
     "LLMPlanner": "lgrl.planning.planners",
     "PlanningError": "lgrl.planning.planners",
-    "Plan": "lgrl.planning.schemas",
+    "Plan": "lgrl.planning.plan",
     "Provenance": "lgrl.planning.schemas",
     "PlanFileError": "lgrl.planning.store",
     "load_plan": "lgrl.planning.store",

@@ -21,14 +21,12 @@ from lgrl.envs.scene import SceneDescription
 from lgrl.errors import LgrlError
 from lgrl.llm.client import ChatBackend, ChatRequest
 from lgrl.llm.jsonparse import NoJSONError, extract_json
-from lgrl.planning.scene_check import task_plan_problems
+from lgrl.planning.plan import Plan, TaskPlanAnswer, task_plan_problems
 from lgrl.planning.schemas import (
     ModalityAnswer,
-    Plan,
     PlanStep,
     PrimitiveCall,
     Provenance,
-    TaskPlanAnswer,
     describe_validation_error,
 )
 from lgrl.planning.templates import PromptTemplate, load_prompt

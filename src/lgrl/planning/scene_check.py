@@ -1,6 +1,7 @@
 """Check that planner output only names what exists in the scene, and respects objects' roles.
 
-These are the shared checks; each primitive's module combines them for its own call and spec.
+These are the shared checks, queries of the scene description alone; each primitive's module
+combines them for its own call and spec, and :mod:`lgrl.planning.plan` for a whole plan.
 
 Each function returns a list of problems in words (empty = valid), phrased so that they can be sent
 back to the LLM as they are and still make sense in a one-line error.
@@ -11,7 +12,6 @@ from __future__ import annotations
 from collections.abc import Sequence
 
 from lgrl.envs.scene import DEFAULT_AXIS, WORLD_AXES, Role, SceneDescription
-from lgrl.planning.schemas import Plan, PrimitiveCall
 
 
 def ref_object(ref: str) -> str:
@@ -89,33 +89,3 @@ def role_problems(
         f"{where}: {name} has the role '{role.value}' and cannot be {action}; "
         f"objects that can: {', '.join(able) or 'none'}"
     ]
-
-
-def task_plan_problems(scene: SceneDescription, calls: Sequence[PrimitiveCall]) -> list[str]:
-    """Every named object exists, and each call fits what is held before it (its primitive says)."""
-    from lgrl.primitives.registry import primitive_of
-
-    problems: list[str] = []
-    held: str | None = None
-    for i, call in enumerate(calls):
-        where = f"step {i + 1} {call.signature()}"
-        for name in call.named_objects().values():
-            problems += object_problem(scene, name, where)
-        found, held = primitive_of(call).call_problems(scene, call, held, where)
-        problems += found
-    return problems
-
-
-def plan_problems(scene: SceneDescription, plan: Plan) -> list[str]:
-    """Everything above, for a whole stored plan, and every alternative's spec."""
-    from lgrl.primitives.registry import primitive_of
-
-    problems = []
-    if plan.task != scene.task_id:
-        problems.append(f"the plan is for task {plan.task!r}, the scene is {scene.task_id!r}")
-    problems += task_plan_problems(scene, plan.primitives)
-    for step in plan.primitives:
-        primitive = primitive_of(step)
-        for alt in step.alternatives:
-            problems += primitive.spec_problems(scene, step, alt.spec)
-    return problems

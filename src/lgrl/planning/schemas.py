@@ -1,10 +1,10 @@
-"""Pydantic schemas of planner answers and of a stored plan (the JSON the planners produce).
+"""Pydantic schemas every plan is built from: a primitive call, a planned step, an alternative,
+the modality answer and a plan's provenance (the bottom of the planning layer).
 
-Shapes only; whether the names exist in a scene is checked by :mod:`lgrl.planning.scene_check`.
-A plan is ``{"format", "task", "instruction", "provenance", "primitives": [...]}`` with primitives in
-execution order, each a call of a registered primitive (``pick``, ``transport``, ...) with its
-alternatives (a description in words and a symbolic pose spec). The schema of each call and spec
-belongs to its primitive (:mod:`lgrl.primitives`); these models dispatch on the ``name``.
+Shapes only. The schema of each call and spec belongs to its primitive (:mod:`lgrl.primitives`,
+which builds on these); the models that dispatch on a call's ``name`` to those schemas, ``Plan``
+and ``TaskPlanAnswer``, live above the primitive registry in :mod:`lgrl.planning.plan`, and
+whether the names exist in a scene is checked by :mod:`lgrl.planning.scene_check`.
 """
 
 from __future__ import annotations
@@ -66,19 +66,6 @@ class PlanStep(PrimitiveCall):
     )
 
 
-class TaskPlanAnswer(Strict):
-    """Answer of the task planner T: calls of registered primitives, each checked by its schema."""
-
-    primitives: list[SerializeAsAny[PrimitiveCall]] = Field(min_length=1, max_length=MAX_PRIMITIVES)
-
-    @field_validator("primitives", mode="before")
-    @classmethod
-    def _by_primitive(cls, value: Any) -> Any:
-        from lgrl.primitives.registry import validate_calls
-
-        return validate_calls(value)
-
-
 class ModalityAnswer(Strict):
     """Answer of the affordance modality identifier M: feasible alternatives, in words."""
 
@@ -109,24 +96,6 @@ LGRL_REFERENCE_PROVENANCE: dict[str, str] = {
     "author": "lgrl developers",
     "note": "written by hand from the task's scene description; not LLM output",
 }
-
-
-class Plan(Strict):
-    format: Literal[1] = PLAN_FORMAT
-    task: Name
-    instruction: Description
-    provenance: Provenance
-    primitives: list[SerializeAsAny[PlanStep]] = Field(min_length=1, max_length=MAX_PRIMITIVES)
-
-    @field_validator("primitives", mode="before")
-    @classmethod
-    def _by_primitive(cls, value: Any) -> Any:
-        from lgrl.primitives.registry import validate_steps
-
-        return validate_steps(value)
-
-    def to_json_dict(self) -> dict[str, Any]:
-        return self.model_dump(mode="json", exclude_none=True)
 
 
 def describe_validation_error(err: ValidationError, limit: int = 4) -> str:

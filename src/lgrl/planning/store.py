@@ -17,9 +17,9 @@ from pydantic import ValidationError
 from lgrl.envs.scene import SceneDescription
 from lgrl.errors import LgrlError
 from lgrl.fileio import atomic_write_text
+from lgrl.planning.plan import Plan, plan_problems
 from lgrl.planning.plan_sets import DEFAULT_PLAN_SET, PLAN_SETS
-from lgrl.planning.scene_check import plan_problems
-from lgrl.planning.schemas import Plan, describe_validation_error
+from lgrl.planning.schemas import describe_validation_error
 
 
 class PlanFileError(LgrlError, ValueError):

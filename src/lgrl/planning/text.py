@@ -7,7 +7,8 @@ from collections.abc import Sequence
 from pydantic import BaseModel
 
 from lgrl.envs.scene import DEFAULT_AXIS, WORLD_AXES, SceneDescription
-from lgrl.planning.schemas import Plan, PrimitiveCall
+from lgrl.planning.plan import Plan
+from lgrl.planning.schemas import PrimitiveCall
 
 _WORLD_AXIS_WORDS = {
     "ABSOLUTE_VERTICAL": "world up",

@@ -23,7 +23,7 @@ import torch
 from lgrl.control import EEDeltaPoseMapping
 from lgrl.envs.adapters import TaskAdapter
 from lgrl.envs.state import TaskState
-from lgrl.planning.schemas import Plan
+from lgrl.planning.plan import Plan
 from lgrl.primitives.base import Phase, Primitive, StepContext
 from lgrl.primitives.config import ExecutorConfig
 from lgrl.primitives.pd import pd_action

@@ -10,7 +10,7 @@ Goal (``pick_goal``): position = the keypoint; z = the named axis with the sign 
 current TCP z, or, where the axis is nearly orthogonal to it (``|cos| < AMBIGUOUS_SIGN_COS``), the
 sign pointing from the TCP towards the keypoint (``DEFAULT`` = straight down); x = the named axis made orthogonal to z, signed
 towards the current TCP x (``DEFAULT`` or parallel to z: the object axis needing the least wrist
-rotation, see :mod:`lgrl.planning.parser`). Reward (eq. 9): -tanh of the TCP's pose error.
+rotation, see :mod:`lgrl.primitives.goal_geometry`). Reward (eq. 9): -tanh of the TCP's pose error.
 """
 
 from __future__ import annotations
@@ -25,14 +25,6 @@ from pydantic import Field
 from lgrl.envs.scene import DEFAULT_AXIS, ObjectFrames, Role, SceneDescription, resolve_keypoint
 from lgrl.envs.state import TaskState
 from lgrl.geometry import normalize, quat_apply, quat_from_frame_axes
-from lgrl.planning.parser import (
-    const_vector,
-    default_x_axis,
-    frame_axis,
-    orthogonal_to,
-    sign_towards,
-    world_axis,
-)
 from lgrl.planning.scene_check import axis_problems, keypoint_problems, ref_object, role_problems
 from lgrl.planning.schemas import (
     MAX_ALTERNATIVES,
@@ -44,8 +36,15 @@ from lgrl.planning.schemas import (
 )
 from lgrl.planning.templates import PromptTemplate, load_prompt
 from lgrl.primitives.base import Candidates, Phase, PhaseRow, Primitive, StepContext
-from lgrl.primitives.registry import register_primitive
-from lgrl.residual.rewards import RewardConfig, pick_reward, pose_errors
+from lgrl.primitives.goal_geometry import (
+    const_vector,
+    default_x_axis,
+    frame_axis,
+    orthogonal_to,
+    sign_towards,
+    world_axis,
+)
+from lgrl.residual.rewards import RewardConfig, pose_errors, pose_penalty
 from lgrl.robot import RobotDescription
 
 Tensor = torch.Tensor
@@ -116,7 +115,12 @@ def pick_goal(spec: PickSpec, frames: ObjectFrames, tcp_pose: Tensor) -> Tensor:
     return torch.cat([position, quat_from_frame_axes(z, x)], dim=-1)
 
 
-@register_primitive
+def pick_reward(e_pos: Tensor, e_rot: Tensor, cfg: RewardConfig) -> Tensor:
+    """The pick's intrinsic reward (LGRL paper, eq. 9): -tanh(w_pos e_pos + w_rot e_rot), in
+    [-1, 0], of the TCP's error to the grasp goal."""
+    return -pose_penalty(e_pos, e_rot, cfg)
+
+
 class Pick(Primitive[PickStep, PickSpec, PickParams]):
     name = "pick"
     call_model = PickCall

@@ -1,7 +1,9 @@
 """The table of primitives by name: the only place plans, planners and the executor find them.
 
-The built-in ``pick`` and ``transport`` register on first use; a user's primitive registers with
-:func:`register_primitive` (a class decorator) before a plan that uses it is validated.
+The built-in primitives are registered here, in :func:`_load_builtins`, on first use (their
+modules do not import this one, so the registry sits above them with no import cycle); a user's
+primitive registers with :func:`register_primitive` (a class decorator) before a plan that uses it
+is validated.
 """
 
 from __future__ import annotations
@@ -30,7 +32,11 @@ def _load_builtins() -> None:
     global _BUILTINS_LOADED
     if not _BUILTINS_LOADED:
         _BUILTINS_LOADED = True
-        from lgrl.primitives import pick, transport  # noqa: F401  (they register themselves)
+        from lgrl.primitives.pick import Pick
+        from lgrl.primitives.transport import Transport
+
+        for builtin in (Pick, Transport):
+            register_primitive(builtin)
 
 
 def register_primitive(

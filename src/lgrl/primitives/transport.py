@@ -41,7 +41,6 @@ from lgrl.geometry import (
     quat_from_frame_axes,
     quat_multiply,
 )
-from lgrl.planning.parser import quat_between, sign_towards, world_axis
 from lgrl.planning.scene_check import axis_problems, keypoint_problems, role_problems
 from lgrl.planning.schemas import (
     MAX_ALTERNATIVES,
@@ -54,8 +53,8 @@ from lgrl.planning.schemas import (
 )
 from lgrl.planning.templates import PromptTemplate, load_prompt
 from lgrl.primitives.base import Candidates, Phase, PhaseRow, Primitive, Speed, StepContext
-from lgrl.primitives.registry import register_primitive
-from lgrl.residual.rewards import RewardConfig, pose_errors, transport_reward
+from lgrl.primitives.goal_geometry import quat_between, sign_towards, world_axis
+from lgrl.residual.rewards import RewardConfig, pose_errors, pose_penalty
 from lgrl.robot import RobotDescription
 
 Tensor = torch.Tensor
@@ -179,7 +178,12 @@ def _goal_orientation(pairs: list[tuple[str, str]], frames: ObjectFrames, q_obj:
     return normalize(quat_multiply(rotation, q_obj))
 
 
-@register_primitive
+def transport_reward(e_pos: Tensor, e_rot: Tensor, cfg: RewardConfig) -> Tensor:
+    """The transport's intrinsic reward (LGRL paper, eq. 10): 2 - 2 tanh(w_pos e_pos + w_rot
+    e_rot), in [0, 2], of the held object's error to its goal pose."""
+    return 2.0 - 2.0 * pose_penalty(e_pos, e_rot, cfg)
+
+
 class Transport(Primitive[TransportStep, TransportSpec, TransportParams]):
     name = "transport"
     call_model = TransportCall

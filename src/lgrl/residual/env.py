@@ -22,7 +22,7 @@ import torch
 
 from lgrl.envs.batched import BatchedEnv, EnvWrapper, StepResult
 from lgrl.envs.state import TaskState
-from lgrl.planning.schemas import Plan
+from lgrl.planning.plan import Plan
 from lgrl.primitives.base import Phase
 from lgrl.primitives.executor import PlanExecutor
 from lgrl.residual.config import ResidualConfig

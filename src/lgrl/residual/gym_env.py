@@ -41,7 +41,7 @@ from numpy.typing import NDArray
 from lgrl.envs.batched import StepResult, make_env
 from lgrl.envs.registry import get_adapter
 from lgrl.errors import InvalidOptionError
-from lgrl.planning.schemas import Plan
+from lgrl.planning.plan import Plan
 from lgrl.planning.store import load_plan
 from lgrl.residual.config import ResidualConfig
 from lgrl.residual.env import ResidualEnv, Selection, ValueFn

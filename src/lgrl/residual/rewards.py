@@ -1,11 +1,11 @@
-"""Intrinsic rewards of the LGRL paper (eq. 9, 10) and the external success bonus.
+"""What the intrinsic rewards of the LGRL paper (eq. 9, 10) share, and the external success bonus.
 
-Pick:      r = -tanh(w_pos * e_pos + w_rot * e_rot)            (in [-1, 0])
-Transport: r = 2 - 2 * tanh(w_pos * e_pos + w_rot * e_rot)      (in [0, 2])
-
-so finishing a pick (switching to transport) always raises the reward. For a pick the errors are
-between the TCP and its grasp goal; for a transport between the held object and its goal pose
-(object-centric, so a grasp that slipped is still judged by where the object is). ``e_rot`` is
+Each primitive's own reward lives with it (``pick_reward`` in :mod:`lgrl.primitives.pick`, eq. 9,
+in [-1, 0]; ``transport_reward`` in :mod:`lgrl.primitives.transport`, eq. 10, in [0, 2], so
+finishing a pick always raises the reward); both are a tanh of the weighted pose errors here. For
+a pick the errors are between the TCP and its grasp goal; for a transport between the held object
+and its goal pose (object-centric, so a grasp that slipped is still judged by where the object
+is). ``e_rot`` is
 sin(θ/2) of the geodesic angle θ — the quaternion chord distance, monotone on [0, π] — and
 w_rot = 1 equals the reference's "sin(quaternion distance) / 10 inside a tanh of weight 10". A
 small joint-velocity penalty -w_vel * tanh(3 ||q̇||) discourages thrashing near the goal.
@@ -38,12 +38,9 @@ def pose_errors(pose: torch.Tensor, goal: torch.Tensor) -> tuple[torch.Tensor, t
     return e_pos, e_rot
 
 
-def pick_reward(e_pos: torch.Tensor, e_rot: torch.Tensor, cfg: RewardConfig) -> torch.Tensor:
-    return -torch.tanh(cfg.w_pos * e_pos + cfg.w_rot * e_rot)
-
-
-def transport_reward(e_pos: torch.Tensor, e_rot: torch.Tensor, cfg: RewardConfig) -> torch.Tensor:
-    return 2.0 - 2.0 * torch.tanh(cfg.w_pos * e_pos + cfg.w_rot * e_rot)
+def pose_penalty(e_pos: torch.Tensor, e_rot: torch.Tensor, cfg: RewardConfig) -> torch.Tensor:
+    """tanh(w_pos * e_pos + w_rot * e_rot) in [0, 1): the term eq. 9 and 10 both shape."""
+    return torch.tanh(cfg.w_pos * e_pos + cfg.w_rot * e_rot)
 
 
 def velocity_penalty(arm_qvel: torch.Tensor, cfg: RewardConfig) -> torch.Tensor:

@@ -5,7 +5,7 @@ from __future__ import annotations
 import torch
 
 from lgrl.envs.batched import BatchedEnv, make_env
-from lgrl.planning.schemas import Plan
+from lgrl.planning.plan import Plan
 from lgrl.residual.config import ResidualConfig
 from lgrl.residual.env import ResidualEnv
 from lgrl.rl.base import Agent

@@ -28,7 +28,7 @@ from lgrl.envs.batched import BatchedEnv, StepResult, make_env
 from lgrl.envs.registry import get_adapter, load_task_module
 from lgrl.errors import InvalidOptionError
 from lgrl.fileio import atomic_torch_save, atomic_write_text
-from lgrl.planning.schemas import Plan
+from lgrl.planning.plan import Plan
 from lgrl.planning.store import load_plan, plan_source, plan_to_json
 from lgrl.report.plots import plot_selector, plot_success
 from lgrl.report.video import write_mp4

@@ -1,4 +1,5 @@
-"""The parser against goals computed by hand (numpy, rotation matrices) for 64 random poses per case."""
+"""The goal geometry (world axes, signs, frames of pose specs) against goals computed by hand (numpy,
+rotation matrices) for 64 random poses per case."""
 
 from __future__ import annotations
 
@@ -8,7 +9,7 @@ import torch
 
 from lgrl.envs.scene import ObjectFrame
 from lgrl.geometry import matrix_to_quat, pose_apply, pose_compose
-from lgrl.planning.parser import quat_between
+from lgrl.primitives.goal_geometry import quat_between
 from lgrl.primitives.pick import PickSpec, pick_goal
 from lgrl.primitives.transport import TransportSpec, grasp_offset, transport_goal
 
