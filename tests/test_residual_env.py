@@ -78,3 +78,33 @@ def test_llm_only_episodes_take_each_pick_equally_often() -> None:
             if out.done.any():
                 picks.append(int(env.executor.chosen[0, 0]))
         assert sorted(picks) == [0, 0, 1, 1]
+
+
+def test_a_driver_of_its_own_still_lets_evaluation_trust_the_critic() -> None:
+    """The residual env keeps the selector's books itself (warm-up count and the training outcomes
+    the evaluation rule needs): a plain loop over it, without lgrl's trainer, is enough."""
+    plan = load_plan("PegInsertionSide-v1")
+    config = SelectorConfig(warmup_episodes=0, eval_min_episodes=3)
+    selector = AffordanceSelector([2, 1], config, seed=0)
+    inner = make_env("PegInsertionSide-v1", 1, max_episode_steps=2)
+    with ResidualEnv(inner, plan, selector=selector, selection="train") as env:
+        env.reset(seed=0)
+        episodes = 0
+        while not selector.trusted(0):
+            out = env.step(torch.zeros(1, 7))
+            assert out.info["episode_success"].dtype == torch.bool
+            episodes += int(out.done.sum())
+            assert episodes <= 40, "the selector never trusted the critic"
+        assert selector.episodes == episodes
+        assert float(selector.outcome_count[0].sum()) == episodes
+        # Now evaluation follows the critic, not the episode's uniform draw: with a critic that
+        # prefers the near-end grasp, both seeds take it (uniform draws would alternate).
+        env.selection = "evaluate"
+        obs_dim = inner.obs_dim
+        for seed in (1, 2):
+            env.value_fn = None
+            _, state = env.reset(seed=seed)
+            end = env.adapter.frames(state)["Peg"].keypoint_world("near_end")
+            env.value_fn = lambda obs, end=end: -(obs[:, obs_dim : obs_dim + 3] - end).norm(dim=-1)
+            env.reset(seed=seed)
+            assert (env.executor.goal[0, :3] - end[0]).norm() < 1e-4

@@ -15,6 +15,7 @@ import torch
 from numpy.typing import NDArray
 
 from lgrl.envs.batched import BatchedEnv
+from lgrl.envs.episode_success import EpisodeSuccess
 from lgrl.envs.state import TaskState
 from lgrl.robot import PANDA
 
@@ -90,7 +91,8 @@ def run_episodes(
     """
     result = RolloutResult()
     obs, state = env.reset(seed=seed)
-    ever_success = state.success.clone()
+    episode_success = EpisodeSuccess(env.num_envs)
+    episode_success.reset(state)
     returns = torch.zeros(env.num_envs)
     lengths = torch.zeros(env.num_envs, dtype=torch.long)
     while result.episodes < episodes:
@@ -99,7 +101,7 @@ def run_episodes(
         step = env.step(policy(obs, state))
         returns += step.reward.cpu()
         lengths += 1
-        ever_success |= step.final_state.success.cpu()
+        ever_success = episode_success.step(step)
         for i in torch.nonzero(step.done.cpu()).reshape(-1).tolist():
             if result.episodes >= episodes:
                 break
@@ -112,6 +114,5 @@ def run_episodes(
                 on_episode(result)
         done = step.done.cpu()
         returns[done], lengths[done] = 0.0, 0
-        ever_success = torch.where(done, step.state.success.cpu(), ever_success)
         obs, state = step.obs, step.state
     return result

@@ -133,11 +133,6 @@ class _SelectorControls:
             raise InvalidOptionError(f"selection must be train, evaluate or uniform, got {mode!r}")
         self.residual.selection = mode
 
-    def _record_outcomes(self, chosen: torch.Tensor, success: torch.Tensor) -> None:
-        """Training episodes that ended feed the evaluation rule, as ``lgrl train`` does."""
-        if self.residual.selection == "train" and len(chosen):
-            self.residual.selector.record_outcomes(chosen, success)
-
     def _reseed_selector(self, seed: int) -> None:
         """Restart the selector's sampling stream from ``seed`` (through its checkpoint API, which
         keeps its uncertainty scores, warm-up count and outcomes)."""
@@ -187,12 +182,11 @@ class ResidualGymEnv(_SelectorControls, gym.Env[Obs, Action]):
             -np.inf, np.inf, (self.residual.obs_dim,), np.float32
         )
         self.action_space = gym.spaces.Box(-1.0, 1.0, (self.residual.action_dim,), np.float32)
-        #: The new episode's first observation after an auto-reset in ``step``, its info and
-        #: whether it already succeeds: what the next unseeded ``reset`` hands out.
-        self._pending: tuple[Obs, dict[str, Any], bool] | None = None
+        #: The new episode's first observation after an auto-reset in ``step`` and its info:
+        #: what the next unseeded ``reset`` hands out.
+        self._pending: tuple[Obs, dict[str, Any]] | None = None
         self._started = False
         self._needs_reset = True
-        self._ever_success = False
         self._closed = False
 
     # ------------------------------------------------------------------ gymnasium API
@@ -212,14 +206,13 @@ class ResidualGymEnv(_SelectorControls, gym.Env[Obs, Action]):
         super().reset(seed=seed)
         self._needs_reset = False
         if seed is None and self._pending is not None:
-            obs, info, self._ever_success = self._pending
+            obs, info = self._pending
             self._pending = None
             return obs, info
         self._pending = None
         if seed is not None:
             self._reseed_selector(seed)
-        obs_t, state = self.residual.reset(seed=seed)
-        self._ever_success = bool(state.success[0])
+        obs_t, _ = self.residual.reset(seed=seed)
         return self._obs(obs_t), self._reset_info()
 
     def step(self, action: Action) -> tuple[Obs, SupportsFloat, bool, bool, dict[str, Any]]:
@@ -237,14 +230,10 @@ class ResidualGymEnv(_SelectorControls, gym.Env[Obs, Action]):
                 f"action must have {self.residual.action_dim} values, got shape {residual.shape}"
             )
         out = self.residual.step(torch.as_tensor(residual.reshape(1, -1)))
-        success = bool(out.final_state.success[0])
-        self._ever_success |= success
         terminated, truncated = bool(out.terminated[0]), bool(out.truncated[0])
-        info = self._step_info(out, success)
+        info = self._step_info(out)
         if terminated or truncated:
-            self._record_outcomes(out.info["chosen"], torch.tensor([self._ever_success]))
-            reset_success = bool(out.state.success[0])
-            self._pending = (self._obs(out.obs), self._reset_info(), reset_success)
+            self._pending = (self._obs(out.obs), self._reset_info())
             self._needs_reset = True
         return self._obs(out.final_obs), float(out.reward[0]), terminated, truncated, info
 
@@ -274,11 +263,11 @@ class ResidualGymEnv(_SelectorControls, gym.Env[Obs, Action]):
     def _reset_info(self) -> dict[str, Any]:
         return {"chosen": self._chosen(), "primitive": int(self.residual.executor.primitive[0])}
 
-    def _step_info(self, out: StepResult, success: bool) -> dict[str, Any]:
+    def _step_info(self, out: StepResult) -> dict[str, Any]:
         chosen: NDArray[np.int64] = out.info["chosen"][0].cpu().numpy().astype(np.int64)
         return {
-            "success": success,
-            "is_success": self._ever_success,
+            "success": bool(out.final_state.success[0]),
+            "is_success": bool(out.info["episode_success"][0]),
             "primitive": int(out.info["primitive"][0]),
             "chosen": chosen,
         }
@@ -321,7 +310,6 @@ class ResidualVectorEnv(_SelectorControls, gym.vector.VectorEnv):
         self.task = task
         self._seed = seed
         self._started = False
-        self._ever_success = torch.zeros(num_envs, dtype=torch.bool)
 
     def reset(
         self,
@@ -343,8 +331,7 @@ class ResidualVectorEnv(_SelectorControls, gym.vector.VectorEnv):
         self._started = True
         if seed is not None:
             self._reseed_selector(seed)
-        obs, state = self.residual.reset(seed=seed)
-        self._ever_success = state.success.cpu().clone()
+        obs, _ = self.residual.reset(seed=seed)
         chosen = self.residual.executor.chosen.cpu().numpy().astype(np.int64)
         return _batch_obs(obs), {"chosen": chosen, "_chosen": np.ones(self.num_envs, bool)}
 
@@ -367,7 +354,7 @@ class ResidualVectorEnv(_SelectorControls, gym.vector.VectorEnv):
             raise InvalidOptionError(f"actions must be {expected}, got {residual.shape}")
         out = self.residual.step(torch.as_tensor(residual))
         success = out.final_state.success.cpu()
-        ever = self._ever_success | success
+        ever = out.info["episode_success"].cpu()
         done = out.done.cpu()
         everyone = np.ones(self.num_envs, bool)
         info: dict[str, Any] = {
@@ -378,7 +365,6 @@ class ResidualVectorEnv(_SelectorControls, gym.vector.VectorEnv):
         }
         info.update({f"_{key}": everyone for key in list(info)})
         if done.any():
-            self._record_outcomes(out.info["chosen"][done], ever[done])
             final_obs = _batch_obs(out.final_obs)
             finals = np.full(self.num_envs, None, dtype=object)
             final_infos = np.full(self.num_envs, None, dtype=object)
@@ -391,7 +377,6 @@ class ResidualVectorEnv(_SelectorControls, gym.vector.VectorEnv):
                 final_info=final_infos,
                 _final_info=done.numpy(),
             )
-        self._ever_success = torch.where(done, out.state.success.cpu(), ever)
         return (
             _batch_obs(out.obs),
             out.reward.cpu().numpy().astype(np.float32),

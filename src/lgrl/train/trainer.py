@@ -25,6 +25,7 @@ from tqdm import tqdm
 from lgrl import provenance
 from lgrl.algorithms import get_algorithm
 from lgrl.envs.batched import BatchedEnv, StepResult, make_env
+from lgrl.envs.episode_success import EpisodeSuccess
 from lgrl.envs.registry import get_adapter, load_task_module
 from lgrl.errors import InvalidOptionError
 from lgrl.fileio import atomic_torch_save, atomic_write_text
@@ -228,8 +229,9 @@ class Trainer:
         writer = SummaryWriter(str(self.run_dir.tensorboard))
         start_wall, start_step = time.perf_counter(), progress.step
         recent: deque[float] = deque(maxlen=50)
-        obs, _ = env.reset(seed=cfg.seed + progress.step)
-        ever = torch.zeros(env.num_envs, dtype=torch.bool)
+        obs, state = env.reset(seed=cfg.seed + progress.step)
+        episode_success = EpisodeSuccess(env.num_envs)
+        episode_success.reset(state)
         next_eval = (
             start_step
             if start_step == 0
@@ -266,14 +268,10 @@ class Trainer:
                 next_ckpt = progress.step + cfg.checkpoint_every
             out, metrics = training_step(env, agent, obs, off_policy)
             train_metrics = metrics or train_metrics
-            ever |= out.final_state.success.cpu()
+            ever = episode_success.step(out)  # the residual env records the selector's outcomes
             done = out.done.cpu()
-            for i in done.nonzero().reshape(-1).tolist():
-                recent.append(float(ever[i]))
-            if selector is not None and done.any():
-                selector.record_outcomes(out.info["chosen"][done], ever[done])
+            recent.extend(ever[done].float().tolist())
             progress.episodes += int(done.sum())
-            ever[done] = False
             obs = out.obs
             progress.step += env.num_envs
             bar.update(env.num_envs)
