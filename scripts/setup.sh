@@ -16,7 +16,7 @@ mesa_major() {
 
 ensure_vulkan() {
   # ManiSkill needs a Vulkan device even for state-only simulation; on a CPU-only machine that is
-  # lavapipe from Mesa >= 25, which Debian 12 ships in bookworm-backports (SPEC §1).
+  # lavapipe from Mesa >= 25, which Debian 12 ships in bookworm-backports (its own Mesa 22 lavapipe fails ManiSkill).
   if [ -n "${LGRL_SKIP_VULKAN:-}" ]; then return; fi
   if ls /usr/share/vulkan/icd.d/nvidia_icd.json >/dev/null 2>&1; then return; fi
   if [ "$(mesa_major)" -ge 25 ]; then return; fi

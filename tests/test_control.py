@@ -27,7 +27,7 @@ def test_world_z_rate_turns_tcp_yaw_by_the_commanded_angle(pick_cube_env) -> Non
     )
     expected = rate * steps * pick_cube_env.control_dt  # 0.25 rad
     change = _yaw_change(pick_cube_env, [action] * steps)
-    # Tolerance 10 %: the tracking fractions are steady-state averages (SPEC §1, control/ee.py).
+    # Tolerance 10 %: the tracking fractions are steady-state averages (measured on PickCube, control/ee.py).
     assert change == pytest.approx(expected, rel=0.10)
 
 

@@ -61,10 +61,10 @@ def test_pick_phases_and_termination() -> None:
     ex.act(pick_cube_state(pre_grasp, cube))
     assert (ex.phase == Phase.APPROACH).all()
     ex.act(pick_cube_state(cube, cube))
-    assert (ex.phase == Phase.GRIP).all() and (ex.gripper_goal == GRIPPER_CLOSED).all()
+    assert (ex.phase == Phase.CONTACT).all() and (ex.gripper_goal == GRIPPER_CLOSED).all()
     for _ in range(cfg.grip_steps):
         ex.act(pick_cube_state(cube, cube, opening=0.04))
-    assert (ex.phase == Phase.LIFT).all()
+    assert (ex.phase == Phase.RETREAT).all()
     # Lifted by less than pick_done_lift in env 0, more in envs 1 and 2 -> only those finish.
     lifted = cube.clone()
     lifted[:, 2] += torch.tensor([0.02, cfg.done_lift + 0.01, 0.06])
@@ -77,7 +77,7 @@ def test_missed_grasp_starts_the_pick_over() -> None:
     ex, cfg = make_executor()
     cube = torch.tensor([[0.0, 0.0, 0.02]]).expand(N, 3).clone()
     ex.reset(pick_cube_state(cube, cube))
-    ex.phase[:] = Phase.LIFT
+    ex.phase[:] = Phase.RETREAT
     ex.act(pick_cube_state(cube + torch.tensor([0, 0, 0.01]), cube, opening=0.0))
     assert (ex.phase == Phase.PRE).all() and (ex.primitive == 0).all()
 

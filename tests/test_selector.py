@@ -118,7 +118,7 @@ def test_evaluation_takes_argmax_and_changes_nothing() -> None:
     torch.testing.assert_close(after["c"], before["c"])
     assert torch.equal(after["generator"], before["generator"])
     assert (
-        sel.stats()["selector/p0_0"] != sel.stats()["selector/p0_0"]
+        sel.stats_since_last_call()["selector/p0_0"] != sel.stats_since_last_call()["selector/p0_0"]
     )  # NaN: no training select yet
 
 
@@ -130,13 +130,13 @@ def test_single_alternative_is_free_and_always_zero() -> None:
     assert torch.equal(sel.probabilities(0, torch.randn(5, 1)), torch.ones(5, 1))
     assert torch.equal(sel.state_dict()["generator"], generator_before)
     assert sel.c[0].tolist() == [1.0]
-    assert not any(key.startswith("selector/p0_") for key in sel.stats())
+    assert not any(key.startswith("selector/p0_") for key in sel.stats_since_last_call())
 
 
 def test_stats_report_p_v_c_per_alternative() -> None:
     sel = trained([1, 2])
     sel.select(1, torch.tensor([[1.0, 0.0], [3.0, 0.0]]))
-    stats = sel.stats()
+    stats = sel.stats_since_last_call()
     assert stats["selector/p1_0"] == pytest.approx((0.7772998611746911 + 0.8807970779778823) / 2)
     assert stats["selector/v1_0"] == pytest.approx(2.0)
     assert stats["selector/v1_1"] == pytest.approx(0.0)
@@ -151,11 +151,13 @@ def test_stats_average_over_the_selections_since_the_last_call() -> None:
     sel = trained([2])
     sel.select(0, torch.tensor([[1.0, 0.0]] * 3))  # p(0) = 0.777 for each of 3 envs
     sel.select(0, torch.tensor([[0.0, 1.0]]))  # p(0) = 0.223 for 1 env
-    stats = sel.stats()
+    stats = sel.stats_since_last_call()
     # c decays by a factor 1 - 2e-4 per pick between the calls: hence abs=1e-3.
     assert stats["selector/p0_0"] == pytest.approx((3 * 0.7773 + 0.2227) / 4, abs=1e-3)
     assert stats["selector/v0_0"] == pytest.approx(0.75)
-    again = sel.stats()  # nothing selected since: the last selection's p, no choice fraction
+    again = (
+        sel.stats_since_last_call()
+    )  # nothing selected since: the last selection's p, no choice fraction
     assert again["selector/p0_0"] == pytest.approx(0.2227, abs=1e-3)
     assert again["selector/chosen0_0"] != again["selector/chosen0_0"]
 

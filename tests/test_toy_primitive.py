@@ -2,10 +2,10 @@
 
 ``push(object, distance)`` pushes an object along a horizontal world axis with the closed
 fingertips. Phases: PRE (behind the object on the push line, ``pre_distance`` short of contact)
--> APPROACH (guarded, to contact) -> GRIP slot = the push itself (guarded, along the push
+-> APPROACH (guarded, to contact) -> CONTACT slot = the push itself (guarded, along the push
 direction to ``distance`` past contact) -> done once the object moved ``done_fraction`` of the
 distance. A push that reaches its end without moving the object far enough (the fingers slid past
-it) backs off (LIFT slot) to the pre-contact pose and starts over.
+it) backs off (RETREAT slot) to the pre-contact pose and starts over.
 
 Nothing under ``src/`` knows this primitive: the test registers it, plans with it (validation, the
 LLM planners against the scripted server) and executes it on synthetic states; a fixture restores
@@ -165,8 +165,8 @@ class Push(Primitive[PushStep, PushSpec, PushParams]):
         return {
             Phase.PRE: PhaseRow(behind, closed),
             Phase.APPROACH: PhaseRow(step.distance, closed, "fine"),  # to contact
-            Phase.GRIP: PhaseRow(0.0, closed, "fine"),  # the push
-            Phase.LIFT: PhaseRow(behind, closed),  # back off after a miss
+            Phase.CONTACT: PhaseRow(0.0, closed, "fine"),  # the push
+            Phase.RETREAT: PhaseRow(behind, closed),  # back off after a miss
         }
 
     def candidates(
@@ -197,16 +197,16 @@ class Push(Primitive[PushStep, PushSpec, PushParams]):
             here,
             Phase.APPROACH,
             ctx.reached(tol.fine_tolerance, tol.rotation_tolerance),
-            Phase.GRIP,
+            Phase.CONTACT,
         )
         moved = ((ctx.object_position - ctx.slots["push_start"]) * ctx.slots["push_direction"]).sum(
             -1
         )
         pushed = moved >= params.done_fraction * step.distance
-        ctx.finish(here & (ctx.phase == Phase.GRIP), pushed)
+        ctx.finish(here & (ctx.phase == Phase.CONTACT), pushed)
         at_end = ctx.reached(tol.reach_tolerance, tol.rotation_tolerance)
-        ctx.go(here, Phase.GRIP, at_end & ~pushed, Phase.LIFT)
-        ctx.go(here, Phase.LIFT, pre_reached, Phase.PRE)
+        ctx.go(here, Phase.CONTACT, at_end & ~pushed, Phase.RETREAT)
+        ctx.go(here, Phase.RETREAT, pre_reached, Phase.PRE)
 
     def reward(
         self,
@@ -381,7 +381,7 @@ def test_push_runs_through_its_phases_to_done(push_registered: Push) -> None:
     assert (ex.phase == Phase.APPROACH).all()
     assert torch.allclose(ex.target[:, :3], contact)
     action = ex.act(cube_state(contact, cube))
-    assert (ex.phase == Phase.GRIP).all() and ex.guarded.all()
+    assert (ex.phase == Phase.CONTACT).all() and ex.guarded.all()
     assert (action[:2, 0] > 0).all() and action[2, 1] > 0, "moves along the push direction"
     assert torch.allclose(ex.target[:, :3], end)
 
@@ -392,14 +392,14 @@ def test_push_runs_through_its_phases_to_done(push_registered: Push) -> None:
     state = cube_state(tcp, moved)
     ex.act(state)
     assert ex.finished.tolist() == [True, False, False]
-    assert ex.phase[1:].tolist() == [Phase.LIFT, Phase.GRIP]
+    assert ex.phase[1:].tolist() == [Phase.RETREAT, Phase.CONTACT]
     assert torch.allclose(ex.target[1, :3], pre[1]), "backs off to the pre-contact pose"
     reward = ex.reward(state, RewardConfig())
     assert reward[0] > reward[2] > reward[1]
     assert torch.isclose(reward[0], -torch.tanh(torch.tensor(10 * 0.005)), atol=1e-5)
 
     ex.act(cube_state(torch.stack([end[0], pre[1], tcp[2]]), moved))
-    assert ex.phase[1:].tolist() == [Phase.PRE, Phase.GRIP], "env 1 starts the push over"
+    assert ex.phase[1:].tolist() == [Phase.PRE, Phase.CONTACT], "env 1 starts the push over"
 
 
 # ---------------------------------------------------------------------------- isolation

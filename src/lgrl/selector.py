@@ -234,7 +234,7 @@ class AffordanceSelector:
 
     # Logging and checkpoints -----------------------------------------------------------------------
 
-    def stats(self) -> dict[str, float]:
+    def stats_since_last_call(self) -> dict[str, float]:
         """Per multi-alternative primitive j and alternative i, over the training selections since
         the previous call: mean p, mean V, and the fraction that chose i ("selector/p{j}_{i}",
         "v", "chosen"); with none in between, the last selection's p and V and no fraction (NaN;

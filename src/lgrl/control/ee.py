@@ -4,8 +4,8 @@
 vector scaled by 0.1 rad, both expressed in the robot base frame (aligned with the world in our tasks)
 and applied relative to the current EE pose, plus a gripper command (+1 open, -1 closed).
 
-mani-skill 3.0.1 applies the rotation with the wrong sign (+1 rotates by -0.1 rad; a known upstream
-bug, SPEC §1: the controller multiplies by ``rot_lower`` = -0.1). :data:`ROTATION_SIGN` undoes it, so
+mani-skill 3.0.1 applies the rotation with the wrong sign (+1 rotates by -0.1 rad, measured;
+the controller multiplies by ``rot_lower`` = -0.1). :data:`ROTATION_SIGN` undoes it, so
 callers command physically meaningful rotations; ``tests/test_control.py`` pins it against the sim.
 
 The controller re-targets from the *current* EE pose every step, and its joint PD covers only part of

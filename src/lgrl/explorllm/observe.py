@@ -53,7 +53,7 @@ class ObservationBuilder:
         self.num_letters, self.num_bowls = env.num_letters, env.num_bowls
         self.layout = ObjectLayout(env.num_letters + env.num_bowls, crop_pixels)
         self.crop_radius = crop_radius
-        #: SPEC §3: noise of half the crop radius, so crops hold their object, off-centre.
+        #: Noise of half the crop radius, so crops hold their object, off-centre.
         self.detector = detector or NoisyGroundTruthDetector(crop_radius / 2)
         self.generator = torch.Generator().manual_seed(seed)
         #: Reads the instruction into moves (offline: the two templates; or an LLM).

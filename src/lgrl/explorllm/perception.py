@@ -2,7 +2,7 @@
 
 The paper detects objects with an open-vocabulary detector. Here a :class:`Detector` stands in for
 it: :class:`NoisyGroundTruthDetector` returns the true positions plus Gaussian noise of
-sigma = half the crop radius (SPEC §3), so a crop still contains its object but not centred, and
+sigma = half the crop radius, so a crop still contains its object but not centred, and
 the residual action has something to correct. A real detector replaces it by implementing
 :meth:`Detector.detect`.
 """

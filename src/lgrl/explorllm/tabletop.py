@@ -21,7 +21,7 @@ observation and reward, and returns what happened.
 - **place(xy)** carries the held letter above ``xy``, lowers it the same way until the letter is about
   to touch something (table, bowl, another letter), removes the drive and lets physics settle.
 
-The primitives run on the CPU simulator (``sim_backend="cpu"``, one env per process: SPEC §1); runtime
+The primitives run on the CPU simulator (``sim_backend="cpu"``, one env per process); runtime
 drives and per-contact separations are not available on the GPU simulator. State accessors,
 ``evaluate`` and the camera helpers are batched torch code.
 """
@@ -895,6 +895,9 @@ class LetterTabletopEnv(BaseEnv):  # type: ignore[misc]  # BaseEnv is untyped
     def compute_normalized_dense_reward(
         self, obs: Any, action: torch.Tensor, info: dict[str, Any]
     ) -> torch.Tensor:
+        """Not normalised: the paper's reward as it is (at most 1 + ``progress_reward`` on a step,
+        which the paper's SAC trains on unscaled); ManiSkill's ``normalized_dense`` mode asks
+        for this method, so it names the same reward as ``dense``."""
         return self.compute_dense_reward(obs=obs, action=action, info=info)
 
     def _common_info(self, in_bowl: torch.Tensor) -> dict[str, torch.Tensor]:

@@ -47,12 +47,14 @@ Tensor = torch.Tensor
 
 
 class Phase(IntEnum):
-    """The four slots of every primitive's state machine (their meaning is the primitive's)."""
+    """The four slots of every primitive's state machine (what each does is the primitive's): to
+    the pre-pose, the approach to the goal, what happens at the goal (a pick closes the gripper, a
+    transport releases, a push pushes) and the retreat along the approach axis."""
 
     PRE = 0
     APPROACH = 1
-    GRIP = 2
-    LIFT = 3
+    CONTACT = 2
+    RETREAT = 3
 
 
 #: Speed class of a phase: free-space motion, fine guarded approach, or insertion.

@@ -1,7 +1,7 @@
 """``pick(Object)``: grasp an object at a keypoint with the gripper axes the plan names.
 
 Phases: PRE (above the grasp along the approach axis, gripper open) -> APPROACH (guarded, to the
-grasp pose) -> GRIP (close for ``grip_steps``) -> LIFT (back along the approach axis). The pick
+grasp pose) -> CONTACT (close for ``grip_steps``) -> RETREAT (back along the approach axis). The pick
 ends when the object has moved ``done_lift`` along the lift direction (a free object), or when the
 fingers have held the part closed for ``hold_steps`` (a handle or knob on a part that cannot be
 lifted freely); it starts over when the fingers close on nothing.
@@ -86,7 +86,7 @@ class PickParams:
     #: A free object counts as picked once it moved this far along the lift direction.
     done_lift: float = 0.04
     grip_steps: int = 2
-    #: A part that cannot be lifted (on a joint) counts as picked once held this long in LIFT.
+    #: A part that cannot be lifted (on a joint) counts as picked once held this long in RETREAT.
     hold_steps: int = 8
 
 
@@ -163,8 +163,8 @@ class Pick(Primitive[PickStep, PickSpec, PickParams]):
         return {
             Phase.PRE: PhaseRow(params.pre_grasp_distance, robot.gripper_open),
             Phase.APPROACH: PhaseRow(0.0, robot.gripper_open, "fine"),
-            Phase.GRIP: PhaseRow(0.0, robot.gripper_closed),
-            Phase.LIFT: PhaseRow(params.lift_distance, robot.gripper_closed),
+            Phase.CONTACT: PhaseRow(0.0, robot.gripper_closed),
+            Phase.RETREAT: PhaseRow(params.lift_distance, robot.gripper_closed),
         }
 
     def candidates(
@@ -193,16 +193,16 @@ class Pick(Primitive[PickStep, PickSpec, PickParams]):
             here,
             Phase.APPROACH,
             ctx.reached(tol.fine_tolerance, tol.rotation_tolerance),
-            Phase.GRIP,
+            Phase.CONTACT,
         )
-        ctx.go(here, Phase.GRIP, ctx.phase_steps >= params.grip_steps, Phase.LIFT)
+        ctx.go(here, Phase.CONTACT, ctx.phase_steps >= params.grip_steps, Phase.RETREAT)
         moved = ctx.object_position - ctx.slots["object_start"]
         lifted = (moved * -ctx.approach).sum(-1) > params.done_lift
         holding = ctx.holding()
         held = holding & ctx.state.is_grasped(step.object).to(holding.device)
-        lift = here & (ctx.phase == Phase.LIFT)
+        lift = here & (ctx.phase == Phase.RETREAT)
         ctx.finish(lift, lifted | (held & (ctx.phase_steps >= params.hold_steps)))
-        ctx.go(here, Phase.LIFT, ~lifted & ~holding, Phase.PRE)  # closed on nothing: start over
+        ctx.go(here, Phase.RETREAT, ~lifted & ~holding, Phase.PRE)  # closed on nothing: start over
 
     def reward(
         self,

@@ -262,8 +262,8 @@ class Transport(Primitive[TransportStep, TransportSpec, TransportParams]):
             Phase.APPROACH: PhaseRow(
                 0.0, robot.gripper_closed, speed, policy_release=step.mode is TransportMode.PLACE
             ),
-            Phase.GRIP: PhaseRow(0.0, robot.gripper_open),
-            Phase.LIFT: PhaseRow(params.retreat_distance, robot.gripper_open),
+            Phase.CONTACT: PhaseRow(0.0, robot.gripper_open),
+            Phase.RETREAT: PhaseRow(params.retreat_distance, robot.gripper_open),
         }
 
     def candidates(
@@ -327,9 +327,9 @@ class Transport(Primitive[TransportStep, TransportSpec, TransportParams]):
             return
         pre_reached = ctx.reached(tol.reach_tolerance, tol.pre_rotation_tolerance)
         ctx.go(here, Phase.PRE, pre_reached, Phase.APPROACH)
-        ctx.go(here, Phase.APPROACH, fine | ctx.policy_opened, Phase.GRIP)
-        ctx.go(here, Phase.GRIP, ctx.phase_steps >= params.release_steps, Phase.LIFT)
-        ctx.finish(here & (ctx.phase == Phase.LIFT), reached)
+        ctx.go(here, Phase.APPROACH, fine | ctx.policy_opened, Phase.CONTACT)
+        ctx.go(here, Phase.CONTACT, ctx.phase_steps >= params.release_steps, Phase.RETREAT)
+        ctx.finish(here & (ctx.phase == Phase.RETREAT), reached)
 
     def reward(
         self,

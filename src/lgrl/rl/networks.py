@@ -1,7 +1,7 @@
 """Networks shared by the agents: one MLP builder, the actor/critic heads, an observation normaliser.
 
 The residual agents' policy heads are zero-initialised (weights and bias): at initialisation the
-residual is exactly 0, so training starts from the LLM base policy instead of wrecking it (SPEC §2).
+residual is exactly 0, so training starts from the LLM base policy instead of wrecking it.
 Gradients still reach the zero layer (they depend on the hidden activations), so it learns.
 """
 

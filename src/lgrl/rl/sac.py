@@ -57,7 +57,8 @@ class SACConfig:
     uniform_warmup: bool = False
     """act uniformly at random in [-1, 1] until ``learning_starts`` transitions are stored (the
     usual plain-SAC warm-up); False keeps acting with the policy, which for the residual is the base
-    policy plus the initial squashed noise, never random actions (SPEC §2, "Residual")"""
+    policy plus the initial squashed noise, never random actions (a residual starts from the plan,
+    LGRL paper Sec. IV-A)"""
     init_alpha: float = 1.0
     """entropy temperature at the start (softlearning, CleanRL and SB3 start at 1)"""
     autotune_alpha: bool = True

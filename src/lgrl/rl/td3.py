@@ -3,7 +3,7 @@ delayed actor and target updates.
 
 LGRL specifics: the actor's output layer is zero-initialised (a_re = 0 exactly at init) and
 exploration noise is added to the residual, so before learning starts the agent *is* the LLM base
-policy plus small noise, never uniform random actions (SPEC §2, "Residual"). Defaults follow the
+policy plus small noise, never uniform random actions (a residual starts from the plan). Defaults follow the
 reference's ManiSkill TD3 *(ref)*: discount 0.95, exploration noise 0.2, 10k learning starts,
 500k buffer, batch 256.
 

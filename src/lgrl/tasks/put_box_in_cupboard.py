@@ -281,7 +281,8 @@ class PutBoxInCupboardAdapter(TaskAdapter):
     contact_penalty = 1.0
 
     def scene(self) -> SceneDescription:
-        # The tilt limit and the penalties are deliberately not mentioned (SPEC §4).
+        # The tilt limit and the penalties are deliberately not mentioned: the planner is not told
+        # the constraints the residual learns from its penalties (external_reward).
         box = SceneObject(
             "Box",
             "a tall food box (4 cm deep, 6 cm wide, 14 cm high) standing upright on the table",

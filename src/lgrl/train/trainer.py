@@ -334,7 +334,7 @@ class Trainer:
             "episodes": progress.episodes,
             "train_success": _mean(recent),
             "sps": sps,
-            **(selector.stats() if selector is not None else {}),
+            **(selector.stats_since_last_call() if selector is not None else {}),
         }
         progress.rows.append(row)
         self.run_dir.write_metrics(progress.rows)

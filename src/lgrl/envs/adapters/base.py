@@ -76,7 +76,8 @@ class TaskAdapter(ABC):
 
     def external_reward(self, state: TaskState) -> torch.Tensor:
         """(N,) reward the task adds on top of LGRL's intrinsic rewards, e.g. penalties for
-        collisions or for breaking a constraint the planner is not told about (SPEC §2).
+        collisions or for breaking a constraint the planner is not told about (the residual learns
+        them from this reward; the plan cannot).
 
         Computed from the task state (add what it needs with :meth:`extra_fields`); default 0.
         """
