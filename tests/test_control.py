@@ -6,9 +6,15 @@ import pytest
 import torch
 
 from lgrl.control import EEDeltaPoseMapping
+from lgrl.envs.registry import get_adapter
 from lgrl.geometry import quat_to_yaw
 
 pytestmark = pytest.mark.sim
+
+
+def pick_cube_mapping(control_dt: float) -> EEDeltaPoseMapping:
+    """The mapping with the tracking fractions PickCube's profile uses (measured there)."""
+    return get_adapter("PickCube-v1").profile().residual.executor.mapping(control_dt)
 
 
 def _yaw_change(env, actions: list[torch.Tensor]) -> float:
@@ -20,7 +26,7 @@ def _yaw_change(env, actions: list[torch.Tensor]) -> float:
 
 
 def test_world_z_rate_turns_tcp_yaw_by_the_commanded_angle(pick_cube_env) -> None:
-    mapping = EEDeltaPoseMapping(control_dt=pick_cube_env.control_dt)
+    mapping = pick_cube_mapping(pick_cube_env.control_dt)
     rate, steps = 0.5, 10
     action = mapping.velocity_to_action(
         torch.zeros(1, 3), torch.tensor([[0.0, 0.0, rate]]), torch.ones(1)
@@ -41,7 +47,7 @@ def test_upstream_rotation_sign_is_still_inverted(pick_cube_env) -> None:
 
 
 def test_velocity_saturates_and_round_trips() -> None:
-    mapping = EEDeltaPoseMapping(control_dt=0.05)
+    mapping = pick_cube_mapping(0.05)
     action = mapping.velocity_to_action(
         torch.tensor([[10.0, 0.0, 0.0]]), torch.tensor([[0.0, 0.0, 100.0]]), torch.tensor([-1.0])
     )

@@ -101,4 +101,6 @@ def test_the_drawer_stays_closed_and_zero_actions_never_succeed(drawer_env: Any)
         env.step(np.zeros(7))
     assert abs(float(env.opening[0])) < 1e-3
     with make_env(TASK, 1, max_episode_steps=20) as batched:
-        assert run_episodes(batched, zero_policy, 2, seed=0).success_rate == 0.0
+        assert (
+            run_episodes(batched, zero_policy(batched.adapter.robot), 2, seed=0).success_rate == 0.0
+        )

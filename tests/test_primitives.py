@@ -18,6 +18,8 @@ GRIPPER_OPEN, GRIPPER_CLOSED = PANDA.gripper_open, PANDA.gripper_closed
 
 DOWN = torch.tensor([0.0, 1.0, 0.0, 0.0])  # TCP pointing down (180° about x)
 N = 3
+#: ManiSkill's control period at its default 20 Hz.
+CONTROL_DT = 0.05
 
 
 def pick_cube_state(
@@ -36,7 +38,8 @@ def pick_cube_state(
 
 def make_executor() -> tuple[PlanExecutor, PickParams]:
     adapter = get_adapter("PickCube-v1")
-    ex = PlanExecutor(load_plan("PickCube-v1"), adapter, N, adapter.profile().residual.executor)
+    cfg = adapter.profile().residual.executor
+    ex = PlanExecutor(load_plan("PickCube-v1"), adapter, N, cfg, control_dt=CONTROL_DT)
     return ex, ex.params[0]
 
 
@@ -158,7 +161,9 @@ def peg_state(tcp_pose: torch.Tensor, grasp: torch.Tensor) -> TaskState:
 def test_insert_enters_the_hole_only_once_aligned() -> None:
     adapter = get_adapter("PegInsertionSide-v1")
     cfg = adapter.profile().residual.executor
-    ex = PlanExecutor(load_plan("PegInsertionSide-v1"), adapter, N, cfg, device="cpu")
+    ex = PlanExecutor(
+        load_plan("PegInsertionSide-v1"), adapter, N, cfg, device="cpu", control_dt=CONTROL_DT
+    )
     # Held near its end, peg axis along the jaws (TCP x), TCP pointing down, peg z up.
     grasp = torch.tensor([0.075, 0.0, 0.0, 0.0, 1.0, 0.0, 0.0]).expand(N, 7)
     tcp = torch.cat([torch.tensor([0.0, 0.0, 0.1]), DOWN]).expand(N, 7).clone()

@@ -51,4 +51,4 @@ def test_the_lid_keypoints_follow_the_sim_and_no_grasp_means_no_success() -> Non
         assert torch.allclose(lid[:, :2], rim[:, :2], atol=1e-3)
         assert 0.0 < float(lid[0, 2] - rim[0, 2]) < 0.01
         assert torch.allclose(knob[:, :2], lid[:, :2], atol=1e-3) and knob[0, 2] > lid[0, 2]
-        assert run_episodes(env, zero_policy, 2, seed=0).success_rate == 0.0
+        assert run_episodes(env, zero_policy(env.adapter.robot), 2, seed=0).success_rate == 0.0

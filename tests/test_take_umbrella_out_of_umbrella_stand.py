@@ -104,4 +104,4 @@ def test_the_frames_follow_the_sim_and_no_grasp_means_no_success() -> None:
         assert float(side[0, 2]) < -0.1
         cos = torch.nn.functional.cosine_similarity(side[:, :2], towards, dim=-1)
         assert float(cos[0]) > 0.999
-        assert run_episodes(env, zero_policy, 2, seed=0).success_rate == 0.0
+        assert run_episodes(env, zero_policy(env.adapter.robot), 2, seed=0).success_rate == 0.0

@@ -362,7 +362,7 @@ def test_push_runs_through_its_phases_to_done(push_registered: Push) -> None:
         return along_x_but_last[env_idx]
 
     adapter = get_adapter("PickCube-v1")
-    ex = PlanExecutor(plan, adapter, N, config, chooser=chooser)
+    ex = PlanExecutor(plan, adapter, N, config, chooser=chooser, control_dt=0.05)
     params = ex.params[0]
     assert params == PushParams(pre_distance=0.04)
     d = torch.tensor([[1.0, 0.0, 0.0], [1.0, 0.0, 0.0], [0.0, 1.0, 0.0]])

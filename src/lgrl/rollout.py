@@ -17,7 +17,7 @@ from numpy.typing import NDArray
 from lgrl.envs.batched import BatchedEnv
 from lgrl.envs.episode_success import EpisodeSuccess
 from lgrl.envs.state import TaskState
-from lgrl.robot import PANDA
+from lgrl.robot import RobotDescription
 
 Policy = Callable[[torch.Tensor, TaskState], torch.Tensor]
 
@@ -58,18 +58,23 @@ class RolloutResult:
         return {i: (len(v), float(np.mean(v))) for i, v in sorted(out.items())}
 
 
-def zero_policy(obs: torch.Tensor, state: TaskState) -> torch.Tensor:
-    """Hold still with the gripper open."""
-    action = torch.zeros(obs.shape[0], PANDA.action_dim, device=obs.device)
-    action[:, PANDA.gripper_index] = PANDA.gripper_open
-    return action
+def zero_policy(robot: RobotDescription) -> Policy:
+    """Hold still with the gripper open (the task adapter's ``robot`` says where that is)."""
+
+    def act(obs: torch.Tensor, state: TaskState) -> torch.Tensor:
+        action = torch.zeros(obs.shape[0], robot.action_dim, device=obs.device)
+        action[:, robot.gripper_index] = robot.gripper_open
+        return action
+
+    return act
 
 
-def random_policy(seed: int = 0) -> Policy:
+def random_policy(robot: RobotDescription, seed: int = 0) -> Policy:
+    """Uniform random actions in [-1, 1] of ``robot``'s action space, reproducible by ``seed``."""
     generator = torch.Generator().manual_seed(seed)
 
     def act(obs: torch.Tensor, state: TaskState) -> torch.Tensor:
-        action = torch.rand(obs.shape[0], PANDA.action_dim, generator=generator) * 2 - 1
+        action = torch.rand(obs.shape[0], robot.action_dim, generator=generator) * 2 - 1
         return action.to(obs.device)
 
     return act

@@ -124,7 +124,8 @@ def run_check(args: argparse.Namespace) -> int:
         raise InvalidOptionError(f"--max-steps must be >= 1, got {args.max_steps}")
     code = load_reward(args.task, args.file)
     steps = args.max_steps or adapter.profile().episode_steps
-    policy = zero_policy if args.policy == "zero" else random_policy(args.seed)
+    robot = adapter.robot
+    policy = zero_policy(robot) if args.policy == "zero" else random_policy(robot, args.seed)
     # The reward is checked and started before the simulator, so a refused file fails at once.
     with RewardFunction(code.source, EnvAbstraction(adapter)) as reward:
         reward.start()

@@ -33,10 +33,10 @@ def run(args: argparse.Namespace) -> int:
     from lgrl.envs.registry import get_adapter
     from lgrl.rollout import random_policy, run_episodes, zero_policy
 
-    get_adapter(args.task)
+    robot = get_adapter(args.task).robot
     if args.episodes < 1:
         raise InvalidOptionError(f"--episodes must be >= 1, got {args.episodes}")
-    policy = zero_policy if args.policy == "zero" else random_policy(args.seed)
+    policy = zero_policy(robot) if args.policy == "zero" else random_policy(robot, args.seed)
     with (
         make_env(args.task, args.num_envs) as env,
         tqdm(

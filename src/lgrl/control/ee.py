@@ -21,21 +21,30 @@ from dataclasses import dataclass
 
 import torch
 
+#: What an action of 1.0 moves (ManiSkill's ``pd_ee_delta_pose`` limits): metres, radians.
+POSITION_SCALE = 0.1
+ROTATION_SCALE = 0.1
+
 #: Sign that makes a positive rotation action a positive rotation about the commanded axis.
 ROTATION_SIGN = -1.0
 
 
 @dataclass(frozen=True)
 class EEDeltaPoseMapping:
-    """Scales of the ``pd_ee_delta_pose`` controller and the control period they apply over."""
+    """Scales of the ``pd_ee_delta_pose`` controller and the control period they apply over.
 
-    control_dt: float = 0.05
-    position_scale: float = 0.1
-    rotation_scale: float = 0.1
+    The period is the env's (``BatchedEnv.control_dt``) and the tracking fractions the task's
+    (``ExecutorConfig``, set by its profile): neither has a default here, so no task silently
+    gets another's."""
+
+    #: Seconds per control step.
+    control_dt: float
     #: Steady-state fraction of a commanded per-step delta that the EE achieves (measured on
-    #: PickCube, above; a task profile may set its own, see :class:`lgrl.tasks.profile.TaskProfile`).
-    position_tracking: float = 0.30
-    rotation_tracking: float = 0.39
+    #: PickCube: see the module docstring).
+    position_tracking: float
+    rotation_tracking: float
+    position_scale: float = POSITION_SCALE
+    rotation_scale: float = ROTATION_SCALE
 
     @property
     def max_linear_speed(self) -> float:

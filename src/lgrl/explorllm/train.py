@@ -38,6 +38,7 @@ from lgrl.explorllm.code_policy import (
 from lgrl.explorllm.observe import ObservationBuilder, Perceived
 from lgrl.fileio import atomic_torch_save
 from lgrl.report.plots import plot_success
+from lgrl.rl.seeding import EVAL_SEED_BASE, SHOWCASE_SEED_BASE
 from lgrl.train.rundir import RunDir
 
 TASKS = ("PlaceLetterInBowl-v1", "LettersToBowls-v1")
@@ -185,7 +186,11 @@ def choose_code_policy(
     def score(low: str) -> float:
         with make(low) as policy:
             result = run_episodes(
-                env, builder, code_actor(policy), cfg.candidate_episodes, 30_000 + cfg.seed
+                env,
+                builder,
+                code_actor(policy),
+                cfg.candidate_episodes,
+                SHOWCASE_SEED_BASE + cfg.seed,
             )
         # Success first; fewer low-level errors break ties.
         return result.success_rate - 1e-3 * result.low_level_error_rate
@@ -257,13 +262,17 @@ class ExplorllmTrainer:
             self.eval_builder,
             code_actor(self.code),
             cfg.eval_episodes,
-            20_000 + cfg.seed,
+            EVAL_SEED_BASE + cfg.seed,
         )
 
     def evaluate(self) -> EvalResult:
         actor = agent_actor(self.agent, deterministic=True)
         return run_episodes(
-            self.eval_env, self.eval_builder, actor, self.cfg.eval_episodes, 20_000 + self.cfg.seed
+            self.eval_env,
+            self.eval_builder,
+            actor,
+            self.cfg.eval_episodes,
+            EVAL_SEED_BASE + self.cfg.seed,
         )
 
     def _checkpoint(self) -> None:
@@ -353,7 +362,7 @@ class ExplorllmTrainer:
             builder,
             agent_actor(self.agent, deterministic=True),
             self.cfg.eval_episodes,
-            20_000 + self.cfg.seed,
+            EVAL_SEED_BASE + self.cfg.seed,
         )
         heldout_env.close()
         result = {

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass, field
 
+from lgrl.control import EEDeltaPoseMapping
 from lgrl.primitives.base import Tolerances
 from lgrl.primitives.pd import PDGains
 
@@ -21,3 +22,8 @@ class ExecutorConfig:
     rotation_tracking: float = 0.39
     #: e.g. ``{"transport": {"pre_insert_distance": 0.16}}``.
     primitive_params: dict[str, dict[str, float]] = field(default_factory=dict)
+
+    def mapping(self, control_dt: float) -> EEDeltaPoseMapping:
+        """The velocity <-> action mapping with these tracking fractions, over the env's control
+        period (``BatchedEnv.control_dt``)."""
+        return EEDeltaPoseMapping(control_dt, self.position_tracking, self.rotation_tracking)

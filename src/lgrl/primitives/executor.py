@@ -20,7 +20,6 @@ from typing import Any
 
 import torch
 
-from lgrl.control import EEDeltaPoseMapping
 from lgrl.envs.adapters import TaskAdapter
 from lgrl.envs.state import TaskState
 from lgrl.planning.plan import Plan
@@ -50,17 +49,14 @@ class PlanExecutor:
         config: ExecutorConfig | None = None,
         chooser: Chooser = first_alternative,
         device: torch.device | str = "cpu",
-        control_dt: float = 0.05,
+        *,
+        control_dt: float,
     ):
         self.plan = plan
         self.adapter = adapter
         self.robot = adapter.robot
         self.config = config or ExecutorConfig()
-        self.mapping = EEDeltaPoseMapping(
-            control_dt=control_dt,
-            position_tracking=self.config.position_tracking,
-            rotation_tracking=self.config.rotation_tracking,
-        )
+        self.mapping = self.config.mapping(control_dt)
         self.chooser = chooser
         self.num_envs = num_envs
         self.device = torch.device(device)

@@ -35,6 +35,14 @@ def seed_everything(seed: int, deterministic_torch: bool = False) -> None:
         torch.backends.cudnn.benchmark = False
 
 
+#: Reset seeds of the episodes a run is judged on, kept apart from its training episodes' (which
+#: reset from the run seed plus the step count): evaluations start at ``EVAL_SEED_BASE + seed``,
+#: one fixed episode set per run so that its points compare; videos and the check of an LLM's
+#: candidate code policy at ``SHOWCASE_SEED_BASE`` (+ seed).
+EVAL_SEED_BASE = 20_000
+SHOWCASE_SEED_BASE = 30_000
+
+
 def derive_seed(seed: int, stream: str) -> int:
     """An independent 63-bit seed for a named stream ("td3/act", "buffer", ...) of a run seed.
 

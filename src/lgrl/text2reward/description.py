@@ -7,7 +7,7 @@ is valid Python, which lets a test parse it and compare it with the state.
 
 from __future__ import annotations
 
-from lgrl.control.ee import EEDeltaPoseMapping
+from lgrl.control.ee import POSITION_SCALE, ROTATION_SCALE
 from lgrl.text2reward.fields import EnvAbstraction, FieldGroup, RewardField
 
 #: The function the reward code defines, and its parameters (the sandbox passes them by name).
@@ -70,7 +70,6 @@ def _render_env(abstraction: EnvAbstraction) -> str:
 
 def _render_signature(abstraction: EnvAbstraction) -> str:
     robot = abstraction.adapter.robot
-    ee = EEDeltaPoseMapping()
     pos, rot = robot.position_slice, robot.rotation_slice
     g = robot.gripper_index
     env, action = PARAMETERS
@@ -79,8 +78,8 @@ def _render_signature(abstraction: EnvAbstraction) -> str:
             f"def {ENTRY}({env}: Env, {action}: Array) -> Array:",
             f'    """{action}: (N, {robot.action_dim}) the action just taken, each entry in [-1, 1]:',
             f"    [{pos.start}:{pos.stop}] TCP position change in the world frame (1.0 = "
-            f"{ee.position_scale:g} m),",
-            f"    [{rot.start}:{rot.stop}] rotation vector change (1.0 = {ee.rotation_scale:g} rad),",
+            f"{POSITION_SCALE:g} m),",
+            f"    [{rot.start}:{rot.stop}] rotation vector change (1.0 = {ROTATION_SCALE:g} rad),",
             f"    [{g}] gripper command ({robot.gripper_open:+g} open, {robot.gripper_closed:+g} "
             "closed).",
             f"    {env}: the state after the action. Returns the (N,) dense reward of this step.",

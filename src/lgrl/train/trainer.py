@@ -37,7 +37,13 @@ from lgrl.residual.config import ResidualConfig
 from lgrl.residual.env import ResidualEnv
 from lgrl.rl import make_agent
 from lgrl.rl.base import Agent
-from lgrl.rl.seeding import capture_rng_state, restore_rng_state, seed_everything
+from lgrl.rl.seeding import (
+    EVAL_SEED_BASE,
+    SHOWCASE_SEED_BASE,
+    capture_rng_state,
+    restore_rng_state,
+    seed_everything,
+)
 from lgrl.selector import AffordanceSelector
 from lgrl.train.config import TrainConfig
 from lgrl.train.evaluate import evaluate, make_eval_env
@@ -311,7 +317,7 @@ class Trainer:
     @property
     def _eval_seed(self) -> int:
         """Reset seed of every evaluation: one fixed episode set, so points compare."""
-        return 20_000 + self.config.seed
+        return EVAL_SEED_BASE + self.config.seed
 
     def _evaluate(
         self,
@@ -377,7 +383,11 @@ class Trainer:
         if cfg.video_episodes > 0:
             with self._eval_env(plan, agent, selector, render=True) as video_env:
                 frames = evaluate(
-                    video_env, agent, cfg.video_episodes, seed=30_000, record_frames=True
+                    video_env,
+                    agent,
+                    cfg.video_episodes,
+                    seed=SHOWCASE_SEED_BASE,
+                    record_frames=True,
                 ).frames
             write_mp4(frames, rd.videos / "final.mp4", fps=int(round(1 / video_env.control_dt)))
         result = TrainResult(
