@@ -116,6 +116,35 @@ def test_eval_base_policy_json() -> None:
     assert summary["episodes"] == 3 and summary["policy"] == "base"
 
 
+def test_eval_per_episode_says_where_each_episode_ended(tmp_path: Path) -> None:
+    """GPT-4o's StackCube plan puts cube A's centre on cube B's: the guarded descent presses A onto
+    B and the arm stops there. Each episode's line names that phase and the stall."""
+    lines = tmp_path / "episodes.jsonl"
+    proc = run_lgrl(
+        "eval", "StackCube-v1", "--policy", "base", "--plan-set", "gpt4o", "--episodes", "2",
+        "--per-episode", str(lines), "--json",
+    )  # fmt: skip
+    assert proc.returncode == 0, proc.stderr
+    summary = json.loads(proc.stdout)
+    episodes = [json.loads(line) for line in lines.read_text().splitlines()]
+    assert [e["episode"] for e in episodes] == [0, 1] and summary["stalled"] == 2
+    for e in episodes:
+        assert not e["success"] and e["stalled"] and e["chosen"] == [0, 0]
+        assert e["length"] == summary["episode_steps"]
+        assert e["ended_in"] == {
+            "primitive": 1,
+            "call": "transport(CubeA, CubeB, mode=PLACE)",
+            "phase": "APPROACH",
+        }
+    # The reference plan succeeds: no stall, and stdout carries the lines before the summary.
+    proc = run_lgrl("eval", "PickCube-v1", "--policy", "base", "--episodes", "1", "--per-episode")
+    assert proc.returncode == 0, proc.stderr
+    first, summary_line = proc.stdout.splitlines()
+    record = json.loads(first)
+    assert record["success"] and not record["stalled"] and "ended_in" in record
+    assert summary_line.startswith("PickCube-v1 (base): success 1.00 over 1 episodes")
+
+
 def test_eval_base_policy_with_one_fixed_alternative() -> None:
     proc = run_lgrl(
         "eval", "PegInsertionSide-v1", "--policy", "base", "--alternative", "0:1",

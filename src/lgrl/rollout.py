@@ -21,6 +21,12 @@ from lgrl.robot import RobotDescription
 
 Policy = Callable[[torch.Tensor, TaskState], torch.Tensor]
 
+#: A failed episode counts as stalled when the TCP moved less than ``STALL_SPEED`` metres per step
+#: for its last ``STALL_STEPS`` steps while its plan (if any) was unfinished: the arm stopped
+#: short of a target it could not reach, not a policy that ran out of time while moving.
+STALL_STEPS = 10
+STALL_SPEED = 1e-3
+
 
 @dataclass
 class RolloutResult:
@@ -33,6 +39,11 @@ class RolloutResult:
     #: Per episode, the alternative each primitive took (envs that report ``info["chosen"]``,
     #: i.e. the residual env; empty otherwise).
     choices: list[tuple[int, ...]] = field(default_factory=list)
+    #: Per episode, the primitive (P = the plan had finished) and phase acting at its last step
+    #: (envs that report ``info["primitive"]`` and ``info["phase"]``; empty otherwise).
+    ended_in: list[tuple[int, int]] = field(default_factory=list)
+    #: Per episode, whether it failed with the arm stalled (:data:`STALL_STEPS`).
+    stalled: list[bool] = field(default_factory=list)
 
     @property
     def episodes(self) -> int:
@@ -48,6 +59,7 @@ class RolloutResult:
             "success_rate": self.success_rate,
             "mean_return": float(np.mean(self.returns)) if self.returns else 0.0,
             "mean_length": float(np.mean(self.lengths)) if self.lengths else 0.0,
+            "stalled": int(sum(self.stalled)),
         }
 
     def by_alternative(self, primitive: int) -> dict[int, tuple[int, float]]:
@@ -100,12 +112,15 @@ def run_episodes(
     episode_success.reset(state)
     returns = torch.zeros(env.num_envs)
     lengths = torch.zeros(env.num_envs, dtype=torch.long)
+    still = torch.zeros(env.num_envs, dtype=torch.long)  # steps in a row without TCP motion
     while result.episodes < episodes:
         if record_frames:
             result.frames.append(env.render()[0])
         step = env.step(policy(obs, state))
         returns += step.reward.cpu()
         lengths += 1
+        moved = (step.final_state.tcp_pose[:, :3] - state.tcp_pose[:, :3]).norm(dim=-1).cpu()
+        still = torch.where(moved < STALL_SPEED, still + 1, 0)
         ever_success = episode_success.step(step)
         for i in torch.nonzero(step.done.cpu()).reshape(-1).tolist():
             if result.episodes >= episodes:
@@ -113,11 +128,18 @@ def run_episodes(
             result.successes.append(bool(ever_success[i]))
             result.returns.append(float(returns[i]))
             result.lengths.append(int(lengths[i]))
+            unfinished = True
             if "chosen" in step.info:
                 result.choices.append(tuple(int(c) for c in step.info["chosen"][i].tolist()))
+            if "primitive" in step.info and "phase" in step.info:
+                primitive = int(step.info["primitive"][i])
+                result.ended_in.append((primitive, int(step.info["phase"][i])))
+                unfinished = primitive < int(step.info["chosen"].shape[1])
+            stopped = bool(still[i] >= STALL_STEPS) and unfinished
+            result.stalled.append(stopped and not result.successes[-1])
             if on_episode:
                 on_episode(result)
         done = step.done.cpu()
-        returns[done], lengths[done] = 0.0, 0
+        returns[done], lengths[done], still[done] = 0.0, 0, 0
         obs, state = step.obs, step.state
     return result

@@ -71,6 +71,17 @@ def register(
         "--video", default=None, metavar="DIR", help="also write an mp4 of the first episode"
     )
     p.add_argument("--json", action="store_true", help="print one JSON object")
+    p.add_argument(
+        "--per-episode",
+        nargs="?",
+        const="-",
+        default=None,
+        metavar="FILE",
+        help="also write one JSON line per episode to FILE (default: stdout, before the summary): "
+        "its index after the reset --seed, success, length, return, the alternative each primitive "
+        "took, the primitive and phase it ended in, and whether it failed with the arm stalled "
+        "(the TCP still over the last steps of an unfinished plan: lgrl.rollout.STALL_STEPS)",
+    )
     add_eval_options(p)
     p.set_defaults(func=run)
 
@@ -126,6 +137,7 @@ def run(args: argparse.Namespace) -> int:
             attach_agent(env, agent, selector)
         env.fixed_alternatives = fixed
         result = evaluate(env, agent, args.episodes, seed=args.seed)
+    write_per_episode(args, result, plan)
     summary = {"task": args.task, "policy": args.policy, "episode_steps": steps, **result.to_dict()}
     if fixed:
         summary["alternatives"] = {str(j): i for j, i in fixed.items()}
@@ -152,6 +164,7 @@ def _evaluate_policy_alone(args: argparse.Namespace, factory: AgentFactory, step
     with make_env(args.task, 1, max_episode_steps=steps) as env:
         agent = factory(env.obs_dim)
         result = evaluate(env, agent, args.episodes, seed=args.seed)
+    write_per_episode(args, result, None)
     summary = {"task": args.task, "policy": args.policy, "episode_steps": steps, **result.to_dict()}
 
     def first_episode() -> list[Any]:
@@ -174,9 +187,11 @@ def _report(
     if args.json:
         print(json.dumps(summary))
         return 0
+    stalled = summary.get("stalled", 0)
     print(
         f"{args.task} ({args.policy}): success {summary['success_rate']:.2f} over "
         f"{summary['episodes']} episodes"
+        + (f"; {stalled} failed with the arm stalled (see --per-episode)" if stalled else "")
     )
     for row in summary.get("by_alternative", []):
         print(
@@ -184,6 +199,51 @@ def _report(
             f"{row['episodes']} episodes, success {row['success_rate']:.2f}"
         )
     return 0
+
+
+def episode_lines(result: RolloutResult, plan: Plan | None, seed: int) -> list[dict[str, Any]]:
+    """One record per episode, in the order they ended (what ``--per-episode`` writes)."""
+    from lgrl.primitives.base import Phase
+
+    lines = []
+    for k in range(result.episodes):
+        line: dict[str, Any] = {
+            "episode": k,
+            "reset_seed": seed,
+            "success": result.successes[k],
+            "length": result.lengths[k],
+            "return": round(result.returns[k], 4),
+            "stalled": result.stalled[k],
+        }
+        if plan is not None and result.choices:
+            line["chosen"] = list(result.choices[k])
+        if plan is not None and result.ended_in:
+            primitive, phase = result.ended_in[k]
+            finished = primitive >= len(plan.primitives)
+            line["ended_in"] = (
+                {"plan": "finished"}
+                if finished
+                else {
+                    "primitive": primitive,
+                    "call": plan.primitives[primitive].signature(),
+                    "phase": Phase(phase).name,
+                }
+            )
+        lines.append(line)
+    return lines
+
+
+def write_per_episode(args: argparse.Namespace, result: RolloutResult, plan: Plan | None) -> None:
+    """``--per-episode``: JSON lines to the file (atomically) or to stdout."""
+    if args.per_episode is None:
+        return
+    text = "".join(json.dumps(line) + "\n" for line in episode_lines(result, plan, args.seed))
+    if args.per_episode == "-":
+        print(text, end="")
+        return
+    from lgrl.fileio import atomic_write_text
+
+    atomic_write_text(Path(args.per_episode), text)
 
 
 def by_alternative(plan: Plan, result: RolloutResult) -> list[dict[str, Any]]:

@@ -194,6 +194,7 @@ class ResidualEnv(EnvWrapper):
     def step_wait(self) -> StepResult:
         features_before = self._features_before
         acting = self.executor.primitive.clone()
+        phase = self.executor.phase.clone()
         chosen = self.executor.chosen.clone()
         out = self.inner.step_wait()
         self._elapsed += 1
@@ -220,12 +221,13 @@ class ResidualEnv(EnvWrapper):
             final_obs = obs.clone()
             final_obs[done] = torch.cat([out.final_obs[done], features_before[done]], dim=-1)
         # Per env, about the step just taken: success, success at any step of the episode so far
-        # (of the one that ended, for an env that did), the primitive that acted (P = plan
-        # finished) and the alternative chosen for every primitive in this episode.
+        # (of the one that ended, for an env that did), the primitive and phase that acted (P =
+        # plan finished) and the alternative chosen for every primitive in this episode.
         info = {
             "success": out.final_state.success,
             "episode_success": episode_success,
             "primitive": acting,
+            "phase": phase,
             "chosen": chosen,
         }
         return StepResult(
