@@ -18,6 +18,11 @@ def test_tasks_json_lists_the_three_tasks() -> None:
     assert {"head", "end", "centroid"} <= set(peg["keypoints"])
     assert "major_axis" in peg["axes"]
     assert all(e["instruction"] for e in entries.values())
+    # One listing for both methods' tasks: the ExploRLLM tabletop ones say so.
+    assert entries["PickCube-v1"]["method"] == "lgrl"
+    tabletop = {i: e for i, e in entries.items() if e["method"] == "explorllm"}
+    assert set(tabletop) == {"PlaceLetterInBowl-v1", "LettersToBowls-v1"}
+    assert tabletop["LettersToBowls-v1"]["episode_steps"] == 20
 
 
 def test_tasks_text_output() -> None:

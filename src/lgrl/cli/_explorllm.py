@@ -14,15 +14,10 @@ from typing import TYPE_CHECKING
 if TYPE_CHECKING:
     from lgrl.explorllm.train import ExplorllmConfig
 
-#: The tabletop tasks; kept here so --help and errors need no simulator import.
-EXPLORLLM_TASKS = ("PlaceLetterInBowl-v1", "LettersToBowls-v1")
-#: What the code-writing LLM is told each task asks (the episode's own letter and bowl reach the
-#: code as ``state.targets``, the interpreted command).
-CODE_INSTRUCTIONS = {
-    "PlaceLetterInBowl-v1": "Pick the [letter] and place it in the [color] bowl (which letter and "
-    "which bowl: see state.targets)",
-    "LettersToBowls-v1": "Put all letters in the bowl of the corresponding color",
-}
+from lgrl.explorllm.tasks import TABLETOP_TASKS
+
+#: The tabletop tasks (``lgrl.explorllm.tasks``, which needs no simulator import).
+EXPLORLLM_TASKS = tuple(TABLETOP_TASKS)
 
 
 def add_train_options(p: argparse.ArgumentParser) -> None:
@@ -152,7 +147,7 @@ def _generate_code(args: argparse.Namespace, cfg: ExplorllmConfig, out: Path) ->
     chat = build_chat(args)
     generator = CodeGenerator(chat, model=args.model, crop_width_m=2 * cfg.crop_radius)
     high, lows = generator.generate_files(
-        CODE_INSTRUCTIONS[cfg.task], args.code_candidates, out / "code"
+        TABLETOP_TASKS[cfg.task].code_instruction, args.code_candidates, out / "code"
     )
     cfg.high_level, cfg.low_level = str(high), [str(p) for p in lows]
     stats = chat.stats

@@ -31,10 +31,13 @@ def register(
 
 def run(args: argparse.Namespace) -> int:
     from lgrl.envs.catalog import task_entries
+    from lgrl.explorllm.tasks import TABLETOP_TASKS, listing
 
-    entries = task_entries(args.task_module, refresh=args.refresh)
+    entries = [
+        {**e, "method": "lgrl"} for e in task_entries(args.task_module, refresh=args.refresh)
+    ]
     if args.json:
-        print(json.dumps(entries, indent=2))
+        print(json.dumps(entries + listing(), indent=2))
         return 0
     for entry in entries:
         print(
@@ -51,8 +54,9 @@ def run(args: argparse.Namespace) -> int:
         if entry["source"]:
             print(f"  defined in: {entry['source']}")
         print()
-    from lgrl.cli._explorllm import EXPLORLLM_TASKS
-
     print("ExploRLLM tabletop tasks (letters and bowls, suction primitives; train with --method")
-    print(f"explorllm): {', '.join(EXPLORLLM_TASKS)}")
+    print("explorllm):")
+    for task in TABLETOP_TASKS.values():
+        print(f"{task.task_id}  ({task.episode_steps} steps, {task.horizon})")
+        print(f"  instruction: {task.instruction}")
     return 0

@@ -57,6 +57,7 @@ from lgrl.explorllm.letters import (
     skeleton_table,
     stroke_table,
 )
+from lgrl.explorllm.tasks import LETTERS_TO_BOWLS, PLACE_LETTER_IN_BOWL
 from lgrl.geometry import pose_compose, pose_inverse, quat_to_yaw, yaw_to_quat
 
 #: RGB of every colour a letter or bowl can take.
@@ -911,7 +912,7 @@ class LetterTabletopEnv(BaseEnv):  # type: ignore[misc]  # BaseEnv is untyped
         }
 
 
-@register_env("PlaceLetterInBowl-v1", max_episode_steps=10)
+@register_env(PLACE_LETTER_IN_BOWL.task_id, max_episode_steps=PLACE_LETTER_IN_BOWL.episode_steps)
 class PlaceLetterInBowlEnv(LetterTabletopEnv):
     """**Task Description:**
     "Pick the [letter] and place it in the [color] bowl" (ExploRLLM's short-horizon task): three
@@ -949,7 +950,7 @@ class PlaceLetterInBowlEnv(LetterTabletopEnv):
         return {"success": self.letters_placed(in_bowl) == 1, **self._common_info(in_bowl)}
 
 
-@register_env("LettersToBowls-v1", max_episode_steps=20)
+@register_env(LETTERS_TO_BOWLS.task_id, max_episode_steps=LETTERS_TO_BOWLS.episode_steps)
 class LettersToBowlsEnv(LetterTabletopEnv):
     """**Task Description:**
     "Put all letters in the bowl of the corresponding color" (ExploRLLM's long-horizon task): three
@@ -972,7 +973,7 @@ class LettersToBowlsEnv(LetterTabletopEnv):
         return self.letter_to_bowl.clone()
 
     def instruction(self, env: int = 0) -> str:
-        return "Put all letters in the bowl of the corresponding color"
+        return LETTERS_TO_BOWLS.instruction
 
     progress_reward = 1.0
 

@@ -36,12 +36,12 @@ from lgrl.explorllm.code_policy import (
     read_source,
 )
 from lgrl.explorllm.observe import ObservationBuilder, Perceived
+from lgrl.explorllm.tasks import TABLETOP_TASKS
 from lgrl.fileio import atomic_torch_save
 from lgrl.report.plots import plot_success
 from lgrl.rl.seeding import EVAL_SEED_BASE, SHOWCASE_SEED_BASE
 from lgrl.train.rundir import RunDir
 
-TASKS = ("PlaceLetterInBowl-v1", "LettersToBowls-v1")
 #: An action source: perception -> (discrete (B,), residual (B, 2), code errors (B,) bool).
 Actor = Callable[[Perceived], tuple[torch.Tensor, torch.Tensor, torch.Tensor]]
 
@@ -77,8 +77,10 @@ class ExplorllmConfig:
     sac: HybridSACConfig = field(default_factory=HybridSACConfig)
 
     def check(self) -> None:
-        if self.task not in TASKS:
-            raise InvalidOptionError(f"ExploRLLM runs on {', '.join(TASKS)}, not {self.task!r}")
+        if self.task not in TABLETOP_TASKS:
+            raise InvalidOptionError(
+                f"ExploRLLM runs on {', '.join(TABLETOP_TASKS)}, not {self.task!r}"
+            )
         if self.layout not in ("NO", "AO"):
             raise InvalidOptionError(f"--layout must be NO or AO, got {self.layout!r}")
         if not 0.0 <= self.epsilon <= 1.0:
