@@ -1,6 +1,5 @@
 """The CLI answers at once: building the parser and every ``--help`` import neither torch nor the
-LLM client. Start-up times of a few commands are printed (figures are noisy: nothing asserts on
-them)."""
+LLM client (the start-up times themselves are measured by ``benchmarks/cli_startup.py``)."""
 
 from __future__ import annotations
 
@@ -8,12 +7,8 @@ import json
 import os
 import subprocess
 import sys
-import time
 from pathlib import Path
 
-import pytest
-
-from cli_helpers import LGRL
 from lgrl.cli.main import command_modules
 
 HEAVY = ("torch", "openai", "mani_skill", "sapien", "numpy", "pydantic")
@@ -60,23 +55,6 @@ def test_tasks_imports_no_llm_client() -> None:
     proc = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=120)
     assert proc.returncode == 0, proc.stderr
     assert proc.stdout.strip() == "False"
-
-
-def _wall(*args: str) -> float:
-    start = time.perf_counter()
-    proc = subprocess.run([str(LGRL), *args], capture_output=True, text=True, timeout=120)
-    assert proc.returncode == 0, proc.stderr
-    return time.perf_counter() - start
-
-
-def test_print_start_up_times(capsys: pytest.CaptureFixture[str]) -> None:
-    """Best of 3 wall times of the console script (printed, not asserted: they are noisy)."""
-    commands = [["--help"], ["train", "--help"], ["tasks"]]
-    times = {" ".join(c): min(_wall(*c) for _ in range(3)) for c in commands}
-    with capsys.disabled():
-        print()
-        for command, seconds in times.items():
-            print(f"  lgrl {command:<14} {seconds:.2f} s (best of 3)")
 
 
 def test_a_current_task_listing_imports_no_torch_and_a_changed_task_file_refreshes_it(

@@ -3,8 +3,6 @@ combination of affordances works (side grasp + upright placement)."""
 
 from __future__ import annotations
 
-import statistics
-import time
 from collections.abc import Iterator
 
 import pytest
@@ -111,15 +109,12 @@ def test_a_lying_placement_breaks_the_tilt_limit(eval_env: ResidualEnv) -> None:
 
 
 @pytest.mark.sim
-def test_resets_do_not_reconfigure_and_keypoints_follow_the_sim() -> None:
+def test_keypoints_follow_the_sim_after_unseeded_resets() -> None:
+    """(How long a reset takes is measured by ``benchmarks/reset_time.py``, not here.)"""
     with make_env(TASK, 1, max_episode_steps=20) as env:
         env.reset(seed=0)
-        times = []
-        for _ in range(10):  # an episode's reset (a seeded one also rebuilds the scene, once)
-            start = time.perf_counter()
+        for _ in range(3):  # the auto-resets of training are unseeded
             _, state = env.reset()
-            times.append(time.perf_counter() - start)
-        assert statistics.median(times) < 0.05
         frames = env.adapter.frames(state)
         box = state.object_pose("Box")[:, :3]
         bottom = frames["Box"].keypoint_world("bottom")
@@ -134,23 +129,6 @@ def test_resets_do_not_reconfigure_and_keypoints_follow_the_sim() -> None:
         assert float(state["box_tilt"][0, 0]) < 0.01
         assert float(state["robot_cupboard_contact"][0, 0]) == 0.0
         assert float(state.success[0]) == 0.0
-
-
-@pytest.mark.sim
-def test_measure_llm_only_and_pinned_success(eval_env: ResidualEnv) -> None:
-    """Measured, not asserted: uniform alternatives (LLM-only; 1 of 4 combinations works, so
-    about 0.25 is expected) and the pinned working combination (what LGRL's critic can reach)."""
-    uniform = evaluate(eval_env, None, episodes=40, seed=1000)
-    eval_env.fixed_alternatives = dict(CORRECT)
-    try:
-        pinned = evaluate(eval_env, None, episodes=20, seed=2000)
-    finally:
-        eval_env.fixed_alternatives = {}
-    print(
-        f"\n{TASK}: LLM-only (uniform) success {uniform.success_rate:.2f} over "
-        f"{uniform.episodes} episodes; side grasp + upright placement pinned "
-        f"{pinned.success_rate:.2f} over {pinned.episodes} episodes"
-    )
 
 
 def test_its_long_horizon_sets_the_learners_discount() -> None:

@@ -51,7 +51,9 @@ def test_seed_everything_is_reproducible() -> None:
 
 
 def test_derived_seeds_are_stable_and_distinct() -> None:
-    assert derive_seed(0, "td3/act") == derive_seed(0, "td3/act")
+    # Pinned values: a change to the derivation would silently change every run's random streams.
+    assert derive_seed(0, "td3/act") == 3774158918726729897
+    assert derive_seed(7, "buffer") == 1560145289270124245
     assert len({derive_seed(s, n) for s in range(3) for n in ("a", "b", "c")}) == 9
     assert 0 <= derive_seed(2**40, "x") < 2**63
 

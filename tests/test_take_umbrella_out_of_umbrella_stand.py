@@ -64,20 +64,6 @@ def test_the_base_policy_takes_the_umbrella_out_with_either_grasp(
 
 
 @pytest.mark.sim
-def test_report_each_grasps_success_over_twenty_episodes(eval_env: ResidualEnv) -> None:
-    """Printed, not asserted: LGRL-TD3 must reach >= 0.8 later while still choosing both."""
-    for alternative, name in ((TOP, "top"), (SIDE, "side")):
-        eval_env.fixed_alternatives = {0: alternative}
-        result = evaluate(eval_env, None, episodes=20, seed=100 + alternative)
-        mean_length = sum(result.lengths) / len(result.lengths)
-        print(
-            f"{TASK} pick from the {name}: success {result.success_rate:.2f} over "
-            f"{result.episodes} episodes, mean length {mean_length:.1f} steps"
-        )
-    eval_env.fixed_alternatives = {}
-
-
-@pytest.mark.sim
 def test_the_frames_follow_the_sim_and_no_grasp_means_no_success() -> None:
     with make_env(TASK, 1, max_episode_steps=20) as env:
         _, state = env.reset(seed=3)
