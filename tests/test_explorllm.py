@@ -230,6 +230,8 @@ def test_cli_refuses_mismatched_method_and_task_in_one_line() -> None:
         (("eval", "PlaceLetterInBowl-v1", "--policy", "base"), "--policy code"),
         (("eval", "LettersToBowls-v1", "--policy", "code", "--plan", "p.json"), "--plan goes"),
         (("eval", "LettersToBowls-v1", "--policy", "no/such/run"), "no/such/run"),
+        # --steps is the total, as for every method: 300 cannot hold the 20000-step warm-up.
+        (("train", "PlaceLetterInBowl-v1", "--method", "explorllm", "--steps", "300"), "warm-up"),
     ):
         proc = run_lgrl(*args, timeout=120)
         lines = error_lines(proc)
@@ -242,7 +244,7 @@ def test_train_resume_and_eval_a_tiny_run(tmp_path) -> None:
     out = tmp_path / "run"
     common = ("--method", "explorllm", "--candidate-episodes", "1", "--final-eval-episodes", "2")
     proc = run_lgrl(
-        "train", "PlaceLetterInBowl-v1", *common, "--steps", "6", "--warmup-steps", "4",
+        "train", "PlaceLetterInBowl-v1", *common, "--steps", "10", "--warmup-steps", "4",
         "--eval-every", "5", "--learning-starts", "4", "--out", str(out), "--json",
         timeout=600,
     )  # fmt: skip
@@ -258,7 +260,7 @@ def test_train_resume_and_eval_a_tiny_run(tmp_path) -> None:
     assert [r.split(",")[0] for r in rows[1:]] == ["0", "5", "10"]
     assert "train_return" in rows[0] and "train_return_mean" in result
     proc = run_lgrl(
-        "train", "PlaceLetterInBowl-v1", "--method", "explorllm", "--resume", "--steps", "8",
+        "train", "PlaceLetterInBowl-v1", "--method", "explorllm", "--resume", "--steps", "12",
         "--out", str(out), "--json", timeout=600,
     )  # fmt: skip
     assert proc.returncode == 0, proc.stderr[-2000:]

@@ -86,6 +86,7 @@ def check_method_fits_task(args: argparse.Namespace) -> None:
 
 
 def train(args: argparse.Namespace) -> int:
+    from lgrl.errors import InvalidOptionError
     from lgrl.explorllm.train import ExplorllmConfig, ExplorllmTrainer
 
     out = Path(args.out or f"runs/{args.task}-explorllm-s{args.seed}")
@@ -102,11 +103,18 @@ def train(args: argparse.Namespace) -> int:
         ("low_level", "low_level"),
         ("updates_per_step", "updates_per_step"),
         ("candidate_episodes", "candidate_episodes"),
-        ("steps", "steps"),
     ):
         value = getattr(args, flag, None)
         if value is not None:
             setattr(cfg, name, value)
+    if args.steps is not None:
+        # --steps is every method's total env steps; the config counts the steps after warm-up.
+        if args.steps <= cfg.warmup_steps:
+            raise InvalidOptionError(
+                f"--steps {args.steps} is the run's total, warm-up included: it must exceed the "
+                f"{cfg.warmup_steps} warm-up steps (or lower --warmup-steps)"
+            )
+        cfg.steps = args.steps - cfg.warmup_steps
     if args.learning_starts is not None:
         cfg.sac.learning_starts = args.learning_starts
     if not args.resume:

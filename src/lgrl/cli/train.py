@@ -52,7 +52,7 @@ def register(
         type=int,
         default=None,
         help="env steps to train (default: 15000; with --resume: the run's own, or a new total); "
-        "explorllm: RL steps after the warm-up (default 25000)",
+        "explorllm too: total RL steps, warm-up included (default 45000: 20000 + 25000)",
     )
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--num-envs", type=int, default=2, help="parallel envs (CPU: worker processes)")
