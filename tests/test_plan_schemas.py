@@ -5,6 +5,7 @@ from __future__ import annotations
 import json
 
 import pytest
+import torch
 from pydantic import ValidationError
 
 from lgrl.envs.registry import task_ids
@@ -182,6 +183,9 @@ def test_pick_spec_scene_errors(spec, words):
         ),
         ({"approach_axis": "Peg.major_axis"}, "must be an axis of Hole or a world axis"),
         ({"approach_axis": "DEFAULT"}, "DEFAULT is not allowed"),
+        ({"approach_axis": "-DEFAULT"}, "a minus reverses a world or object axis, once"),
+        ({"approach_axis": "--WORLD_X"}, "a minus reverses a world or object axis, once"),
+        ({"aligned_axes": [["-Peg.major_axis", "-Peg.z_axis"]]}, "must be an axis of Hole"),
     ],
 )
 def test_transport_spec_scene_errors(change, words):
@@ -194,6 +198,20 @@ def test_transport_spec_scene_errors(change, words):
         PEG, INSERT, TransportSpec.model_validate({**base, **change})
     )
     assert len(problems) == 1 and words in problems[0], problems
+
+
+def test_a_leading_minus_reverses_an_axis_reference():
+    from lgrl.envs.scene import resolve_axis
+
+    spec = TransportSpec(
+        object_keypoint="Peg.head",
+        target_keypoint="Hole.centroid",
+        aligned_axes=[("-Peg.major_axis", "-Hole.insertion_axis")],
+        approach_axis="-WORLD_X",
+    )
+    assert transport_spec_problems(PEG, INSERT, spec) == []
+    towards_robot = resolve_axis({}, "-WORLD_X", 2, torch.device("cpu"))
+    assert towards_robot.tolist() == [[-1.0, 0.0, 0.0]] * 2
 
 
 def test_task_plan_order_is_checked():

@@ -24,6 +24,11 @@ WORLD_AXES: dict[str, tuple[float, float, float]] = {
     "WORLD_Y": (0.0, 1.0, 0.0),
 }
 
+#: A leading minus reverses an axis reference: ``-WORLD_X`` points towards the robot base,
+#: ``-Peg.major_axis`` from the peg's head to its end. (Where a primitive chooses an axis's sign
+#: itself, e.g. a pick's approach, the minus changes nothing.)
+REVERSED = "-"
+
 #: Placeholder an affordance plan may use for an axis it leaves to the parser.
 DEFAULT_AXIS = "DEFAULT"
 
@@ -140,7 +145,10 @@ ObjectFrames = dict[str, ObjectFrame]
 
 
 def resolve_axis(frames: ObjectFrames, ref: str, batch: int, device: torch.device) -> torch.Tensor:
-    """World-frame unit vector (N, 3) for an axis reference such as ``Peg.major_axis``."""
+    """World-frame unit vector (N, 3) for an axis reference such as ``Peg.major_axis`` (or
+    ``-Peg.major_axis``, the opposite direction)."""
+    if ref.startswith(REVERSED):
+        return -resolve_axis(frames, ref[len(REVERSED) :], batch, device)
     if ref in WORLD_AXES:
         return torch.tensor(WORLD_AXES[ref], device=device).expand(batch, 3)
     obj, _, axis = ref.partition(".")

@@ -11,7 +11,7 @@ from __future__ import annotations
 
 from collections.abc import Sequence
 
-from lgrl.envs.scene import DEFAULT_AXIS, WORLD_AXES, Role, SceneDescription
+from lgrl.envs.scene import DEFAULT_AXIS, REVERSED, WORLD_AXES, Role, SceneDescription
 
 
 def ref_object(ref: str) -> str:
@@ -50,7 +50,13 @@ def axis_problems(
     allow_world: bool = True,
     allow_default: bool = False,
 ) -> list[str]:
-    """``ref`` must be a world axis, ``DEFAULT`` or ``Object.axis`` (of one of ``owners``)."""
+    """``ref`` must be a world axis, ``DEFAULT`` or ``Object.axis`` (of one of ``owners``), the
+    first and last possibly reversed by a leading minus."""
+    if ref.startswith(REVERSED):
+        axis = ref[len(REVERSED) :]
+        if axis == DEFAULT_AXIS or axis.startswith(REVERSED):
+            return [f"{where}: {ref!r}: a minus reverses a world or object axis, once"]
+        return axis_problems(scene, axis, where, owners, allow_world, allow_default)
     if ref == DEFAULT_AXIS:
         return [] if allow_default else [f"{where}: DEFAULT is not allowed here"]
     if ref in WORLD_AXES:

@@ -6,7 +6,7 @@ from collections.abc import Sequence
 
 from pydantic import BaseModel
 
-from lgrl.envs.scene import DEFAULT_AXIS, WORLD_AXES, SceneDescription
+from lgrl.envs.scene import DEFAULT_AXIS, REVERSED, WORLD_AXES, SceneDescription
 from lgrl.planning.plan import Plan
 from lgrl.planning.schemas import PrimitiveCall
 
@@ -41,6 +41,10 @@ def render_scene(scene: SceneDescription) -> str:
         meaning = _WORLD_AXIS_WORDS.get(name)
         lines.append(f"    {name}: {vec}" + (f", {meaning}" if meaning else ""))
     lines.append(f"    {DEFAULT_AXIS}: leave the choice of this axis to the controller")
+    lines.append(
+        f"A leading {REVERSED!r} reverses any world or object axis (e.g. {REVERSED}WORLD_X: "
+        "horizontal, towards the robot base)."
+    )
     if scene.notes:
         lines += ["", "Notes:"] + [f"- {note}" for note in scene.notes]
     return "\n".join(lines)
