@@ -147,3 +147,24 @@ def test_its_long_horizon_sets_the_learners_discount() -> None:
     assert (pick.discount, pick.td3.gamma, pick.ppo.gamma) == (None, 0.95, 0.99)
     with pytest.raises(InvalidOptionError, match="discount"):
         TrainConfig(task=TASK, discount=1.5).resolved()
+
+
+@pytest.mark.sim
+def test_the_state_carries_the_tilt_and_contact_evaluate_measured() -> None:
+    """Read from the step's info (``extra_info_keys``), they equal the env's own measurements."""
+    import gymnasium as gym
+
+    env = gym.make(TASK, obs_mode="state", control_mode="pd_ee_delta_pose", num_envs=1)
+    try:
+        env.reset(seed=4)
+        base = env.unwrapped
+        adapter = get_adapter(TASK)
+        generator = torch.Generator().manual_seed(0)
+        for _ in range(15):
+            _, _, _, _, info = env.step(torch.rand(1, 7, generator=generator) * 2 - 1)
+            state = adapter.read_state(base, info)
+            contact = base.robot_cupboard_force() > base.contact_force_threshold
+            assert torch.equal(state["robot_cupboard_contact"].reshape(-1), contact.float())
+            assert torch.allclose(state["box_tilt"].reshape(-1), base.box_tilt())
+    finally:
+        env.close()

@@ -324,6 +324,8 @@ class PutBoxInCupboardAdapter(TaskAdapter):
 
     #: Not shown to a Text2Reward LLM either: the penalties are hidden from every planner.
     reward_hidden_fields = ("box_tilt", "tilt_limit", "robot_cupboard_contact")
+    #: evaluate() measures both every step (a contact query per robot link): read, not redone.
+    extra_info_keys = {"box_tilt": "box_tilt", "robot_cupboard_contact": "robot_cupboard_contact"}
 
     def profile(self) -> TaskProfile:
         # γ = 0.99: whether a grasp can pass the opening shows 60-100 steps after it is chosen,
@@ -358,11 +360,7 @@ class PutBoxInCupboardAdapter(TaskAdapter):
         return {
             "box_half_size": torch.tensor(env.box_half_size, device=device).expand(n, 3),
             "cupboard_size": torch.tensor(size, device=device).expand(n, 3),
-            "box_tilt": env.box_tilt().reshape(n, 1),
             "tilt_limit": torch.full((n, 1), float(env.tilt_limit), device=device),
-            "robot_cupboard_contact": (
-                env.robot_cupboard_force() > env.contact_force_threshold
-            ).reshape(n, 1),
         }
 
     def frames(self, state: TaskState) -> ObjectFrames:

@@ -40,6 +40,10 @@ class TaskAdapter(ABC):
     #: their grasp flag; the others are computed with ``agent.is_grasping``. Reusing the flag
     #: halves the cost of reading the state.
     grasp_info_keys: ClassVar[dict[str, str]] = {}
+    #: Fields of :meth:`extra_fields` -> key of evaluate()'s info that already holds them (a
+    #: contact force, a tilt): read from the step's info, so :meth:`read_extra` leaves them out
+    #: and nothing is computed twice per step.
+    extra_info_keys: ClassVar[dict[str, str]] = {}
     #: Extra make() kwargs that the task needs for speed or determinism.
     make_kwargs: ClassVar[dict[str, Any]] = {}
     #: CPU workers re-draw a task's random scene (object sizes) every this many resets (0: never
@@ -94,7 +98,8 @@ class TaskAdapter(ABC):
 
     @abstractmethod
     def read_extra(self, env: Any) -> dict[str, torch.Tensor]:
-        """Read :meth:`extra_fields` from the unwrapped ManiSkill env, each (N, *shape)."""
+        """Read :meth:`extra_fields` from the unwrapped ManiSkill env, each (N, *shape), but
+        those of :attr:`extra_info_keys` (the step's info has them)."""
 
     @abstractmethod
     def frames(self, state: TaskState) -> ObjectFrames:
@@ -140,7 +145,9 @@ class TaskAdapter(ABC):
             if flag is None:
                 flag = env.agent.is_grasping(getattr(env, self.object_attributes[name]))
             values[f"grasped/{name}"] = column(flag)
-        values.update({k: column(v) for k, v in self.read_extra(env).items()})
+        extra = self.read_extra(env)
+        extra.update({name: info[key] for name, key in self.extra_info_keys.items()})
+        values.update({k: column(v) for k, v in extra.items()})
         return TaskState(values)
 
     def object_frame(
