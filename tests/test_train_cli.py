@@ -145,6 +145,20 @@ def test_eval_per_episode_says_where_each_episode_ended(tmp_path: Path) -> None:
     assert summary_line.startswith("PickCube-v1 (base): success 1.00 over 1 episodes")
 
 
+def test_eval_videos_of_failures_only(tmp_path: Path) -> None:
+    """PickCube's reference plan succeeds: asking for failures' videos writes none."""
+    proc = run_lgrl(
+        "eval", "PickCube-v1", "--policy", "base", "--episodes", "1", "--video", str(tmp_path),
+        "--video-failures", "--json",
+    )  # fmt: skip
+    assert proc.returncode == 0, proc.stderr
+    summary = json.loads(proc.stdout)
+    assert summary["success_rate"] == 1.0 and summary["videos"] == [] and summary["video"] is None
+    assert not list(tmp_path.glob("*.mp4"))
+    proc = run_lgrl("eval", "PickCube-v1", "--policy", "base", "--video-failures")
+    assert proc.returncode == 2 and "go with --video DIR" in error_lines(proc)[0]
+
+
 def test_eval_base_policy_with_one_fixed_alternative() -> None:
     proc = run_lgrl(
         "eval", "PegInsertionSide-v1", "--policy", "base", "--alternative", "0:1",

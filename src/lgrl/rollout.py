@@ -36,6 +36,9 @@ class RolloutResult:
     returns: list[float] = field(default_factory=list)
     lengths: list[int] = field(default_factory=list)
     frames: list[NDArray[np.uint8]] = field(default_factory=list)  # env 0's RGB (H, W, 3)
+    #: Per finished episode of env 0 (with ``record_frames``): its index in the result and the
+    #: end (exclusive) of its frames in ``frames``.
+    frame_ends: list[tuple[int, int]] = field(default_factory=list)
     #: Per episode, the alternative each primitive took (envs that report ``info["chosen"]``,
     #: i.e. the residual env; empty otherwise).
     choices: list[tuple[int, ...]] = field(default_factory=list)
@@ -61,6 +64,14 @@ class RolloutResult:
             "mean_length": float(np.mean(self.lengths)) if self.lengths else 0.0,
             "stalled": int(sum(self.stalled)),
         }
+
+    def episode_frames(self) -> list[tuple[int, list[NDArray[np.uint8]]]]:
+        """(episode index, its frames) of each finished episode of env 0 that was recorded."""
+        out, start = [], 0
+        for episode, end in self.frame_ends:
+            out.append((episode, self.frames[start:end]))
+            start = end
+        return out
 
     def by_alternative(self, primitive: int) -> dict[int, tuple[int, float]]:
         """Alternative of ``primitive`` -> (episodes that took it, their success rate)."""
@@ -137,6 +148,8 @@ def run_episodes(
                 unfinished = primitive < int(step.info["chosen"].shape[1])
             stopped = bool(still[i] >= STALL_STEPS) and unfinished
             result.stalled.append(stopped and not result.successes[-1])
+            if record_frames and i == 0:
+                result.frame_ends.append((result.episodes - 1, len(result.frames)))
             if on_episode:
                 on_episode(result)
         done = step.done.cpu()

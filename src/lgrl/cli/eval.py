@@ -68,7 +68,23 @@ def register(
         "second grasp of the first primitive; default: uniform (base) or the critic's argmax (run)",
     )
     p.add_argument(
-        "--video", default=None, metavar="DIR", help="also write an mp4 of the first episode"
+        "--video",
+        default=None,
+        metavar="DIR",
+        help="also write mp4s into DIR: the first episode, or see --video-episodes/--video-failures",
+    )
+    p.add_argument(
+        "--video-episodes",
+        type=int,
+        default=1,
+        metavar="N",
+        help="with --video: this many episodes, one mp4 each (default 1)",
+    )
+    p.add_argument(
+        "--video-failures",
+        action="store_true",
+        help="with --video: only failed episodes (up to --video-episodes of the --episodes, "
+        "rendered again from the same seed)",
     )
     p.add_argument("--json", action="store_true", help="print one JSON object")
     p.add_argument(
@@ -96,6 +112,8 @@ def run(args: argparse.Namespace) -> int:
 
     if args.episodes < 1:
         raise InvalidOptionError(f"--episodes must be >= 1, got {args.episodes}")
+    if not args.video and (args.video_failures or args.video_episodes != 1):
+        raise InvalidOptionError("--video-episodes and --video-failures go with --video DIR")
     if args.task in _explorllm.EXPLORLLM_TASKS:
         return _explorllm.evaluate(args)
     if args.layout is not None or args.split is not None:
@@ -143,14 +161,14 @@ def run(args: argparse.Namespace) -> int:
         summary["alternatives"] = {str(j): i for j, i in fixed.items()}
     summary["by_alternative"] = by_alternative(plan, result)
 
-    def first_episode() -> list[Any]:
+    def rendered(episodes: int) -> RolloutResult:
         with make_eval_env(
             args.task, plan, steps, residual, agent, render=True, seed=args.seed, selector=selector
         ) as env:
             env.fixed_alternatives = fixed
-            return evaluate(env, agent, 1, seed=args.seed, record_frames=True).frames
+            return evaluate(env, agent, episodes, seed=args.seed, record_frames=True)
 
-    return _report(args, summary, first_episode)
+    return _report(args, summary, rendered)
 
 
 def _evaluate_policy_alone(args: argparse.Namespace, factory: AgentFactory, steps: int) -> int:
@@ -167,23 +185,21 @@ def _evaluate_policy_alone(args: argparse.Namespace, factory: AgentFactory, step
     write_per_episode(args, result, None)
     summary = {"task": args.task, "policy": args.policy, "episode_steps": steps, **result.to_dict()}
 
-    def first_episode() -> list[Any]:
+    def rendered(episodes: int) -> RolloutResult:
         with make_env(args.task, 1, max_episode_steps=steps, render_mode="rgb_array") as env:
-            return evaluate(env, agent, 1, seed=args.seed, record_frames=True).frames
+            return evaluate(env, agent, episodes, seed=args.seed, record_frames=True)
 
-    return _report(args, summary, first_episode)
+    return _report(args, summary, rendered)
 
 
 def _report(
-    args: argparse.Namespace, summary: dict[str, Any], first_episode: Callable[[], list[Any]]
+    args: argparse.Namespace, summary: dict[str, Any], rendered: Callable[[int], RolloutResult]
 ) -> int:
-    """Every policy's ending: the first episode's video when asked (rendered by
-    ``first_episode``), then the summary as JSON or as lines (per alternative when planned)."""
-    from lgrl.report.video import write_mp4
-
+    """Every policy's ending: the videos when asked (``rendered(n)`` evaluates n episodes again,
+    recording frames), then the summary as JSON or as lines (per alternative when planned)."""
     if args.video:
-        video = Path(args.video) / f"{args.task}-eval.mp4"
-        summary["video"] = str(write_mp4(first_episode(), video))
+        summary["videos"] = write_videos(args, rendered)
+        summary["video"] = summary["videos"][0] if summary["videos"] else None
     if args.json:
         print(json.dumps(summary))
         return 0
@@ -199,6 +215,29 @@ def _report(
             f"{row['episodes']} episodes, success {row['success_rate']:.2f}"
         )
     return 0
+
+
+def write_videos(args: argparse.Namespace, rendered: Callable[[int], RolloutResult]) -> list[str]:
+    """The mp4s ``--video`` asks for: the first ``--video-episodes`` episodes, or the first of
+    them that failed (``--video-failures``, among all ``--episodes``)."""
+    from lgrl.errors import InvalidOptionError
+    from lgrl.report.video import write_mp4
+
+    if args.video_episodes < 1:
+        raise InvalidOptionError(f"--video-episodes must be >= 1, got {args.video_episodes}")
+    count = min(args.video_episodes, args.episodes)
+    result = rendered(args.episodes if args.video_failures else count)
+    clips = [
+        (k, frames)
+        for k, frames in result.episode_frames()
+        if not (args.video_failures and result.successes[k])
+    ][:count]
+    single = count == 1 and not args.video_failures
+    names = [f"{args.task}-eval.mp4" if single else f"{args.task}-eval-e{k}.mp4" for k, _ in clips]
+    return [
+        str(write_mp4(frames, Path(args.video) / name))
+        for (_, frames), name in zip(clips, names, strict=True)
+    ]
 
 
 def episode_lines(result: RolloutResult, plan: Plan | None, seed: int) -> list[dict[str, Any]]:
