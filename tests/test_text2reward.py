@@ -16,6 +16,7 @@ from lgrl.envs.adapters import PickCubeAdapter
 from lgrl.envs.registry import get_adapter, task_ids
 from lgrl.llm import CachedChat, CacheMode, DiskCache, OpenAIChatBackend, RetryPolicy
 from lgrl.planning import load_plan
+from lgrl.registration import DuplicateRegistrationError
 from lgrl.sandbox import SandboxError
 from lgrl.text2reward import (
     EnvAbstraction,
@@ -28,6 +29,7 @@ from lgrl.text2reward import (
 )
 from lgrl.text2reward.answer import NoCodeError, extract_code
 from lgrl.text2reward.store import shipped_reward_path
+from lgrl.text2reward.task_notes import RewardNotes, register_reward_notes
 from lgrl.text2reward.trial import synthetic_state
 from lgrl.train.evaluate import make_eval_env
 from llm_server import FakeLLMServer
@@ -86,12 +88,21 @@ def test_description_and_state_have_the_same_fields(task):
     assert "success" not in {name for group in state.values() for name in group}
 
 
-def test_adapter_can_hide_fields_describe_them_and_state_success():
+def test_a_tasks_notes_hide_fields_describe_them_and_state_success():
     class Hiding(PickCubeAdapter):
-        reward_hidden_fields = ("cube_half_size",)
-        reward_field_notes = {"goal_pos": "m, where the cube goes"}
-        success_condition = "the cube's centre is within 2.5 cm of the goal and the arm is still."
+        task_id = "HidingPickCube-v1"
 
+    register_reward_notes(
+        Hiding.task_id,
+        RewardNotes(
+            hidden_fields=("cube_half_size",),
+            field_notes={"goal_pos": "m, where the cube goes"},
+            success_condition="the cube's centre is within 2.5 cm of the goal and the arm is "
+            "still.",
+        ),
+    )
+    with pytest.raises(DuplicateRegistrationError, match="replace=True"):
+        register_reward_notes(Hiding.task_id, RewardNotes())
     abstraction = EnvAbstraction(Hiding())
     text = describe(abstraction)
     assert (

@@ -36,6 +36,7 @@ from lgrl.geometry import yaw_to_quat
 from lgrl.planning.schemas import LGRL_REFERENCE_PROVENANCE
 from lgrl.residual.rewards import RewardConfig
 from lgrl.tasks.base import TableTopTask
+from lgrl.text2reward.task_notes import RewardNotes, register_reward_notes
 
 TASK_ID = "PutBoxInCupboard-v1"
 
@@ -322,8 +323,6 @@ class PutBoxInCupboardAdapter(TaskAdapter):
         )
         return SceneDescription(self.task_id, self.instruction, (box, cupboard))
 
-    #: Not shown to a Text2Reward LLM either: the penalties are hidden from every planner.
-    reward_hidden_fields = ("box_tilt", "tilt_limit", "robot_cupboard_contact")
     #: evaluate() measures both every step (a contact query per robot link): read, not redone.
     extra_info_keys = {"box_tilt": "box_tilt", "robot_cupboard_contact": "robot_cupboard_contact"}
 
@@ -486,3 +485,8 @@ PLAN: dict[str, Any] = {
         },
     ],
 }
+
+#: Not shown to a Text2Reward LLM either: the penalties are hidden from every planner.
+register_reward_notes(
+    TASK_ID, RewardNotes(hidden_fields=("box_tilt", "tilt_limit", "robot_cupboard_contact"))
+)

@@ -9,12 +9,11 @@ from __future__ import annotations
 
 from lgrl.control.ee import POSITION_SCALE, ROTATION_SCALE
 from lgrl.text2reward.fields import EnvAbstraction, FieldGroup, RewardField
+from lgrl.text2reward.task_notes import reward_notes
 
 #: The function the reward code defines, and its parameters (the sandbox passes them by name).
 ENTRY = "compute_dense_reward"
 PARAMETERS = ("env", "action")
-#: Adapter attribute holding the task's success condition in words (optional).
-SUCCESS_ATTRIBUTE = "success_condition"
 
 
 def shape_text(shape: tuple[int, ...]) -> str:
@@ -35,9 +34,9 @@ def describe(abstraction: EnvAbstraction) -> str:
 
 
 def success_condition(abstraction: EnvAbstraction) -> str | None:
-    """The adapter's success condition in words, when it offers one."""
-    text = getattr(abstraction.adapter, SUCCESS_ATTRIBUTE, None)
-    return text.strip() if isinstance(text, str) and text.strip() else None
+    """The task's success condition in words, when its Text2Reward notes state one."""
+    text = reward_notes(abstraction.adapter.task_id).success_condition
+    return text.strip() if text and text.strip() else None
 
 
 def _render_class(group: FieldGroup) -> str:

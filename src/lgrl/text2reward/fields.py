@@ -8,9 +8,9 @@ builds the nested dict of numpy arrays the sandboxed code reads (``env.cube.posi
 cannot drift apart.
 
 Left out on purpose: the task's ``success`` flag (it is the sparse reward, which the LLM is to shape,
-not copy), and whatever the adapter lists in an optional ``reward_hidden_fields`` (entries a planner
-is not told about, such as a penalised limit). An optional ``reward_field_notes`` dict describes the
-adapter's extra entries (units, meaning); without one they are listed with their shapes only.
+not copy), and the entries the task's Text2Reward notes hide (:mod:`lgrl.text2reward.task_notes`:
+entries a planner is not told about, such as a penalised limit). The notes also describe the
+task's extra entries (units, meaning); without them they are listed with their shapes only.
 """
 
 from __future__ import annotations
@@ -26,6 +26,7 @@ from numpy.typing import NDArray
 from lgrl.envs.adapters.base import TaskAdapter
 from lgrl.envs.scene import ObjectFrames, Role, SceneObject
 from lgrl.envs.state import TaskState
+from lgrl.text2reward.task_notes import reward_notes
 
 #: Reads one field from a task state and its object frames: an (N, *shape) tensor.
 Reader = Callable[[TaskState, ObjectFrames], torch.Tensor]
@@ -34,18 +35,6 @@ RewardState = dict[str, dict[str, NDArray[np.float32]]]
 
 #: Entries of every task state that the abstraction's fixed groups already cover, or that it hides.
 _COVERED = ("tcp_pose", "gripper_opening", "arm_qvel", "success")
-#: Adapter attribute naming extra state entries the reward must not see (optional).
-HIDDEN_ATTRIBUTE = "reward_hidden_fields"
-#: Adapter attribute mapping extra state entries to a description with units (optional).
-NOTES_ATTRIBUTE = "reward_field_notes"
-#: Descriptions of the extra entries of the ManiSkill tasks' adapters, used when an adapter gives none.
-BUILTIN_NOTES: dict[str, str] = {
-    "goal_pos": "m, world frame: the goal point (the same as goal.position)",
-    "cube_half_size": "m: half the edge length of the cube(s)",
-    "peg_half_size": "m: the peg's half extents (half its length, then half its two widths)",
-    "hole_pose": "world pose of the hole's centre: position (m) then quaternion (w, x, y, z)",
-    "hole_radius": "m: half the side of the square hole (the peg's half width plus clearance)",
-}
 #: Names of the reward state's fixed groups; scene objects with the same name get a suffix.
 ROBOT_GROUP, TASK_GROUP = "robot", "task"
 _RESERVED_CLASSES = frozenset({"Robot", "Task", "Env", "Array"})
@@ -202,8 +191,9 @@ def _axis_reader(obj: str, axis: str) -> Reader:
 
 
 def _task_group(adapter: TaskAdapter) -> FieldGroup:
-    hidden = set(getattr(adapter, HIDDEN_ATTRIBUTE, ()))
-    notes = {**BUILTIN_NOTES, **getattr(adapter, NOTES_ATTRIBUTE, {})}
+    task_notes = reward_notes(adapter.task_id)
+    hidden = set(task_notes.hidden_fields)
+    notes = task_notes.field_notes
     object_keys = {f"pose/{o}" for o in adapter.object_attributes}
     object_keys |= {f"grasped/{o}" for o in adapter.graspable}
     fields = []

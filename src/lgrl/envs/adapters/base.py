@@ -51,13 +51,6 @@ class TaskAdapter(ABC):
     #: never re-draw: ManiSkill cannot reconfigure during the partial resets they rely on, and
     #: their many parallel envs already each draw their own scene.
     cpu_reconfiguration_freq: ClassVar[int] = 0
-    #: Text2Reward (:mod:`lgrl.text2reward`): extra state entries its reward-writing LLM is not
-    #: shown (a constraint the planner is not told about either) ...
-    reward_hidden_fields: ClassVar[tuple[str, ...]] = ()
-    #: ... what each extra entry means, with units ...
-    reward_field_notes: ClassVar[dict[str, str]] = {}
-    #: ... and the success condition in words (None: not stated).
-    success_condition: ClassVar[str | None] = None
 
     @abstractmethod
     def scene(self) -> SceneDescription:
