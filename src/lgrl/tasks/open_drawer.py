@@ -59,7 +59,14 @@ def _box(lo: Vec3, hi: Vec3) -> tuple[sapien.Pose, list[float]]:
     return sapien.Pose(p=centre), half
 
 
-@register_env("OpenDrawer-v1", max_episode_steps=50)
+TASK_ID = "OpenDrawer-v1"
+#: The one statement of the task, for the planners and the plan below.
+INSTRUCTION = "Open the drawer."
+#: ManiSkill's episode length for the env (lgrl's own is the profile's).
+EPISODE_STEPS = 50
+
+
+@register_env(TASK_ID, max_episode_steps=EPISODE_STEPS)
 class OpenDrawerEnv(TableTopTask):
     """**Task Description:**
     Open the drawer of a cabinet: grasp the short vertical bar handle on the drawer's front with
@@ -301,10 +308,10 @@ class OpenDrawerAdapter(TaskAdapter):
     """Drawer (a jointed part, prismatic along its pull axis) and Cabinet (fixed); the plan grasps
     the handle and pulls the drawer out."""
 
-    task_id = "OpenDrawer-v1"
-    maniskill_id = "OpenDrawer-v1"
-    instruction = "Open the drawer."
-    default_episode_steps = 50
+    task_id = TASK_ID
+    maniskill_id = TASK_ID
+    instruction = INSTRUCTION
+    default_episode_steps = EPISODE_STEPS
     object_attributes = {"Drawer": "drawer", "Cabinet": "cabinet"}
     grasp_info_keys = {"Drawer": "is_drawer_grasped"}
 
@@ -391,8 +398,8 @@ class OpenDrawerAdapter(TaskAdapter):
 #: The shipped plan: authored by the lgrl developers from the scene above, not LLM output.
 PLAN: dict[str, Any] = {
     "format": 1,
-    "task": "OpenDrawer-v1",
-    "instruction": "Open the drawer.",
+    "task": TASK_ID,
+    "instruction": INSTRUCTION,
     "provenance": dict(LGRL_REFERENCE_PROVENANCE),
     "primitives": [
         {

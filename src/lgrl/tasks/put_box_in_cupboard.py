@@ -39,13 +39,17 @@ from lgrl.tasks.base import TableTopTask
 from lgrl.text2reward.task_notes import RewardNotes, register_reward_notes
 
 TASK_ID = "PutBoxInCupboard-v1"
+#: The one statement of the task, for the planners and the plan below.
+INSTRUCTION = "Put the box in the cupboard."
+#: ManiSkill's episode length for the env (lgrl's own is the profile's).
+EPISODE_STEPS = 150
 
 
 def _uniform(b: int, low: float, high: float) -> torch.Tensor:
     return low + torch.rand(b) * (high - low)
 
 
-@register_env(TASK_ID, max_episode_steps=150)
+@register_env(TASK_ID, max_episode_steps=EPISODE_STEPS)
 class PutBoxInCupboardEnv(TableTopTask):
     """**Task Description:**
     Put the food box into the cupboard: pick up a tall box standing on the table with the Panda
@@ -273,8 +277,8 @@ class PutBoxInCupboardAdapter(TaskAdapter):
 
     task_id = TASK_ID
     maniskill_id = TASK_ID
-    instruction = "Put the box in the cupboard."
-    default_episode_steps = 150
+    instruction = INSTRUCTION
+    default_episode_steps = EPISODE_STEPS
     object_attributes = {"Box": "box", "Cupboard": "cupboard"}
     grasp_info_keys = {"Box": "is_box_grasped"}
     #: Penalties (per control step) of the external reward.
@@ -421,7 +425,7 @@ UPRIGHT_PLACEMENT, LYING_PLACEMENT = 0, 1
 PLAN: dict[str, Any] = {
     "format": 1,
     "task": TASK_ID,
-    "instruction": "Put the box in the cupboard.",
+    "instruction": INSTRUCTION,
     "provenance": dict(LGRL_REFERENCE_PROVENANCE),
     "primitives": [
         {

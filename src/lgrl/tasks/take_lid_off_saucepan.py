@@ -35,7 +35,14 @@ from lgrl.tasks.base import TableTopTask
 _X_TO_Z = sapien.Pose(q=[math.cos(math.pi / 4), 0.0, math.sin(math.pi / 4), 0.0])
 
 
-@register_env("TakeLidOffSaucepan-v1", max_episode_steps=50)
+TASK_ID = "TakeLidOffSaucepan-v1"
+#: The one statement of the task, for the planners and the plan below.
+INSTRUCTION = "Take the lid off the saucepan."
+#: ManiSkill's episode length for the env (lgrl's own is the profile's).
+EPISODE_STEPS = 50
+
+
+@register_env(TASK_ID, max_episode_steps=EPISODE_STEPS)
 class TakeLidOffSaucepanEnv(TableTopTask):
     """**Task Description:**
     Take the lid off a saucepan: grasp the knob on top of the lid with the Panda robot and lift the
@@ -229,10 +236,10 @@ class TakeLidOffSaucepanEnv(TableTopTask):
 class TakeLidOffSaucepanAdapter(TaskAdapter):
     """Lid (graspable, by its knob) and Saucepan (fixed); the plan lifts the lid above the pan."""
 
-    task_id = "TakeLidOffSaucepan-v1"
-    maniskill_id = "TakeLidOffSaucepan-v1"
-    instruction = "Take the lid off the saucepan."
-    default_episode_steps = 50
+    task_id = TASK_ID
+    maniskill_id = TASK_ID
+    instruction = INSTRUCTION
+    default_episode_steps = EPISODE_STEPS
     object_attributes = {"Lid": "lid", "Saucepan": "saucepan"}
     grasp_info_keys = {"Lid": "is_lid_grasped"}
 
@@ -267,7 +274,7 @@ class TakeLidOffSaucepanAdapter(TaskAdapter):
         return SceneDescription(self.task_id, self.instruction, (lid, pan))
 
     def profile(self) -> TaskProfile:
-        return TaskProfile(episode_steps=50)
+        return TaskProfile(episode_steps=EPISODE_STEPS)  # lgrl keeps ManiSkill's length here
 
     def extra_fields(self) -> tuple[tuple[str, tuple[int, ...]], ...]:
         return (("knob_offset_z", (1,)), ("pan_height", (1,)))
@@ -306,8 +313,8 @@ _ABOVE_RIM = torch.tensor([0.0, 0.0, 0.12])
 #: The shipped plan: authored by the lgrl developers from the scene above, not LLM output.
 PLAN: dict[str, Any] = {
     "format": 1,
-    "task": "TakeLidOffSaucepan-v1",
-    "instruction": "Take the lid off the saucepan.",
+    "task": TASK_ID,
+    "instruction": INSTRUCTION,
     "provenance": dict(LGRL_REFERENCE_PROVENANCE),
     "primitives": [
         {

@@ -47,7 +47,14 @@ _SIDE_TILT_DEG = 25.0
 _SIDE_TILT = math.radians(_SIDE_TILT_DEG)
 
 
-@register_env("TakeUmbrellaOutOfUmbrellaStand-v1", max_episode_steps=60)
+TASK_ID = "TakeUmbrellaOutOfUmbrellaStand-v1"
+#: The one statement of the task, for the planners and the plan below.
+INSTRUCTION = "Take the umbrella out of the umbrella stand."
+#: ManiSkill's episode length for the env (lgrl's own is the profile's).
+EPISODE_STEPS = 60
+
+
+@register_env(TASK_ID, max_episode_steps=EPISODE_STEPS)
 class TakeUmbrellaOutOfUmbrellaStandEnv(TableTopTask):
     """**Task Description:**
     Take the umbrella out of the umbrella stand: grasp the umbrella's handle with the Panda robot
@@ -270,10 +277,10 @@ class TakeUmbrellaOutOfUmbrellaStandEnv(TableTopTask):
 class TakeUmbrellaOutOfUmbrellaStandAdapter(TaskAdapter):
     """Umbrella (graspable, by its handle) and Stand (fixed); the plan lifts it out of the stand."""
 
-    task_id = "TakeUmbrellaOutOfUmbrellaStand-v1"
-    maniskill_id = "TakeUmbrellaOutOfUmbrellaStand-v1"
-    instruction = "Take the umbrella out of the umbrella stand."
-    default_episode_steps = 60
+    task_id = TASK_ID
+    maniskill_id = TASK_ID
+    instruction = INSTRUCTION
+    default_episode_steps = EPISODE_STEPS
     object_attributes = {"Umbrella": "umbrella", "Stand": "stand"}
     grasp_info_keys = {"Umbrella": "is_umbrella_grasped"}
 
@@ -383,8 +390,8 @@ class TakeUmbrellaOutOfUmbrellaStandAdapter(TaskAdapter):
 #: The shipped plan: authored by the lgrl developers from the scene above, not LLM output.
 PLAN: dict[str, Any] = {
     "format": 1,
-    "task": "TakeUmbrellaOutOfUmbrellaStand-v1",
-    "instruction": "Take the umbrella out of the umbrella stand.",
+    "task": TASK_ID,
+    "instruction": INSTRUCTION,
     "provenance": dict(LGRL_REFERENCE_PROVENANCE),
     "primitives": [
         {
