@@ -65,3 +65,18 @@ def test_a_row_from_this_code_is_reused_as_it_is(recorded: tuple[Path, Explorllm
     (row / "result.json").write_text(json.dumps({"success_rate": 0.5, "commit": "HEAD"}))
     kept = table_script().recorded_result(cfg, row.name, row.parent)
     assert kept is not None and "older_code" not in kept and kept["success_rate"] == 0.5
+
+
+def test_a_process_names_the_commit_it_started_with(monkeypatch: pytest.MonkeyPatch) -> None:
+    """A benchmark trains run after run in one process: a commit made meanwhile is not the code
+    those runs were trained by."""
+    from lgrl import provenance
+
+    heads = iter(["aaa", "bbb"])
+    monkeypatch.setattr(provenance, "git_commit", lambda path=None: next(heads))
+    provenance.process_commit.cache_clear()
+    try:
+        assert provenance.collect()["git_commit"] == "aaa"
+        assert provenance.collect()["git_commit"] == "aaa"  # HEAD is "bbb" by now
+    finally:
+        provenance.process_commit.cache_clear()

@@ -7,6 +7,7 @@ resumed run whose code has changed since it started says so instead of silently 
 from __future__ import annotations
 
 import datetime
+import functools
 import hashlib
 import importlib.metadata
 import os
@@ -46,6 +47,14 @@ def git_commit(path: Path | None = None) -> str | None:
     return f"{sha}+dirty" if dirty else sha
 
 
+@functools.cache
+def process_commit() -> str | None:
+    """The commit of the code this process runs, read once, at its first provenance record: a
+    long process (a benchmark training run after run) keeps naming the code it loaded, even when
+    the checkout moves on while it runs."""
+    return git_commit()
+
+
 #: Parts of the library that do not change what a run measures (the benchmark's report, the
 #: command line, this record of versions): a change there does not make earlier results
 #: "other code".
@@ -80,7 +89,7 @@ def collect() -> dict[str, Any]:
     """The provenance record of this process's code and machine."""
     return {
         "created": datetime.datetime.now(datetime.UTC).isoformat(timespec="seconds"),
-        "git_commit": git_commit(),
+        "git_commit": process_commit(),
         "lgrl": package_version("lgrl"),
         "python": platform.python_version(),
         "torch": package_version("torch"),

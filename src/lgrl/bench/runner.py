@@ -134,8 +134,10 @@ def run_bench(
     """Every planned run, skipping finished ones and resuming checkpointed ones; ``after_run`` is
     called after each run that trained (the CLI refreshes the report there). Returns how many
     runs were in each state when reached."""
+    from lgrl import provenance
     from lgrl.train.config import config_from_dict
 
+    provenance.process_commit()  # the code this process loaded, for every run it trains
     demos = ensure_demos(spec, bench)
     runs = planned_runs(spec, bench)
     counts: dict[State, int] = {"done": 0, "resume": 0, "start": 0, "busy": 0}
