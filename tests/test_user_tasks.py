@@ -39,8 +39,8 @@ TASK_FILE = textwrap.dedent(
     from lgrl.envs import register_adapter
     from lgrl.envs.adapters import TaskAdapter
     from lgrl.envs.profile import profile_with
-    from lgrl.envs.scene import ObjectFrames, Role, SceneDescription, SceneObject
-    from lgrl.envs.state import TaskState
+    from lgrl.envs.scene import Role
+    from lgrl.envs.task_object import Z_AXIS, Part, TaskObject, at_position
 
     TASK_ID = "LgrlTestRaiseCube-v1"
 
@@ -60,21 +60,24 @@ TASK_FILE = textwrap.dedent(
         maniskill_id = TASK_ID
         instruction = "Raise the cube 8 cm."
         default_episode_steps = 40
-        object_attributes = {"Cube": "cube"}
-        grasp_info_keys = {"Cube": "is_grasped"}
-
-        def scene(self) -> SceneDescription:
-            cube = SceneObject(
+        objects = (
+            TaskObject(
                 "Cube",
                 "a 4 cm cube on the table",
-                {"centroid": "centre of the cube"},
-                {"z_axis": "the cube's vertical edge"},
                 Role.GRASPABLE,
-            )
-            goal = SceneObject(
-                "Lifted", "a point 8 cm above the cube", {"centroid": "the point"}, {}, Role.GOAL
-            )
-            return SceneDescription(self.task_id, self.instruction, (cube, goal))
+                keypoints={"centroid": Part("centre of the cube")},
+                axes={"z_axis": Part("the cube's vertical edge", Z_AXIS)},
+                actor="cube",
+            ),
+            TaskObject(
+                "Lifted",
+                "a point 8 cm above the cube",
+                Role.GOAL,
+                keypoints={"centroid": Part("the point")},
+                pose=at_position("goal_pos"),
+            ),
+        )
+        grasp_info_keys = {"Cube": "is_grasped"}
 
         def profile(self):
             return profile_with(25, primitive_params={"pick": {"pre_grasp_distance": 0.04}})
@@ -84,17 +87,6 @@ TASK_FILE = textwrap.dedent(
 
         def read_extra(self, env: Any) -> dict[str, torch.Tensor]:
             return {"goal_pos": env.goal_site.pose.p}
-
-        def frames(self, state: TaskState) -> ObjectFrames:
-            identity = torch.tensor([1.0, 0.0, 0.0, 0.0]).expand(state.num_envs, 4)
-            return {
-                "Cube": self.object_frame(
-                    state.object_pose("Cube"), {"centroid": (0.0, 0.0, 0.0)}, {"z_axis": (0, 0, 1)}
-                ),
-                "Lifted": self.object_frame(
-                    torch.cat([state["goal_pos"], identity], -1), {"centroid": (0.0, 0.0, 0.0)}, {}
-                ),
-            }
 
         def plan_data(self) -> dict[str, Any]:
             return {

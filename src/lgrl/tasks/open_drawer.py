@@ -33,8 +33,8 @@ from mani_skill.utils.structs.pose import Pose
 from lgrl.envs import register_adapter
 from lgrl.envs.adapters import TaskAdapter
 from lgrl.envs.profile import TaskProfile, profile_with
-from lgrl.envs.scene import Joint, ObjectFrames, Role, SceneDescription, SceneObject
-from lgrl.envs.state import TaskState
+from lgrl.envs.scene import Joint, Role
+from lgrl.envs.task_object import Z_AXIS, Part, TaskObject
 from lgrl.geometry import yaw_to_quat
 from lgrl.planning.schemas import LGRL_REFERENCE_PROVENANCE
 from lgrl.tasks.base import TableTopTask
@@ -312,43 +312,53 @@ class OpenDrawerAdapter(TaskAdapter):
     maniskill_id = TASK_ID
     instruction = INSTRUCTION
     default_episode_steps = EPISODE_STEPS
-    object_attributes = {"Drawer": "drawer", "Cabinet": "cabinet"}
-    grasp_info_keys = {"Drawer": "is_drawer_grasped"}
-
-    def scene(self) -> SceneDescription:
-        drawer = SceneObject(
+    objects = (
+        TaskObject(
             "Drawer",
             "a closed drawer in the cabinet's front; a short vertical bar handle stands off its "
             "front panel, its top end free to be grasped from above",
-            {"handle": "centre of the handle bar on the drawer's front"},
-            {
-                "pull_axis": "horizontal, out of the cabinet's front: the direction the drawer "
-                "slides to open",
-                "handle_axis": "vertical, along the handle bar",
-            },
             Role.JOINTED,
-            Joint("prismatic", "pull_axis", "the drawer slides along its pull axis"),
-        )
-        cabinet = SceneObject(
+            keypoints={
+                "handle": Part("centre of the handle bar on the drawer's front", "handle_offset")
+            },
+            axes={
+                "pull_axis": Part(
+                    "horizontal, out of the cabinet's front: the direction the drawer slides to "
+                    "open",
+                    "pull_direction",
+                ),
+                "handle_axis": Part("vertical, along the handle bar", Z_AXIS),
+            },
+            actor="drawer",
+            joint=Joint("prismatic", "pull_axis", "the drawer slides along its pull axis"),
+        ),
+        TaskObject(
             "Cabinet",
             "a cabinet fixed on the table, its front (with the drawer) facing the robot",
-            {
-                "centroid": "centre of the cabinet's base on the table",
-                "handle_opened": "where the drawer's handle is once the drawer is pulled open by "
-                f"{OPEN_DISTANCE + OPEN_MARGIN:.2f} m",
-            },
-            {
-                "front_axis": "horizontal, out of the cabinet's front face (the drawer's pull "
-                "direction)",
-                "z_axis": "vertical, pointing up",
-            },
             Role.FIXED,
-        )
-        notes = (
-            "The handle is low (about 0.14 m above the table) and close to the robot: the "
-            "gripper reaches it pointing down, not horizontally.",
-        )
-        return SceneDescription(self.task_id, self.instruction, (drawer, cabinet), notes)
+            keypoints={
+                "centroid": Part("centre of the cabinet's base on the table"),
+                "handle_opened": Part(
+                    "where the drawer's handle is once the drawer is pulled open by "
+                    f"{OPEN_DISTANCE + OPEN_MARGIN:.2f} m",
+                    "handle_opened",
+                ),
+            },
+            axes={
+                "front_axis": Part(
+                    "horizontal, out of the cabinet's front face (the drawer's pull direction)",
+                    "pull_direction",
+                ),
+                "z_axis": Part("vertical, pointing up", Z_AXIS),
+            },
+            actor="cabinet",
+        ),
+    )
+    scene_notes = (
+        "The handle is low (about 0.14 m above the table) and close to the robot: the "
+        "gripper reaches it pointing down, not horizontally.",
+    )
+    grasp_info_keys = {"Drawer": "is_drawer_grasped"}
 
     def profile(self) -> TaskProfile:
         # The open fingers come down onto the bar from 10 cm above its centre (clear of its top
@@ -373,22 +383,6 @@ class OpenDrawerAdapter(TaskAdapter):
         return {
             k: torch.tensor(v, dtype=torch.float32, device=env.device).expand(n, 3)
             for k, v in values.items()
-        }
-
-    def frames(self, state: TaskState) -> ObjectFrames:
-        pull = state["pull_direction"]
-        up = (0.0, 0.0, 1.0)
-        return {
-            "Drawer": self.object_frame(
-                state.object_pose("Drawer"),
-                {"handle": state["handle_offset"]},
-                {"pull_axis": pull, "handle_axis": up},
-            ),
-            "Cabinet": self.object_frame(
-                state.object_pose("Cabinet"),
-                {"centroid": (0.0, 0.0, 0.0), "handle_opened": state["handle_opened"]},
-                {"front_axis": pull, "z_axis": up},
-            ),
         }
 
     def plan_data(self) -> dict[str, Any]:

@@ -16,6 +16,7 @@ class, its adapter and its plan.
 from __future__ import annotations
 
 import math
+from collections.abc import Callable
 from typing import Any
 
 import sapien
@@ -30,8 +31,9 @@ from mani_skill.utils.structs.pose import Pose
 from lgrl.envs import register_adapter
 from lgrl.envs.adapters import TaskAdapter
 from lgrl.envs.profile import TaskProfile, profile_with
-from lgrl.envs.scene import ObjectFrames, Role, SceneDescription, SceneObject
+from lgrl.envs.scene import Role
 from lgrl.envs.state import TaskState
+from lgrl.envs.task_object import X_AXIS, Y_AXIS, Z_AXIS, Part, TaskObject, local_point
 from lgrl.geometry import yaw_to_quat
 from lgrl.planning.schemas import LGRL_REFERENCE_PROVENANCE
 from lgrl.residual.rewards import RewardConfig
@@ -271,6 +273,85 @@ class PutBoxInCupboardEnv(TableTopTask):
         return reward
 
 
+#: Where fingers closing around the box's top end hold it: this far below its top face (m).
+_UPPER_PART_DEPTH = 0.04
+#: A box set down this far above the shelf's surface does not scrape it (m).
+_SHELF_CLEARANCE = 0.005
+
+
+def _box_point(below_top: float | None) -> Callable[[TaskState], torch.Tensor]:
+    """A point on the box's long axis ``below_top`` metres below its top face (None: the centre of
+    its bottom face)."""
+
+    def offset(state: TaskState) -> torch.Tensor:
+        hz = state["box_half_size"][:, 2:3]
+        return local_point(z=-hz if below_top is None else hz - below_top)
+
+    return offset
+
+
+def _compartment_centre(state: TaskState) -> torch.Tensor:
+    return local_point(z=state["cupboard_size"][:, 2:3] / 2)
+
+
+def _compartment_opening(state: TaskState) -> torch.Tensor:
+    size = state["cupboard_size"]
+    return local_point(x=-size[:, 0:1] / 2, z=size[:, 2:3] / 2)
+
+
+# The tilt limit and the penalties are deliberately not mentioned: the planner is not told the
+# constraints the residual learns from its penalties (external_reward).
+BOX = TaskObject(
+    "Box",
+    "a tall food box (4 cm deep, 6 cm wide, 14 cm high) standing upright on the table",
+    Role.GRASPABLE,
+    keypoints={
+        "centroid": Part("centre of the box"),
+        "top": Part("centre of the box's top face", _box_point(0.0)),
+        "upper_part": Part(
+            "a point on the box's long axis 4 cm below its top face, where fingers closing around "
+            "the top end of the box hold it",
+            _box_point(_UPPER_PART_DEPTH),
+        ),
+        "bottom": Part("centre of the box's bottom face", _box_point(None)),
+    },
+    axes={
+        "height_axis": Part(
+            "the box's long axis, from its bottom to its top (up while it stands)", Z_AXIS
+        ),
+        "width_axis": Part("horizontal while it stands, along its 6 cm width", Y_AXIS),
+        "depth_axis": Part(
+            "horizontal while it stands, along its 4 cm depth: the normal of its two wide faces, "
+            "one of which faces the cupboard",
+            X_AXIS,
+        ),
+    },
+    actor="box",
+)
+CUPBOARD = TaskObject(
+    "Cupboard",
+    "a cupboard fixed on the table, with a shelf compartment whose opening faces the robot",
+    Role.FIXED,
+    keypoints={
+        "shelf": Part(
+            "centre of the shelf's surface inside the compartment", (0.0, 0.0, _SHELF_CLEARANCE)
+        ),
+        "inside": Part("centre of the compartment (halfway up the opening)", _compartment_centre),
+        "opening": Part(
+            "centre of the compartment's opening (its front face)", _compartment_opening
+        ),
+    },
+    axes={
+        "insertion_axis": Part(
+            "horizontal, from the opening into the cupboard (away from the robot)", X_AXIS
+        ),
+        "vertical_axis": Part("the cupboard's vertical axis, pointing up", Z_AXIS),
+        "width_axis": Part("horizontal, along the opening's width (side to side)", Y_AXIS),
+    },
+    actor="cupboard",
+)
+
+
 @register_adapter
 class PutBoxInCupboardAdapter(TaskAdapter):
     """Box (graspable) and Cupboard (fixed); the plan offers 2 grasps x 2 placements."""
@@ -279,53 +360,11 @@ class PutBoxInCupboardAdapter(TaskAdapter):
     maniskill_id = TASK_ID
     instruction = INSTRUCTION
     default_episode_steps = EPISODE_STEPS
-    object_attributes = {"Box": "box", "Cupboard": "cupboard"}
+    objects = (BOX, CUPBOARD)
     grasp_info_keys = {"Box": "is_box_grasped"}
     #: Penalties (per control step) of the external reward.
     tilt_penalty = 2.0
     contact_penalty = 1.0
-
-    def scene(self) -> SceneDescription:
-        # The tilt limit and the penalties are deliberately not mentioned: the planner is not told
-        # the constraints the residual learns from its penalties (external_reward).
-        box = SceneObject(
-            "Box",
-            "a tall food box (4 cm deep, 6 cm wide, 14 cm high) standing upright on the table",
-            {
-                "centroid": "centre of the box",
-                "top": "centre of the box's top face",
-                "upper_part": (
-                    "a point on the box's long axis 4 cm below its top face, where fingers "
-                    "closing around the top end of the box hold it"
-                ),
-                "bottom": "centre of the box's bottom face",
-            },
-            {
-                "height_axis": "the box's long axis, from its bottom to its top (up while it stands)",
-                "width_axis": "horizontal while it stands, along its 6 cm width",
-                "depth_axis": (
-                    "horizontal while it stands, along its 4 cm depth: the normal of its two "
-                    "wide faces, one of which faces the cupboard"
-                ),
-            },
-            Role.GRASPABLE,
-        )
-        cupboard = SceneObject(
-            "Cupboard",
-            "a cupboard fixed on the table, with a shelf compartment whose opening faces the robot",
-            {
-                "shelf": "centre of the shelf's surface inside the compartment",
-                "inside": "centre of the compartment (halfway up the opening)",
-                "opening": "centre of the compartment's opening (its front face)",
-            },
-            {
-                "insertion_axis": "horizontal, from the opening into the cupboard (away from the robot)",
-                "vertical_axis": "the cupboard's vertical axis, pointing up",
-                "width_axis": "horizontal, along the opening's width (side to side)",
-            },
-            Role.FIXED,
-        )
-        return SceneDescription(self.task_id, self.instruction, (box, cupboard))
 
     #: evaluate() measures both every step (a contact query per robot link): read, not redone.
     extra_info_keys = {"box_tilt": "box_tilt", "robot_cupboard_contact": "robot_cupboard_contact"}
@@ -366,43 +405,6 @@ class PutBoxInCupboardAdapter(TaskAdapter):
             "tilt_limit": torch.full((n, 1), float(env.tilt_limit), device=device),
         }
 
-    def frames(self, state: TaskState) -> ObjectFrames:
-        half = state["box_half_size"]
-        size = state["cupboard_size"]
-        zeros = torch.zeros_like(half[:, :1])
-        hz = half[:, 2:3]
-        depth, height = size[:, 0:1], size[:, 2:3]
-        return {
-            "Box": self.object_frame(
-                state.object_pose("Box"),
-                {
-                    "centroid": (0.0, 0.0, 0.0),
-                    "top": torch.cat([zeros, zeros, hz], dim=-1),
-                    "upper_part": torch.cat([zeros, zeros, hz - _UPPER_PART_DEPTH], dim=-1),
-                    "bottom": torch.cat([zeros, zeros, -hz], dim=-1),
-                },
-                {
-                    "height_axis": (0.0, 0.0, 1.0),
-                    "width_axis": (0.0, 1.0, 0.0),
-                    "depth_axis": (1.0, 0.0, 0.0),
-                },
-            ),
-            "Cupboard": self.object_frame(
-                state.object_pose("Cupboard"),
-                {
-                    # 5 mm above the surface: a box set down here does not scrape the shelf.
-                    "shelf": (0.0, 0.0, _SHELF_CLEARANCE),
-                    "inside": torch.cat([zeros, zeros, height / 2], dim=-1),
-                    "opening": torch.cat([-depth / 2, zeros, height / 2], dim=-1),
-                },
-                {
-                    "insertion_axis": (1.0, 0.0, 0.0),
-                    "vertical_axis": (0.0, 0.0, 1.0),
-                    "width_axis": (0.0, 1.0, 0.0),
-                },
-            ),
-        }
-
     def external_reward(self, state: TaskState) -> torch.Tensor:
         """Penalties the planner is not told about: the box tilted beyond the task's limit, and
         any robot link touching the cupboard."""
@@ -413,9 +415,6 @@ class PutBoxInCupboardAdapter(TaskAdapter):
     def plan_data(self) -> dict[str, Any]:
         return PLAN
 
-
-_UPPER_PART_DEPTH = 0.04
-_SHELF_CLEARANCE = 0.005
 
 #: Pick and transport alternatives, by index in PLAN (for tests and evaluation scripts).
 SIDE_GRASP, TOP_GRASP = 0, 1

@@ -25,8 +25,9 @@ from mani_skill.utils.structs.pose import Pose
 from lgrl.envs import register_adapter
 from lgrl.envs.adapters import TaskAdapter
 from lgrl.envs.profile import TaskProfile
-from lgrl.envs.scene import ObjectFrames, Role, SceneDescription, SceneObject
+from lgrl.envs.scene import Role
 from lgrl.envs.state import TaskState
+from lgrl.envs.task_object import X_AXIS, Z_AXIS, Part, TaskObject, local_point
 from lgrl.geometry import yaw_to_quat
 from lgrl.planning.schemas import LGRL_REFERENCE_PROVENANCE
 from lgrl.tasks.base import TableTopTask
@@ -232,6 +233,51 @@ class TakeLidOffSaucepanEnv(TableTopTask):
         return reward
 
 
+#: The saucepan's "above" keypoint: this far above the centre of its rim (m).
+_ABOVE_RIM = 0.12
+
+
+def _rim(state: TaskState) -> torch.Tensor:
+    return local_point(z=state["pan_height"])
+
+
+def _above_rim(state: TaskState) -> torch.Tensor:
+    return local_point(z=state["pan_height"] + _ABOVE_RIM)
+
+
+LID = TaskObject(
+    "Lid",
+    "a flat round lid resting on the saucepan's rim, with a small cylindrical knob on top",
+    Role.GRASPABLE,
+    keypoints={
+        "centroid": Part("centre of the lid's disc"),
+        "knob": Part(
+            "centre of the knob on top of the lid", lambda s: local_point(z=s["knob_offset_z"])
+        ),
+    },
+    axes={
+        "z_axis": Part("the lid's normal, pointing up while it rests on the pan", Z_AXIS),
+        "x_axis": Part("a horizontal axis in the lid's plane", X_AXIS),
+    },
+    actor="lid",
+)
+SAUCEPAN = TaskObject(
+    "Saucepan",
+    "a saucepan fixed on the table, with a side handle; the lid covers its opening",
+    Role.FIXED,
+    keypoints={
+        "centroid": Part("centre of the pot's base on the table"),
+        "rim": Part("centre of the pot's opening, at the rim", _rim),
+        "above": Part("a point 12 cm above the centre of the rim, clear of the pot", _above_rim),
+    },
+    axes={
+        "z_axis": Part("the pot's vertical axis, pointing up", Z_AXIS),
+        "handle_axis": Part("horizontal, from the pot's centre towards its handle", X_AXIS),
+    },
+    actor="saucepan",
+)
+
+
 @register_adapter
 class TakeLidOffSaucepanAdapter(TaskAdapter):
     """Lid (graspable, by its knob) and Saucepan (fixed); the plan lifts the lid above the pan."""
@@ -240,38 +286,8 @@ class TakeLidOffSaucepanAdapter(TaskAdapter):
     maniskill_id = TASK_ID
     instruction = INSTRUCTION
     default_episode_steps = EPISODE_STEPS
-    object_attributes = {"Lid": "lid", "Saucepan": "saucepan"}
+    objects = (LID, SAUCEPAN)
     grasp_info_keys = {"Lid": "is_lid_grasped"}
-
-    def scene(self) -> SceneDescription:
-        lid = SceneObject(
-            "Lid",
-            "a flat round lid resting on the saucepan's rim, with a small cylindrical knob on top",
-            {
-                "centroid": "centre of the lid's disc",
-                "knob": "centre of the knob on top of the lid",
-            },
-            {
-                "z_axis": "the lid's normal, pointing up while it rests on the pan",
-                "x_axis": "a horizontal axis in the lid's plane",
-            },
-            Role.GRASPABLE,
-        )
-        pan = SceneObject(
-            "Saucepan",
-            "a saucepan fixed on the table, with a side handle; the lid covers its opening",
-            {
-                "centroid": "centre of the pot's base on the table",
-                "rim": "centre of the pot's opening, at the rim",
-                "above": "a point 12 cm above the centre of the rim, clear of the pot",
-            },
-            {
-                "z_axis": "the pot's vertical axis, pointing up",
-                "handle_axis": "horizontal, from the pot's centre towards its handle",
-            },
-            Role.FIXED,
-        )
-        return SceneDescription(self.task_id, self.instruction, (lid, pan))
 
     def profile(self) -> TaskProfile:
         return TaskProfile(episode_steps=EPISODE_STEPS)  # lgrl keeps ManiSkill's length here
@@ -286,29 +302,9 @@ class TakeLidOffSaucepanAdapter(TaskAdapter):
             "pan_height": torch.full((n, 1), float(env.pan_height), device=env.device),
         }
 
-    def frames(self, state: TaskState) -> ObjectFrames:
-        zeros = torch.zeros_like(state["pan_height"])
-        knob = torch.cat([zeros, zeros, state["knob_offset_z"]], dim=-1)
-        rim = torch.cat([zeros, zeros, state["pan_height"]], dim=-1)
-        up = {"z_axis": (0.0, 0.0, 1.0)}
-        return {
-            "Lid": self.object_frame(
-                state.object_pose("Lid"),
-                {"centroid": (0.0, 0.0, 0.0), "knob": knob},
-                {**up, "x_axis": (1.0, 0.0, 0.0)},
-            ),
-            "Saucepan": self.object_frame(
-                state.object_pose("Saucepan"),
-                {"centroid": (0.0, 0.0, 0.0), "rim": rim, "above": rim + _ABOVE_RIM},
-                {**up, "handle_axis": (1.0, 0.0, 0.0)},
-            ),
-        }
-
     def plan_data(self) -> dict[str, Any]:
         return PLAN
 
-
-_ABOVE_RIM = torch.tensor([0.0, 0.0, 0.12])
 
 #: The shipped plan: authored by the lgrl developers from the scene above, not LLM output.
 PLAN: dict[str, Any] = {

@@ -13,6 +13,7 @@ task file is (see ``docs/adding-a-task.md``): the ManiSkill env class, its adapt
 from __future__ import annotations
 
 import math
+from collections.abc import Callable
 from typing import Any
 
 import numpy as np
@@ -28,8 +29,9 @@ from mani_skill.utils.structs.pose import Pose
 from lgrl.envs import register_adapter
 from lgrl.envs.adapters import TaskAdapter
 from lgrl.envs.profile import TaskProfile, profile_with
-from lgrl.envs.scene import ObjectFrames, Role, SceneDescription, SceneObject
+from lgrl.envs.scene import Role
 from lgrl.envs.state import TaskState
+from lgrl.envs.task_object import X_AXIS, Y_AXIS, Z_AXIS, Part, TaskObject, local_point
 from lgrl.geometry import normalize, quat_apply, quat_conjugate, yaw_to_quat
 from lgrl.planning.schemas import LGRL_REFERENCE_PROVENANCE
 from lgrl.tasks.base import TableTopTask
@@ -37,7 +39,7 @@ from lgrl.tasks.base import TableTopTask
 # SAPIEN cylinders lie along their local x-axis; this rotation (90 deg about y) stands them up.
 _X_TO_Z = sapien.Pose(q=[math.cos(math.pi / 4), 0.0, math.sin(math.pi / 4), 0.0])
 #: The Stand's ``above`` keypoint, over its opening (local frame).
-_ABOVE_OPENING = torch.tensor([0.0, 0.0, 0.06])
+_ABOVE_OPENING = 0.06
 #: Tilt of the Stand's ``side_approach`` below the horizontal. Pointing down a little makes its
 #: sign unambiguous (a pick keeps the sign of a named z-axis closest to the TCP's current z, which
 #: points down at the start: a level axis would be flipped by noise) and 25 degrees keep the
@@ -273,6 +275,74 @@ class TakeUmbrellaOutOfUmbrellaStandEnv(TableTopTask):
         return reward
 
 
+def _along_umbrella(column: int) -> Callable[[TaskState], torch.Tensor]:
+    """A point on the shaft at the height ``umbrella_dims[:, column]`` above the tip."""
+    return lambda state: local_point(z=state["umbrella_dims"][:, column : column + 1])
+
+
+def _side_approach(state: TaskState) -> torch.Tensor:
+    """A world direction (robot -> stand, tilted down) expressed in the stand's frame."""
+    stand_pose = state.object_pose("Stand")
+    towards = stand_pose[:, :3] - state["robot_base"].to(stand_pose)
+    horizontal = normalize(towards[:, :2]) * math.cos(_SIDE_TILT)
+    down = torch.full_like(towards[:, :1], -math.sin(_SIDE_TILT))
+    world = torch.cat([horizontal, down], dim=-1)
+    return quat_apply(quat_conjugate(stand_pose[:, 3:7]), world)
+
+
+UMBRELLA = TaskObject(
+    "Umbrella",
+    "a closed umbrella standing upright in the umbrella stand: a long thin shaft with the folded "
+    "canopy around its lower part and a straight cylindrical handle, 3 cm thick and 6 cm long, at "
+    "its top, sticking out of the stand",
+    Role.GRASPABLE,
+    keypoints={
+        "handle": Part("centre of the handle", _along_umbrella(2)),
+        "handle_top": Part(
+            "top end of the handle, the umbrella's highest point", _along_umbrella(0)
+        ),
+        "centroid": Part("middle of the umbrella, halfway along its shaft", _along_umbrella(3)),
+        "tip": Part("bottom end of the umbrella, resting on the stand's floor"),
+    },
+    axes={
+        "shaft_axis": Part(
+            "along the shaft from the tip to the handle (up while it stands)", Z_AXIS
+        ),
+        "handle_axis": Part("horizontal, across the handle", X_AXIS),
+        "cross_axis": Part("horizontal, across the handle, perpendicular to handle_axis", Y_AXIS),
+    },
+    actor="umbrella",
+)
+STAND = TaskObject(
+    "Stand",
+    "an umbrella stand fixed on the table: a square tube 10 cm tall and 5 cm wide inside, open at "
+    "the top",
+    Role.FIXED,
+    keypoints={
+        "centroid": Part("centre of the stand's base on the table"),
+        "opening": Part(
+            "centre of the stand's opening, at the top of the tube",
+            lambda s: local_point(z=s["stand_height"]),
+        ),
+        "above": Part(
+            "a point 6 cm above the centre of the opening, clear of the stand",
+            lambda s: local_point(z=s["stand_height"] + _ABOVE_OPENING),
+        ),
+    },
+    axes={
+        "z_axis": Part("the tube's vertical axis, pointing up", Z_AXIS),
+        "x_axis": Part("horizontal, normal to one of the tube's walls", X_AXIS),
+        "side_approach": Part(
+            "from the robot towards the stand, horizontal but tilted "
+            f"{_SIDE_TILT_DEG:g} degrees downwards: the direction in which a gripper reaches the "
+            "stand's contents from the robot's side",
+            _side_approach,
+        ),
+    },
+    actor="stand",
+)
+
+
 @register_adapter
 class TakeUmbrellaOutOfUmbrellaStandAdapter(TaskAdapter):
     """Umbrella (graspable, by its handle) and Stand (fixed); the plan lifts it out of the stand."""
@@ -281,47 +351,8 @@ class TakeUmbrellaOutOfUmbrellaStandAdapter(TaskAdapter):
     maniskill_id = TASK_ID
     instruction = INSTRUCTION
     default_episode_steps = EPISODE_STEPS
-    object_attributes = {"Umbrella": "umbrella", "Stand": "stand"}
+    objects = (UMBRELLA, STAND)
     grasp_info_keys = {"Umbrella": "is_umbrella_grasped"}
-
-    def scene(self) -> SceneDescription:
-        umbrella = SceneObject(
-            "Umbrella",
-            "a closed umbrella standing upright in the umbrella stand: a long thin shaft with "
-            "the folded canopy around its lower part and a straight cylindrical handle, 3 cm "
-            "thick and 6 cm long, at its top, sticking out of the stand",
-            {
-                "handle": "centre of the handle",
-                "handle_top": "top end of the handle, the umbrella's highest point",
-                "centroid": "middle of the umbrella, halfway along its shaft",
-                "tip": "bottom end of the umbrella, resting on the stand's floor",
-            },
-            {
-                "shaft_axis": "along the shaft from the tip to the handle (up while it stands)",
-                "handle_axis": "horizontal, across the handle",
-                "cross_axis": "horizontal, across the handle, perpendicular to handle_axis",
-            },
-            Role.GRASPABLE,
-        )
-        stand = SceneObject(
-            "Stand",
-            "an umbrella stand fixed on the table: a square tube 10 cm tall and 5 cm wide inside, "
-            "open at the top",
-            {
-                "centroid": "centre of the stand's base on the table",
-                "opening": "centre of the stand's opening, at the top of the tube",
-                "above": "a point 6 cm above the centre of the opening, clear of the stand",
-            },
-            {
-                "z_axis": "the tube's vertical axis, pointing up",
-                "x_axis": "horizontal, normal to one of the tube's walls",
-                "side_approach": "from the robot towards the stand, horizontal but tilted "
-                f"{_SIDE_TILT_DEG:g} degrees downwards: the direction in which a gripper reaches "
-                "the stand's contents from the robot's side",
-            },
-            Role.FIXED,
-        )
-        return SceneDescription(self.task_id, self.instruction, (umbrella, stand))
 
     def profile(self) -> TaskProfile:
         # The pick's retreat runs back along the approach: for a side grasp that would drag the
@@ -339,48 +370,6 @@ class TakeUmbrellaOutOfUmbrellaStandAdapter(TaskAdapter):
             "umbrella_dims": torch.tensor(dims, device=env.device).expand(n, 4).clone(),
             "stand_height": torch.full((n, 1), float(env.stand_height), device=env.device),
             "robot_base": env.agent.robot.pose.p.reshape(n, 3),
-        }
-
-    def frames(self, state: TaskState) -> ObjectFrames:
-        dims = state["umbrella_dims"]
-        zeros = torch.zeros_like(dims[:, :1])
-
-        def along(z: torch.Tensor) -> torch.Tensor:
-            return torch.cat([zeros, zeros, z], dim=-1)
-
-        opening = along(state["stand_height"])
-        stand_pose = state.object_pose("Stand")
-        stand = self.object_frame(
-            stand_pose,
-            {
-                "centroid": (0.0, 0.0, 0.0),
-                "opening": opening,
-                "above": opening + _ABOVE_OPENING.to(opening),
-            },
-            {"z_axis": (0.0, 0.0, 1.0), "x_axis": (1.0, 0.0, 0.0)},
-        )
-        # A world direction (robot -> stand, tilted down) expressed in the stand's frame.
-        towards = stand_pose[:, :3] - state["robot_base"].to(stand_pose)
-        horizontal = normalize(towards[:, :2]) * math.cos(_SIDE_TILT)
-        down = torch.full_like(towards[:, :1], -math.sin(_SIDE_TILT))
-        world = torch.cat([horizontal, down], dim=-1)
-        stand.axes["side_approach"] = quat_apply(quat_conjugate(stand_pose[:, 3:7]), world)
-        return {
-            "Umbrella": self.object_frame(
-                state.object_pose("Umbrella"),
-                {
-                    "handle": along(dims[:, 2:3]),
-                    "handle_top": along(dims[:, 0:1]),
-                    "centroid": along(dims[:, 3:4]),
-                    "tip": (0.0, 0.0, 0.0),
-                },
-                {
-                    "shaft_axis": (0.0, 0.0, 1.0),
-                    "handle_axis": (1.0, 0.0, 0.0),
-                    "cross_axis": (0.0, 1.0, 0.0),
-                },
-            ),
-            "Stand": stand,
         }
 
     def plan_data(self) -> dict[str, Any]:

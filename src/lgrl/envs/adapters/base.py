@@ -1,16 +1,17 @@
 """Task adapters: the one place that knows a ManiSkill task's internals.
 
-An adapter names the task for planners (instruction + :class:`SceneDescription` with each object's
-role), reads its privileged state from the unwrapped ManiSkill env (batched, so one code path serves
-1 CPU env and thousands of GPU envs), turns that state into object frames with keypoints and axes,
-and gives the task's :class:`TaskProfile` (what is tuned per task) and its shipped plan.
+An adapter declares the task's objects once (:class:`~lgrl.envs.task_object.TaskObject`: role,
+description, keypoints and axes with their words and local offsets), from which both what planners
+read (instruction + :class:`SceneDescription`) and the batched object frames are derived; it reads
+the privileged state from the unwrapped ManiSkill env (batched, so one code path serves 1 CPU env
+and thousands of GPU envs), and gives the task's :class:`TaskProfile` (what is tuned per task) and
+its shipped plan.
 """
 
 from __future__ import annotations
 
 import json
 from abc import ABC, abstractmethod
-from collections.abc import Mapping
 from functools import cached_property
 from importlib.resources import files
 from typing import Any, ClassVar
@@ -18,13 +19,15 @@ from typing import Any, ClassVar
 import torch
 
 from lgrl.envs.profile import TaskProfile
-from lgrl.envs.scene import ObjectFrame, ObjectFrames, SceneDescription
+from lgrl.envs.scene import ObjectFrames, SceneDescription
 from lgrl.envs.state import StateLayout, TaskState
+from lgrl.envs.task_object import TaskObject
 from lgrl.robot import PANDA, RobotDescription
 
 
 class TaskAdapter(ABC):
-    """Base class; subclasses set the class attributes and implement the three abstract methods."""
+    """Base class; subclasses set the class attributes (``objects`` among them) and implement the
+    abstract methods."""
 
     task_id: ClassVar[str]
     maniskill_id: ClassVar[str]
@@ -33,9 +36,10 @@ class TaskAdapter(ABC):
     default_episode_steps: ClassVar[int]
     #: The robot (joints, TCP, gripper values, action layout).
     robot: ClassVar[RobotDescription] = PANDA
-    #: Object names as planners see them -> attribute of the ManiSkill env holding the actor.
-    #: Objects without a body (goal markers) are absent: their frames come from ``read_extra``.
-    object_attributes: ClassVar[dict[str, str]]
+    #: Every object a plan may name, declared once (its words and its geometry together).
+    objects: ClassVar[tuple[TaskObject, ...]]
+    #: Sentences planners read after the objects (what the scene's words alone do not say).
+    scene_notes: ClassVar[tuple[str, ...]] = ()
     #: Graspable objects (by scene role) -> key of ManiSkill's evaluate() info that already holds
     #: their grasp flag; the others are computed with ``agent.is_grasping``. Reusing the flag
     #: halves the cost of reading the state.
@@ -52,9 +56,16 @@ class TaskAdapter(ABC):
     #: their many parallel envs already each draw their own scene.
     cpu_reconfiguration_freq: ClassVar[int] = 0
 
-    @abstractmethod
     def scene(self) -> SceneDescription:
         """Objects with their roles, keypoints and axes the planners may reference."""
+        objects = tuple(o.scene_object() for o in self.objects)
+        return SceneDescription(self.task_id, self.instruction, objects, self.scene_notes)
+
+    @cached_property
+    def object_attributes(self) -> dict[str, str]:
+        """Objects with a body -> the ManiSkill env's attribute holding it (its pose is read into
+        the task state every step)."""
+        return {o.name: o.actor for o in self.objects if o.actor is not None}
 
     @abstractmethod
     def profile(self) -> TaskProfile:
@@ -94,9 +105,9 @@ class TaskAdapter(ABC):
         """Read :meth:`extra_fields` from the unwrapped ManiSkill env, each (N, *shape), but
         those of :attr:`extra_info_keys` (the step's info has them)."""
 
-    @abstractmethod
     def frames(self, state: TaskState) -> ObjectFrames:
         """Batched object frames with local keypoints and axes, from a state."""
+        return {o.name: o.frame(state) for o in self.objects}
 
     def layout(self) -> StateLayout:
         fields: list[tuple[str, tuple[int, ...]]] = [
@@ -142,23 +153,3 @@ class TaskAdapter(ABC):
         extra.update({name: info[key] for name, key in self.extra_info_keys.items()})
         values.update({k: column(v) for k, v in extra.items()})
         return TaskState(values)
-
-    def object_frame(
-        self,
-        pose: torch.Tensor,
-        keypoints: Mapping[str, torch.Tensor | tuple[float, float, float]],
-        axes: Mapping[str, torch.Tensor | tuple[float, float, float]],
-    ) -> ObjectFrame:
-        """Build a frame, broadcasting constant local offsets/axes over the env dimension
-        (per-env ones are (N, 3) tensors; axes are unit vectors in the object's frame)."""
-        n = pose.shape[0]
-
-        def batched(v: torch.Tensor | tuple[float, float, float]) -> torch.Tensor:
-            t = torch.as_tensor(v, dtype=pose.dtype, device=pose.device)
-            return t.expand(n, 3) if t.dim() == 1 else t
-
-        return ObjectFrame(
-            pose=pose,
-            keypoints={k: batched(v) for k, v in keypoints.items()},
-            axes={k: batched(v) for k, v in axes.items()},
-        )
