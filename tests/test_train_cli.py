@@ -130,6 +130,7 @@ def test_eval_per_episode_says_where_each_episode_ended(tmp_path: Path) -> None:
     assert [e["episode"] for e in episodes] == [0, 1] and summary["stalled"] == 2
     for e in episodes:
         assert not e["success"] and e["stalled"] and e["chosen"] == [0, 0]
+        assert e["unreachable_steps"] == 0  # pressed onto cube B: blocked, not out of reach
         assert e["length"] == summary["episode_steps"]
         assert e["ended_in"] == {
             "primitive": 1,

@@ -47,6 +47,9 @@ class RolloutResult:
     ended_in: list[tuple[int, int]] = field(default_factory=list)
     #: Per episode, whether it failed with the arm stalled (:data:`STALL_STEPS`).
     stalled: list[bool] = field(default_factory=list)
+    #: Per episode, its steps whose end-effector target had no IK solution (the arm could not
+    #: reach it; :mod:`lgrl.control.ik`).
+    unreachable_steps: list[int] = field(default_factory=list)
 
     @property
     def episodes(self) -> int:
@@ -63,6 +66,7 @@ class RolloutResult:
             "mean_return": float(np.mean(self.returns)) if self.returns else 0.0,
             "mean_length": float(np.mean(self.lengths)) if self.lengths else 0.0,
             "stalled": int(sum(self.stalled)),
+            "unreachable": int(sum(steps > 0 for steps in self.unreachable_steps)),
         }
 
     def episode_frames(self) -> list[tuple[int, list[NDArray[np.uint8]]]]:
@@ -124,6 +128,7 @@ def run_episodes(
     returns = torch.zeros(env.num_envs)
     lengths = torch.zeros(env.num_envs, dtype=torch.long)
     still = torch.zeros(env.num_envs, dtype=torch.long)  # steps in a row without TCP motion
+    unreachable = torch.zeros(env.num_envs, dtype=torch.long)
     while result.episodes < episodes:
         if record_frames:
             result.frames.append(env.render()[0])
@@ -132,6 +137,8 @@ def run_episodes(
         lengths += 1
         moved = (step.final_state.tcp_pose[:, :3] - state.tcp_pose[:, :3]).norm(dim=-1).cpu()
         still = torch.where(moved < STALL_SPEED, still + 1, 0)
+        if "ik_failed" in step.final_state:
+            unreachable += (step.final_state["ik_failed"].reshape(-1).cpu() > 0.5).long()
         ever_success = episode_success.step(step)
         for i in torch.nonzero(step.done.cpu()).reshape(-1).tolist():
             if result.episodes >= episodes:
@@ -148,11 +155,12 @@ def run_episodes(
                 unfinished = primitive < int(step.info["chosen"].shape[1])
             stopped = bool(still[i] >= STALL_STEPS) and unfinished
             result.stalled.append(stopped and not result.successes[-1])
+            result.unreachable_steps.append(int(unreachable[i]))
             if record_frames and i == 0:
                 result.frame_ends.append((result.episodes - 1, len(result.frames)))
             if on_episode:
                 on_episode(result)
         done = step.done.cpu()
-        returns[done], lengths[done], still[done] = 0.0, 0, 0
+        returns[done], lengths[done], still[done], unreachable[done] = 0.0, 0, 0, 0
         obs, state = step.obs, step.state
     return result

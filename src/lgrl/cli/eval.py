@@ -95,8 +95,9 @@ def register(
         metavar="FILE",
         help="also write one JSON line per episode to FILE (default: stdout, before the summary): "
         "its index after the reset --seed, success, length, return, the alternative each primitive "
-        "took, the primitive and phase it ended in, and whether it failed with the arm stalled "
-        "(the TCP still over the last steps of an unfinished plan: lgrl.rollout.STALL_STEPS)",
+        "took, the primitive and phase it ended in, whether it failed with the arm stalled "
+        "(the TCP still over the last steps of an unfinished plan: lgrl.rollout.STALL_STEPS), and "
+        "its steps whose end-effector target the arm's IK could not reach",
     )
     add_eval_options(p)
     p.set_defaults(func=run)
@@ -203,11 +204,16 @@ def _report(
     if args.json:
         print(json.dumps(summary))
         return 0
-    stalled = summary.get("stalled", 0)
+    stalled, unreachable = summary.get("stalled", 0), summary.get("unreachable", 0)
+    notes = []
+    if stalled:
+        notes.append(f"{stalled} failed with the arm stalled")
+    if unreachable:
+        notes.append(f"{unreachable} commanded end-effector targets out of the arm's reach")
     print(
         f"{args.task} ({args.policy}): success {summary['success_rate']:.2f} over "
         f"{summary['episodes']} episodes"
-        + (f"; {stalled} failed with the arm stalled (see --per-episode)" if stalled else "")
+        + (f"; {'; '.join(notes)} (see --per-episode)" if notes else "")
     )
     for row in summary.get("by_alternative", []):
         print(
@@ -253,6 +259,7 @@ def episode_lines(result: RolloutResult, plan: Plan | None, seed: int) -> list[d
             "length": result.lengths[k],
             "return": round(result.returns[k], 4),
             "stalled": result.stalled[k],
+            "unreachable_steps": result.unreachable_steps[k],
         }
         if plan is not None and result.choices:
             line["chosen"] = list(result.choices[k])

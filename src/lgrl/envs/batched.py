@@ -39,19 +39,28 @@ Backend = Literal["cpu", "gpu"]
 STATE_INFO_KEY = "lgrl_state"
 
 
-class _NoCudaRenderNotice(logging.Filter):
-    """Drop ManiSkill's per-env notice that it falls back from CUDA rendering on a CPU machine:
-    expected here, and printed once per worker it would bury real warnings."""
+class _ManiSkillLogFilter(logging.Filter):
+    """ManiSkill's logger, as lgrl shows it: each message once per process (ManiSkill repeats some
+    at every env it builds or every reconfiguration), and never its notice that it falls back from
+    CUDA rendering on a CPU machine (expected here, it would bury real warnings)."""
+
+    def __init__(self) -> None:
+        super().__init__()
+        self._seen: set[str] = set()
 
     def filter(self, record: logging.LogRecord) -> bool:
-        return "sapien_cuda" not in record.getMessage()
+        message = record.getMessage()
+        if "sapien_cuda" in message or message in self._seen:
+            return False
+        self._seen.add(message)
+        return True
 
 
 def quiet_maniskill_logs() -> None:
     from mani_skill.utils.logging_utils import logger  # its name has a trailing space
 
-    if not any(isinstance(f, _NoCudaRenderNotice) for f in logger.filters):
-        logger.addFilter(_NoCudaRenderNotice())
+    if not any(isinstance(f, _ManiSkillLogFilter) for f in logger.filters):
+        logger.addFilter(_ManiSkillLogFilter())
 
 
 @dataclass(frozen=True)

@@ -47,7 +47,9 @@ class TaskState(dict[str, torch.Tensor]):
     """Named (N, ...) tensors of one step's task state, with getters for the common entries.
 
     Keys: ``tcp_pose`` (N, 7), ``gripper_opening`` (N, 1) in metres between the fingers,
-    ``arm_qvel`` (N, 7) arm joint velocities, ``success`` (N, 1) as 0/1, and per object ``pose/<Object>`` (N, 7) and ``grasped/<Object>`` (N, 1),
+    ``arm_qvel`` (N, 7) arm joint velocities, ``success`` (N, 1) as 0/1, ``ik_failed`` (N, 1) as
+    0/1 (the last step's end-effector target had no IK solution: :mod:`lgrl.control.ik`), and per
+    object ``pose/<Object>`` (N, 7) and ``grasped/<Object>`` (N, 1),
     plus task-specific sizes (e.g. ``peg_half_size``).
     """
 

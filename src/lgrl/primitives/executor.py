@@ -20,6 +20,7 @@ from typing import Any
 
 import torch
 
+from lgrl.control.ik import ReachScale
 from lgrl.envs.adapters import TaskAdapter
 from lgrl.envs.state import TaskState
 from lgrl.planning.plan import Plan
@@ -92,6 +93,9 @@ class PlanExecutor:
         self._tables = self._phase_tables()
         #: Number of times step j has started in any env (for logging).
         self.starts = torch.zeros(self.num_primitives, dtype=torch.long)
+        #: Per env, the fraction of the commanded arm step sent (shrunk where the arm's IK
+        #: fails; ``lgrl.rollout`` counts those steps per episode).
+        self.reach = ReachScale(n, d)
 
     # ------------------------------------------------------------------ public API
     @property
@@ -114,6 +118,7 @@ class PlanExecutor:
             return
         self.primitive[idx] = 0
         self.chosen[idx] = 0
+        self.reach.reset(idx)
         self._start_steps(idx, state)
         self._refresh_targets()
 
@@ -148,7 +153,16 @@ class PlanExecutor:
             error=None if changed else ctx.error,
         )
         self.phase_steps += 1
-        return action
+        return self._shrink_where_unreachable(action, state)
+
+    def _shrink_where_unreachable(self, action: torch.Tensor, state: TaskState) -> torch.Tensor:
+        """Near the edge of the arm's reach a full step's IK can fail where a shorter one
+        succeeds (:mod:`lgrl.control.ik`): the arm's step shrinks there (:class:`ReachScale`)."""
+        flag = state.get("ik_failed")
+        if flag is None:  # a state made without the simulator (tests)
+            return action
+        self.reach.update(flag.reshape(-1).to(self.device) > 0.5)
+        return self.reach.apply(action, self.robot)
 
     def scoring_gripper(self, j: int) -> float:
         """Gripper goal the critic sees when scoring step j's alternatives."""

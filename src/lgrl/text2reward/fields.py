@@ -34,7 +34,7 @@ Reader = Callable[[TaskState, ObjectFrames], torch.Tensor]
 RewardState = dict[str, dict[str, NDArray[np.float32]]]
 
 #: Entries of every task state that the abstraction's fixed groups already cover, or that it hides.
-_COVERED = ("tcp_pose", "gripper_opening", "arm_qvel", "success")
+_COVERED = ("tcp_pose", "gripper_opening", "arm_qvel", "success", "ik_failed")
 #: Names of the reward state's fixed groups; scene objects with the same name get a suffix.
 ROBOT_GROUP, TASK_GROUP = "robot", "task"
 _RESERVED_CLASSES = frozenset({"Robot", "Task", "Env", "Array"})

@@ -18,6 +18,7 @@ from typing import Any, ClassVar
 
 import torch
 
+from lgrl.control.ik import ik_failed
 from lgrl.envs.profile import TaskProfile
 from lgrl.envs.scene import ObjectFrames, SceneDescription
 from lgrl.envs.state import StateLayout, TaskState
@@ -115,6 +116,7 @@ class TaskAdapter(ABC):
             ("gripper_opening", (1,)),
             ("arm_qvel", (self.robot.arm_joints,)),
             ("success", (1,)),
+            ("ik_failed", (1,)),
         ]
         fields += [(f"pose/{name}", (7,)) for name in self.object_attributes]
         fields += [(f"grasped/{name}", (1,)) for name in self.graspable]
@@ -140,6 +142,7 @@ class TaskAdapter(ABC):
             "gripper_opening": column(qpos[:, -robot.finger_joints :].sum(-1)),
             "arm_qvel": column(env.agent.robot.get_qvel()[:, : robot.arm_joints]),
             "success": column(info["success"]),
+            "ik_failed": column(ik_failed(env)),
         }
         for name, attr in self.object_attributes.items():
             values[f"pose/{name}"] = getattr(env, attr).pose.raw_pose.to(torch.float32)
