@@ -24,6 +24,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import shutil
 import time
 from dataclasses import replace
 from pathlib import Path
@@ -97,6 +98,13 @@ def train_row(
     kept = recorded_result(cfg, out.name, recorded, accept_older)
     if kept is not None:
         return kept
+    if out.exists():
+        # An unfinished row starts over (its crops buffer was not saved, and a refilled one
+        # would change its curve); what it had is kept beside it, not deleted.
+        aside = out.with_name(out.name + ".unfinished")
+        shutil.rmtree(aside, ignore_errors=True)
+        out.rename(aside)
+        print(f"{out}: unfinished, starts over (the old run is in {aside})")
     started = time.perf_counter()
     trainer = ExplorllmTrainer(cfg, out)
     try:

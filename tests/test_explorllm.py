@@ -259,6 +259,13 @@ def test_train_resume_and_eval_a_tiny_run(tmp_path) -> None:
     assert rows[0].startswith("step,success_rate,low_level_error_rate")
     assert [r.split(",")[0] for r in rows[1:]] == ["0", "5", "10"]
     assert "train_return" in rows[0] and "train_return_mean" in result
+    assert any((out / "tb").iterdir())  # the same run-directory layout as every method
+    # A run is never overwritten: training into it again without --resume is refused.
+    again = run_lgrl(
+        "train", "PlaceLetterInBowl-v1", *common, "--steps", "10", "--warmup-steps", "4",
+        "--out", str(out), timeout=600,
+    )  # fmt: skip
+    assert again.returncode == 2 and "already holds a run" in again.stderr
     proc = run_lgrl(
         "train", "PlaceLetterInBowl-v1", "--method", "explorllm", "--resume", "--steps", "12",
         "--out", str(out), "--json", timeout=600,
@@ -266,6 +273,7 @@ def test_train_resume_and_eval_a_tiny_run(tmp_path) -> None:
     assert proc.returncode == 0, proc.stderr[-2000:]
     resumed = json.loads(proc.stdout.strip().splitlines()[-1])
     assert resumed["steps"] == 12 and resumed["resumed_at"] == 10
+    assert len(json.loads((out / "provenance.json").read_text())) == 2  # the start and the resume
     proc = run_lgrl(
         "eval", "PlaceLetterInBowl-v1", "--policy", str(out), "--episodes", "2", "--json",
         "--split", "heldout", timeout=600,

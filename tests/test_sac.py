@@ -107,15 +107,20 @@ def test_actions_in_range_and_zero_mean_residual_at_init() -> None:
 
 
 def test_squashed_log_prob_is_the_change_of_variables() -> None:
+    torch.manual_seed(0)  # the actor's initialisation and the observations
     actor = SquashedGaussianActor(OBS, ACT, (16,), "tanh", zero_init_mean=False)
     obs = torch.randn(512, OBS)
     generator = torch.Generator().manual_seed(0)
     action, logp = actor.sample(obs, generator)
     mean, log_std = actor(obs)
+    # Inverting tanh from a float32 action loses the pre-squash value where |a| rounds near 1:
+    # compare the samples whose every component is invertible.
+    invertible = (action.abs() < 0.999).all(dim=-1)
+    assert int(invertible.sum()) > 400
     u = torch.atanh(action.double())
     normal = torch.distributions.Normal(mean.double(), log_std.double().exp())
     expected = (normal.log_prob(u) - torch.log1p(-action.double().square())).sum(-1)
-    assert torch.allclose(logp.double(), expected, atol=1e-3)
+    assert torch.allclose(logp.double()[invertible], expected[invertible], atol=1e-3)
     assert bool(((log_std >= LOG_STD_MIN) & (log_std <= LOG_STD_MAX)).all())
 
 

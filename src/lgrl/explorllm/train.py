@@ -7,8 +7,10 @@ way, so SAC learns off-policy from the code's good actions. ``epsilon=0`` is pla
 Evaluation (fixed seeds, deterministic actor) reports success and the low-level error rate
 (picks that attached nothing, per pick), the columns of the paper's Table I.
 
-The run directory holds config.json, metrics.csv, result.json, plots/success.png and
-checkpoints/last.pt (networks, optimisers, counters; written atomically at every evaluation).
+The run directory is every method's (:class:`lgrl.train.rundir.RunDir`): config.json,
+provenance.json (the code of each start and resume), metrics.csv, TensorBoard events in tb/,
+result.json, plots/success.png and checkpoints/last.pt (networks, optimisers, counters and the
+exploration draws' generator; written atomically at every evaluation).
 ``resume`` continues from it with a fresh replay buffer, refilled for ``learning_starts``
 steps before learning goes on (the buffer of image crops is GBs, too big to checkpoint often).
 """
@@ -24,6 +26,7 @@ from typing import Any
 import gymnasium as gym
 import numpy as np
 import torch
+from torch.utils.tensorboard import SummaryWriter
 from tqdm import tqdm
 
 from lgrl.errors import InvalidOptionError
@@ -39,8 +42,10 @@ from lgrl.explorllm.observe import ObservationBuilder, Perceived
 from lgrl.explorllm.tasks import TABLETOP_TASKS
 from lgrl.fileio import atomic_torch_save
 from lgrl.report.plots import plot_success
+from lgrl.rl.off_policy import earn_credit, spend_credit
 from lgrl.rl.seeding import EVAL_SEED_BASE, SHOWCASE_SEED_BASE
 from lgrl.train.rundir import RunDir
+from lgrl.train.scalars import log_eval_row
 
 #: An action source: perception -> (discrete (B,), residual (B, 2), code errors (B,) bool).
 Actor = Callable[[Perceived], tuple[torch.Tensor, torch.Tensor, torch.Tensor]]
@@ -228,6 +233,10 @@ class ExplorllmTrainer:
         cfg.check()
         self.cfg = cfg
         self.run = RunDir(out)
+        # The run directory's rules are every method's: a run is never overwritten, and each
+        # start or resume records its code version (provenance.json).
+        self.run.start(asdict(cfg), resume)
+        self.writer = SummaryWriter(str(self.run.tensorboard))
         self.env = make_tabletop(cfg.task, cfg.layout, cfg.split)
         self.builder = ObservationBuilder(
             self.env.unwrapped, cfg.crop_radius, cfg.crop_pixels, seed=cfg.seed
@@ -253,11 +262,10 @@ class ExplorllmTrainer:
             state = self.run.load_checkpoint()
             self.agent.load_state_dict(state["agent"])
             self.step = int(state["step"])
+            if "rng" in state:  # checkpoints written before it was kept lack it
+                self.rng.bit_generator.state = state["rng"]
             self.resumed_at = self.step
             self.rows = self.run.read_metrics()
-        else:
-            self.run.root.mkdir(parents=True, exist_ok=True)
-            self.run.write_json(self.run.config, asdict(cfg))
         self.code, self.code_info = choose_code_policy(cfg, self.eval_env, self.eval_builder)
         self.code_result = run_episodes(
             self.eval_env,
@@ -279,14 +287,19 @@ class ExplorllmTrainer:
 
     def _checkpoint(self) -> None:
         atomic_torch_save(
-            self.run.checkpoint, {"agent": self.agent.state_dict(), "step": self.step}
+            self.run.checkpoint,
+            {
+                "agent": self.agent.state_dict(),
+                "step": self.step,
+                "rng": self.rng.bit_generator.state,
+            },
         )
 
     def train(self) -> dict[str, Any]:
         cfg = self.cfg
         obs, _ = self.env.reset(seed=cfg.seed)
         perceived = self.builder.perceive(obs)
-        debt, code_steps, code_errors, episode_return = 0.0, 0, 0, 0.0
+        credit, code_steps, code_errors, episode_return = 0.0, 0, 0, 0.0
         #: Training episodes finished since the last evaluation: (return, success).
         finished: list[tuple[float, bool]] = []
         started, first_step = time.perf_counter(), self.step
@@ -320,11 +333,11 @@ class ExplorllmTrainer:
             self.step += 1
             bar.update(1)
             metrics: dict[str, float] = {}
-            if self.agent.ready_to_update():
-                debt += cfg.updates_per_step
-                while debt >= 1.0:
-                    metrics = self.agent.update()
-                    debt -= 1.0
+            # The update-to-data accounting of every off-policy learner (lgrl.rl.off_policy).
+            credit = earn_credit(credit, 1, cfg.updates_per_step, self.agent.ready_to_update())
+            due, credit = spend_credit(credit)
+            for _ in range(due):
+                metrics = self.agent.update()
             if self.step % cfg.eval_every == 0 or self.step == cfg.total_steps:
                 extra = {
                     # The paper's Table II reports the training return (exploration included).
@@ -349,6 +362,8 @@ class ExplorllmTrainer:
         result = self.evaluate()
         self.rows.append({"step": self.step, **result.to_dict(), **(extra or {})})
         self.run.write_metrics(self.rows)
+        log_eval_row(self.writer, self.rows[-1])
+        self.writer.flush()
         self._checkpoint()
         plot_run(self.cfg, self.rows, self.code_result.success_rate, self.run.plots / "success.png")
         return result
@@ -388,6 +403,7 @@ class ExplorllmTrainer:
         return result
 
     def close(self) -> None:
+        self.writer.close()
         self.code.close()
         self.env.close()
         self.eval_env.close()

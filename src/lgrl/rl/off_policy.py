@@ -20,6 +20,19 @@ from lgrl.rl.buffers import ReplayBuffer
 _EPS = 1e-9  # keeps 0.1 * 10 transitions = 0.9999999 from losing an update to float rounding
 
 
+def earn_credit(credit: float, transitions: int, utd_ratio: float, warm: bool) -> float:
+    """The update credit after storing ``transitions`` more: ``utd_ratio`` each, once ``warm``
+    (the buffer holds enough to learn from)."""
+    return credit + utd_ratio * transitions if warm else credit
+
+
+def spend_credit(credit: float, at_least: int = 0) -> tuple[int, float]:
+    """(gradient steps due now, the credit left): one per whole credit, at least ``at_least``;
+    the fractional rest waits for the next call."""
+    steps = max(at_least, math.floor(credit + _EPS))
+    return steps, max(0.0, credit - steps)
+
+
 class ReplayConfig(Protocol):
     learning_starts: int
     utd_ratio: float
@@ -67,8 +80,8 @@ class OffPolicyAgent(Agent):
             self.obs_norm.update(obs)
         n = obs.shape[0]
         self.num_transitions += n
-        if len(self.buffer) >= self.config.learning_starts:
-            self._update_credit += self.config.utd_ratio * n
+        warm = len(self.buffer) >= self.config.learning_starts
+        self._update_credit = earn_credit(self._update_credit, n, self.config.utd_ratio, warm)
 
     def ready_to_update(self) -> bool:
         """True once ``learning_starts`` transitions are stored and a whole update is due."""
@@ -79,6 +92,5 @@ class OffPolicyAgent(Agent):
         """How many gradient steps this ``update`` call takes (at least 1); spends their credit."""
         if len(self.buffer) == 0:
             raise RuntimeError(f"{self.algo}.update() needs at least one observed transition")
-        steps = max(1, math.floor(self._update_credit + _EPS))
-        self._update_credit = max(0.0, self._update_credit - steps)
+        steps, self._update_credit = spend_credit(self._update_credit, at_least=1)
         return steps

@@ -13,11 +13,14 @@ from __future__ import annotations
 
 import csv
 import json
+import sys
 from pathlib import Path
 from typing import Any
 
 import torch
+from tqdm import tqdm
 
+from lgrl import provenance
 from lgrl.errors import LgrlError
 from lgrl.fileio import atomic_write_text
 
@@ -39,6 +42,34 @@ class RunDir:
     plots = property(lambda self: self.root / "plots")
     videos = property(lambda self: self.root / "videos")
     provenance = property(lambda self: self.root / "provenance.json")
+
+    def start(self, config: dict[str, Any], resume: bool) -> None:
+        """Begin a run here (write ``config``), or go on with the one here when ``resume``;
+        either way append this process's code version to provenance.json. A directory that
+        already holds a run is never overwritten: resuming is asked for, or another one chosen."""
+        if resume:
+            if not self.checkpoint.exists():
+                raise RunDirError(f"nothing to resume in {self.root}: {self.checkpoint} is missing")
+        elif self.checkpoint.exists() or self.result.exists():
+            raise RunDirError(
+                f"{self.root} already holds a run; pass --resume or choose another --out"
+            )
+        else:
+            self.root.mkdir(parents=True, exist_ok=True)
+            self.write_json(self.config, config)
+        self.record_provenance()
+
+    def record_provenance(self) -> None:
+        """Append this start's code version; warn when a resume runs other code than the start."""
+        records = self.read_json(self.provenance) if self.provenance.exists() else []
+        now = provenance.collect()
+        if records and records[0].get("git_commit") != now["git_commit"]:
+            tqdm.write(
+                f"warning: {self.root} was started with code {records[0].get('git_commit')} and "
+                f"resumes with {now['git_commit']}; provenance.json records both",
+                file=sys.stderr,
+            )
+        self.write_json(self.provenance, [*records, now])
 
     def write_json(self, path: Path, data: Any) -> None:
         atomic_write_text(path, json.dumps(data, indent=2, default=str) + "\n")

@@ -22,7 +22,6 @@ import torch
 from torch.utils.tensorboard import SummaryWriter
 from tqdm import tqdm
 
-from lgrl import provenance
 from lgrl.algorithms import get_algorithm
 from lgrl.envs.batched import BatchedEnv, StepResult, make_env
 from lgrl.envs.episode_success import EpisodeSuccess
@@ -48,7 +47,8 @@ from lgrl.selector import AffordanceSelector
 from lgrl.train.config import TrainConfig
 from lgrl.train.evaluate import evaluate, make_eval_env
 from lgrl.train.methods import RunContext, get_method
-from lgrl.train.rundir import RunDir, RunDirError
+from lgrl.train.rundir import RunDir
+from lgrl.train.scalars import log_eval_row
 
 
 def validate(config: TrainConfig) -> None:
@@ -125,37 +125,9 @@ class Trainer:
         self.method = get_method(self.config.method)
 
     # ------------------------------------------------------------------ setup
-    def _prepare_run_dir(self) -> None:
-        rd = self.run_dir
-        if self.resume:
-            if not rd.checkpoint.exists():
-                raise RunDirError(f"nothing to resume in {rd.root}: {rd.checkpoint} is missing")
-            self._record_provenance()
-            return
-        if rd.checkpoint.exists() or rd.result.exists():
-            raise RunDirError(
-                f"{rd.root} already holds a run; pass --resume or choose another --out"
-            )
-        rd.root.mkdir(parents=True, exist_ok=True)
-        rd.write_json(rd.config, self.config.to_dict())
-        self._record_provenance()
-
-    def _record_provenance(self) -> None:
-        """Append this start's code version; warn when a resume runs other code than the start."""
-        rd = self.run_dir
-        records = rd.read_json(rd.provenance) if rd.provenance.exists() else []
-        now = provenance.collect()
-        if records and records[0].get("git_commit") != now["git_commit"]:
-            tqdm.write(
-                f"warning: {rd.root} was started with code {records[0].get('git_commit')} and "
-                f"resumes with {now['git_commit']}; provenance.json records both",
-                file=sys.stderr,
-            )
-        rd.write_json(rd.provenance, [*records, now])
-
     def run(self) -> TrainResult:
         cfg = self.config
-        self._prepare_run_dir()
+        self.run_dir.start(self.config.to_dict(), self.resume)
         torch.set_num_threads(cfg.torch_threads)
         seed_everything(cfg.seed)
         plan = load_plan(plan_source(cfg.task, cfg.plan, cfg.plan_set), expected_task=cfg.task)
@@ -258,9 +230,7 @@ class Trainer:
                 final = progress.step >= cfg.total_steps
                 sps = (progress.step - start_step) / max(time.perf_counter() - start_wall, 1e-9)
                 row = self._evaluate(eval_env, agent, selector, progress, recent, sps, final)
-                for key, value in row.items():
-                    if key != "step":
-                        writer.add_scalar(key if "/" in key else f"eval/{key}", value, row["step"])
+                log_eval_row(writer, row)
                 bar.set_postfix(
                     eval=f"{row['success_rate']:.2f}",
                     llm_only=f"{progress.llm_only:.2f}",
