@@ -91,12 +91,12 @@ class TrainConfig:
 
         profile = get_adapter(self.task).profile()
         method = get_method(self.method)
-        get_algorithm(self.algo)
+        algorithm = get_algorithm(self.algo)  # an unknown --algo fails here, in one line
         method.check_algo(self.algo)
         residual = self.residual
         if residual is None and method.residual:
             residual = profile.residual
-            if not get_algorithm(self.algo).off_policy:
+            if not algorithm.off_policy:
                 residual = dataclasses.replace(residual, reward=on_policy_reward(residual.reward))
         discount = self.discount if self.discount is not None else profile.discount
         if discount is not None and not 0.0 < discount < 1.0:
@@ -111,7 +111,7 @@ class TrainConfig:
                 config = dataclasses.replace(config, gamma=discount)
             if self.normalize_obs is not None:
                 config = dataclasses.replace(config, normalize_obs=self.normalize_obs)
-            if utd is not None and not isinstance(config, PPOConfig):
+            if utd is not None and not isinstance(config, PPOConfig):  # PPO has no UTD ratio
                 config = dataclasses.replace(config, utd_ratio=utd)
             return config
 
