@@ -275,7 +275,10 @@ def test_the_table_reads_budgets_threshold_llm_only_and_throughput(
     ]
     text = bench.table.read_text()
     header = next(line for line in text.splitlines() if line.startswith("| method"))
-    assert "| 25 | 50 | 75 | 100 | best | steps to 0.2 | steps to 0.5 | steps to 0.8 |" in header
+    assert (
+        "| 25 | 50 | 75 | 100 | best | gain over LLM-only | steps to 0.2 | steps to 0.5 | "
+        "steps to 0.8 |"
+    ) in header
     pick = table_rows(text, PICK)
     # Budgets 25/50/75 read the evaluations at 20/40/60; means over the two seeds with their
     # 95 % t-intervals (t = 12.71 with one degree of freedom), clipped to [0, 1].
@@ -286,6 +289,8 @@ def test_the_table_reads_budgets_threshold_llm_only_and_throughput(
         "0.85 [0.21, 1.00]",
         "0.95 [0.31, 1.00]",
         "0.95",
+        # Per seed, the final success minus that run's LLM-only: 1.0 - 0.6 and 0.9 - 0.4.
+        "+0.45 [-0.19, +1.00]",
         "20",
         "40",
         "60",
@@ -299,13 +304,14 @@ def test_the_table_reads_budgets_threshold_llm_only_and_throughput(
         "0.10",
         "0.30",
         "0.30",
+        "—",  # a baseline uses no plan: no gain over the plan's LLM-only
         "80",
         "not reached",
         "not reached",
         "100",
     ]
     # LLM-only per seed (0.6 and 0.4) over the plan-using runs, then over seeds.
-    assert pick["llm-only"] == ["—"] + ["0.50"] * 5 + ["—"] * 4
+    assert pick["llm-only"] == ["—"] + ["0.50"] * 5 + ["—"] * 5
     assert f"## {PICK}, reference plans, 30-step episodes (100 env steps)" in text
     assert f"## {STACK}" not in text  # no finished run yet
 
@@ -428,7 +434,7 @@ def test_finished_runs_are_skipped_checkpointed_ones_resumed_and_the_rest_starte
     assert "run 6/6: PickCube-v1 without a plan rlpd-10 seed 1 (starting)" in captured.err
     assert "6 runs: 1 already finished, 1 resumed, 4 started" in captured.out
     assert (
-        "| rlpd-10 | 0,1 | 0.00 | 0.00 | 0.00 | 0.50 | 0.50 | 100 | 100 | not reached | 30 |"
+        "| rlpd-10 | 0,1 | 0.00 | 0.00 | 0.00 | 0.50 | 0.50 | — | 100 | 100 | not reached | 30 |"
         in (captured.out)
     )
     # Everything is finished now: the same command trains nothing and makes no demos.

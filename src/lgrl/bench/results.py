@@ -143,13 +143,16 @@ def t_quantile_975(df: int) -> float:
     return float(t.ppf(0.975, df))
 
 
-def mean_interval(values: Sequence[float]) -> tuple[float, float, float]:
-    """Mean and its 95 % t-interval over seeds, clipped to [0, 1]; one value: no width."""
+def mean_interval(
+    values: Sequence[float], bounds: tuple[float, float] = (0.0, 1.0)
+) -> tuple[float, float, float]:
+    """Mean and its 95 % t-interval over seeds, clipped to ``bounds`` (a success rate's by
+    default); one value: no width."""
     mean = statistics.fmean(values)
     if len(values) < 2:
         return mean, mean, mean
     half = t_quantile_975(len(values) - 1) * statistics.stdev(values) / math.sqrt(len(values))
-    return mean, max(0.0, mean - half), min(1.0, mean + half)
+    return mean, max(bounds[0], mean - half), min(bounds[1], mean + half)
 
 
 def mean_curve(records: Sequence[RunRecord]) -> list[CurvePoint]:
@@ -195,6 +198,22 @@ def llm_only(records: Sequence[RunRecord]) -> float | None:
             continue
         per_seed.setdefault(r.seed, []).append(r.llm_only)
     return statistics.fmean(statistics.fmean(v) for v in per_seed.values()) if per_seed else None
+
+
+def gain_over_llm_only(
+    records: Sequence[RunRecord], budget: int, slack: int = 0
+) -> tuple[float, float, float] | None:
+    """A plan-using method's gain over LLM-only at the budget: per seed, its success there minus
+    the LLM-only success that run measured on the same evaluation episodes (same reset seeds,
+    same draws over alternatives), then the mean over seeds with its 95 % interval. None for a
+    method that uses no plan (its run's LLM-only is some other plan's) or with no evaluation."""
+    gains = [
+        value - r.llm_only
+        for r in records
+        if r.plan_set != NO_PLAN
+        if (value := r.value_at(budget + slack)) is not None
+    ]
+    return mean_interval(gains, bounds=(-1.0, 1.0)) if gains else None
 
 
 def budgets(steps: int) -> list[int]:
@@ -272,6 +291,9 @@ def summary(
                     "best": best_success(mine),
                     "steps_to": {f"{t:g}": steps_to(mine, t) for t in THRESHOLDS},
                     "llm_only": base,
+                    "gain": None
+                    if (gain := gain_over_llm_only(mine, budget, slack)) is None
+                    else dict(zip(("mean", "low", "high"), gain, strict=True)),
                     "sps": statistics.fmean(s) if (s := [r.sps for r in mine if r.sps]) else None,
                     "commits": sorted({r.commit or "unknown" for r in mine}),
                     "older_code": older,
@@ -292,6 +314,14 @@ def _interval_cell(cell: dict[str, float] | None) -> str:
     return f"{cell['mean']:.2f} [{cell['low']:.2f}, {cell['high']:.2f}]"
 
 
+def _gain_cell(cell: dict[str, float] | None) -> str:
+    if cell is None:
+        return "—"
+    if cell["low"] == cell["high"]:
+        return f"{cell['mean']:+.2f}"
+    return f"{cell['mean']:+.2f} [{cell['low']:+.2f}, {cell['high']:+.2f}]"
+
+
 def table_markdown(rows: Sequence[dict[str, Any]], preamble: str = "") -> str:
     """Per task and plan set, one row per method (and the LLM-only line): success at the
     budgets with 95 % intervals, the best, env steps to each threshold, seeds, env steps/s."""
@@ -300,7 +330,10 @@ def table_markdown(rows: Sequence[dict[str, Any]], preamble: str = "") -> str:
         "",
         "Evaluation success rate, mean over seeds [95 % t-interval] at fixed env-step budgets "
         "(each seed's last evaluation at or before the budget); best: the highest mean at any "
-        "evaluation; steps to X: the first evaluation at which the mean reaches X. A method "
+        "evaluation; gain over LLM-only: per seed, the success at the whole budget minus the "
+        "LLM-only success on the same evaluation episodes, mean over seeds [95 % t-interval] "
+        "(plan-using methods only); steps to X: the first evaluation at which the mean reaches "
+        "X. A method "
         "marked * has seeds made by other training code than this checkout's (listed)."
         + (f" {preamble}" if preamble else ""),
     ]
@@ -309,7 +342,8 @@ def table_markdown(rows: Sequence[dict[str, Any]], preamble: str = "") -> str:
         by_group.setdefault((row["task"], row["plan_set"], row["episode_steps"]), []).append(row)
     for panel, mine in by_group.items():
         marks = list(mine[0]["success"])
-        heads = [f"{m}" for m in marks] + ["best"] + [f"steps to {t:g}" for t in THRESHOLDS]
+        heads = [f"{m}" for m in marks] + ["best", "gain over LLM-only"]
+        heads += [f"steps to {t:g}" for t in THRESHOLDS]
         lines += [
             "",
             f"## {panel_title(panel)} ({mine[0]['budget']} env steps)",
@@ -318,13 +352,14 @@ def table_markdown(rows: Sequence[dict[str, Any]], preamble: str = "") -> str:
             "|---|---|" + "---|" * len(heads) + "---|",
         ]
         base = _cell(mine[0]["llm_only"])
-        llm_cells = [base] * (len(marks) + 1) + ["—"] * len(THRESHOLDS) + ["—"]
+        llm_cells = [base] * (len(marks) + 1) + ["—"] * (len(THRESHOLDS) + 2)
         lines.append("| llm-only | — | " + " | ".join(llm_cells) + " |")
         for row in mine:
             older = row["older_code"] or []
             name = row["method"] + (f" * (seeds {', '.join(map(str, older))})" if older else "")
             cells = [_interval_cell(row["success"].get(m)) for m in marks]
             cells.append(_cell(row["best"]))
+            cells.append(_gain_cell(row["gain"]))
             cells += [
                 "not reached" if (s := row["steps_to"][f"{t:g}"]) is None else str(s)
                 for t in THRESHOLDS
