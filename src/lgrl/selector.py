@@ -13,7 +13,7 @@ Centring per row makes p invariant to the critic's overall scale drift; clipping
 an early, over-confident critic can rule an alternative out *(ref)*.
 
 Alternatives may be marked unavailable per env (``valid`` mask, or a non-finite value, e.g. a goal
-the parser could not build): they get p = 0 and take no part in the centring. A row with no valid
+a primitive could not build): they get p = 0 and take no part in the centring. A row with no valid
 alternative falls back to choosing by c alone among all of them.
 
 All work is batched over envs; a primitive with a single alternative costs nothing (always 0).

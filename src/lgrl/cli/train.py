@@ -1,4 +1,5 @@
-"""``lgrl train``: train an LGRL agent (residual TD3 or PPO over the plan's base policy)."""
+"""``lgrl train``: train an LGRL agent (a residual TD3, PPO or SAC over the plan's base policy), a
+baseline, or ExploRLLM on its tabletop."""
 
 from __future__ import annotations
 
@@ -78,7 +79,7 @@ def register(
         "--gamma",
         type=float,
         default=None,
-        help="discount (default: the task profile's, else TD3 0.95 / PPO 0.99)",
+        help="discount (default: the task profile's, else TD3 0.95 / PPO 0.99 / SAC 0.99)",
     )
     p.add_argument(
         "--utd",
@@ -100,7 +101,11 @@ def register(
     )
     p.add_argument("--save-buffer", action="store_true", help="checkpoint the replay buffer too")
     p.add_argument("--video-episodes", type=int, default=1)
-    p.add_argument("--out", default=None, help="run directory (default: runs/TASK-ALGO-sSEED)")
+    p.add_argument(
+        "--out",
+        default=None,
+        help="run directory (default: runs/TASK-ALGO-sSEED; a baseline's runs/TASK-METHOD-ALGO-sSEED)",
+    )
     p.add_argument(
         "--resume", action="store_true", help="continue the run in --out from its checkpoint"
     )

@@ -1,8 +1,8 @@
 """Batched environments: one interface over ManiSkill's CPU and GPU backends.
 
 ``make_env(task_id, num_envs)`` returns a :class:`BatchedEnv` whose ``reset``/``step`` take and return
-torch tensors shaped ``(num_envs, ...)`` together with the privileged :class:`TaskState` the planner,
-parser and rewards need.
+torch tensors shaped ``(num_envs, ...)`` together with the privileged :class:`TaskState` the
+primitives' goals and rewards need.
 
 Auto-reset semantics (the same on both backends): when an env's episode ends in ``step`` (terminated
 or truncated), it is reset within that same call. ``StepResult.obs``/``state`` then hold the first

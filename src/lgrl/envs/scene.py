@@ -3,7 +3,8 @@
 A :class:`SceneDescription` is static text-level knowledge (rendered into prompts and used to
 validate LLM output). :class:`ObjectFrames` is its numeric counterpart for the current states of all
 envs: each object's world pose plus keypoints and axes in the object's local frame, so that the
-parser can compute both world-frame targets and object-centric transport goals.
+primitives can compute both world-frame targets and object-centric transport goals
+(:mod:`lgrl.primitives.goal_geometry`).
 """
 
 from __future__ import annotations
@@ -29,7 +30,7 @@ WORLD_AXES: dict[str, tuple[float, float, float]] = {
 #: itself, e.g. a pick's approach, the minus changes nothing.)
 REVERSED = "-"
 
-#: Placeholder an affordance plan may use for an axis it leaves to the parser.
+#: Placeholder an affordance plan may use for an axis it leaves to the primitive to choose.
 DEFAULT_AXIS = "DEFAULT"
 
 

@@ -20,7 +20,8 @@ from typing import Any
 
 import torch
 
-#: Width of every stroke, in metres (about 3.6 pixels of the 128 x 128 top-down camera).
+#: Width of every stroke, in metres (about 3 pixels of the 128 x 128 top-down camera, which sees
+#: 0.6 m across).
 STROKE_WIDTH = 0.014
 #: Extrusion thickness of every letter, in metres.
 LETTER_THICKNESS = 0.01

@@ -27,7 +27,8 @@ class RewardConfig:
     w_vel: float = 0.1
     #: Added on the step an episode succeeds (off-policy reference value).
     success_bonus: float = 100.0
-    #: On-policy variant: bonus = on_policy_base + on_policy_per_step * remaining steps.
+    #: Bonus per control step left in the episode at success, added to ``success_bonus`` (the
+    #: on-policy variant, :func:`lgrl.train.config.on_policy_reward`, sets it).
     bonus_per_remaining_step: float = 0.0
 
 

@@ -44,8 +44,8 @@ class PPOConfig:
     num_steps: int = 128
     """rollout length per env; one update every num_steps env steps (batch = num_steps * N)"""
     gamma: float = 0.99
-    """discount factor *(ref)*; episodes are 30-75 control steps, so 0.99 keeps the success bonus
-    visible from the first step"""
+    """discount factor *(ref)*; lgrl's episodes are 30-150 control steps, so 0.99 keeps the
+    success bonus visible from the first step"""
     gae_lambda: float = 0.95
     """GAE lambda *(ref)*"""
     learning_rate: float = 3e-4

@@ -5,17 +5,18 @@ ratio and each batch drawn half from a demonstration buffer.
 One agent serves three uses: the residual of LGRL (the default ``zero_init_mean`` makes the
 deterministic residual tanh(mean) exactly 0 at init, and, as in TD3, no uniform-random warm-up), the
 residual-free baselines (the same agent acting as the whole policy, usually with
-``uniform_warmup`` and ``zero_init_mean=False``), and RLPD (``num_critics=10,
-critic_layer_norm=True, actor_q="mean", utd_ratio=20, policy_delay=20, offline_ratio=0.5`` plus
-:meth:`SACAgent.set_offline_buffer`; ``utd_ratio`` counts per transition, so divide it by the
-number of envs for RLPD's 20 per env step). Defaults are the SAC paper's (``learning_starts``:
-CleanRL's) except ``zero_init_mean``, which serves the residual.
+``uniform_warmup`` and ``zero_init_mean=False``), and RLPD (``num_critics=10, critic_subset=2,
+critic_layer_norm=True, actor_q="mean", offline_ratio=0.5, backup_entropy=False`` plus
+:meth:`SACAgent.set_offline_buffer`, as :data:`lgrl.train.methods.RLPD_SAC` sets it; the paper's
+``utd_ratio`` is 20 per env step, lgrl's default :data:`lgrl.train.methods.RLPD_UTD` is lower, and
+``utd_ratio`` counts per transition, so divide it by the number of envs). Defaults are the SAC
+paper's (``learning_starts``: CleanRL's) except ``zero_init_mean``, which serves the residual.
 
-Gradient-step accounting is TD3's (see :mod:`lgrl.rl.td3`): ``observe`` adds ``utd_ratio`` credits
+Gradient-step accounting is every off-policy agent's (:mod:`lgrl.rl.off_policy`): ``observe`` adds ``utd_ratio`` credits
 per transition once the online buffer holds ``learning_starts``; ``update`` performs
 ``max(1, floor(credit))`` critic updates and keeps the fractional rest. The target networks follow
 every critic update; the actor and the temperature every ``policy_delay``-th one, counted across
-calls (1 = the SAC paper; RLPD updates them once per ``utd_ratio`` critic updates).
+calls (1 = the SAC paper and lgrl's RLPD).
 """
 
 from __future__ import annotations

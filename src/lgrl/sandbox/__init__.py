@@ -1,4 +1,4 @@
-"""A sandbox for LLM-written code (Text2Reward reward functions now, code policies later).
+"""A sandbox for LLM-written code: Text2Reward's reward functions and ExploRLLM's code policies.
 
 Two layers, then a process boundary. :func:`check_source` parses the code with :mod:`ast` and
 refuses anything not on an allow-list (syntax, builtins, module members; no dunder/private names;

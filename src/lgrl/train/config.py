@@ -38,7 +38,7 @@ class TrainConfig:
     """Plan file; default = the task's plan in ``plan_set``."""
     plan_set: str = "reference"
     """Shipped plan set the plan comes from when ``plan`` is None: ``reference`` or ``gpt4o``
-    (``lgrl.planning.store.PLAN_SETS``)."""
+    (``lgrl.planning.plan_sets.PLAN_SETS``)."""
     eval_every: int = 2_500
     """Evaluate every this many env steps (and at step 0, and at the end)."""
     eval_episodes: int = 20
@@ -73,7 +73,7 @@ class TrainConfig:
     SAC off). Resolved into ``td3`` / ``ppo`` / ``sac``."""
     discount: float | None = None
     """The learner's discount γ; default: the task profile's, else the learner's own (TD3 0.95,
-    PPO 0.99). Resolved into ``td3.gamma`` / ``ppo.gamma``."""
+    PPO 0.99, SAC 0.99). Resolved into ``td3.gamma`` / ``ppo.gamma`` / ``sac.gamma``."""
     task_modules: list[str] = field(default_factory=list)
     """Task files (``--task-module``) the task comes from; loaded again on resume and eval."""
 

@@ -4,12 +4,12 @@
   pairs within the contact offset (2 cm) with their separation, so each lowering step (1 cm) checks
   the cup's contacts with letters whose normal is roughly vertical and, once one is within reach,
   lowers the cup by exactly that separation: the cup rests on the letter without pushing it. The
-  touched letter is attached by a runtime drive whose limits are all zero (a fixed joint) and lifted
-  to the carry height. A cup that reaches the table touched nothing: the pick failed (a *low-level
+  touched letter is held by stiffening the slack drive between the cup's anchor and that letter
+  (made once per letter at scene load) and lifted to the carry height. A cup that reaches the table touched nothing: the pick failed (a *low-level
   error*). Over the centre of an O the cup (a 14 mm square) passes through the hole (radius 18 mm).
 - **place(xy)** carries the held letter above ``xy``, lowers it the same way until the letter is
-  about to touch something (table, bowl, another letter), removes the drive and lets physics
-  settle.
+  about to touch something (table, bowl, another letter), makes the drive slack again and lets
+  physics settle.
 
 They run on the CPU simulator (one env per process): runtime drives and per-contact separations are
 not available on the GPU simulator. A mixin of the tabletop env.
