@@ -106,6 +106,13 @@ def register(
         "OpenAI-compatible server",
     )
     p.add_argument(
+        "--schema",
+        choices=("on", "off"),
+        default="on",
+        help="with --llm openai: send each answer's JSON schema, the scene's names as enums, as "
+        "structured output in the first form the server takes (default on); off: the prompts alone",
+    )
+    p.add_argument(
         "--plan", type=Path, metavar="FILE", help="with --llm replay: read this plan file"
     )
     add_plan_set_option(p)
@@ -128,11 +135,12 @@ def run(args: argparse.Namespace) -> int:
         from lgrl.planning.store import shipped_plans_dir
 
         tasks = [t for t in tasks if (shipped_plans_dir() / args.plan_set / f"{t}.json").is_file()]
-    plans, stats = [], CallStats()
+    plans, stats, forms = [], CallStats(), set()
     for task in tasks:
-        plan, made = make_plan(task, args)
+        plan, made, form = make_plan(task, args)
         plans.append(plan)
         stats = CallStats(stats.calls + made.calls, stats.hits + made.hits)
+        forms |= {form} if form else set()
     if args.out:
         from lgrl.planning.store import save_plan
 
@@ -142,14 +150,17 @@ def run(args: argparse.Namespace) -> int:
     else:
         report(plans, args.json)
     notes = [f"LLM calls: {stats.calls} (cache hits: {stats.hits}, sent: {stats.sent})"]
+    if forms:
+        notes[0] += f"; structured output: {', '.join(sorted(forms))}"
     if args.out:
         notes.append(f"wrote {args.out}")
     print("\n".join(notes), file=sys.stderr if args.json else sys.stdout)
     return 0
 
 
-def make_plan(task: str, args: argparse.Namespace) -> tuple[Plan, CallStats]:
-    """The task's plan as the options say: stored (replay) or made by the LLM planners."""
+def make_plan(task: str, args: argparse.Namespace) -> tuple[Plan, CallStats, str | None]:
+    """The task's plan as the options say: stored (replay) or made by the LLM planners; and the
+    structured-output form the server took (None: none sent, or nothing sent)."""
     from lgrl.llm import CallStats
     from lgrl.planning.planners import LLMPlanner
     from lgrl.planning.store import load_plan, plan_source, scene_for_task
@@ -163,11 +174,13 @@ def make_plan(task: str, args: argparse.Namespace) -> tuple[Plan, CallStats]:
         source = plan_source(
             task, str(args.plan) if args.plan else None, args.plan_set or DEFAULT_PLAN_SET
         )
-        return load_plan(source, scene=scene, expected_task=task), CallStats()
+        return load_plan(source, scene=scene, expected_task=task), CallStats(), None
     if args.plan or args.plan_set:
         raise InvalidOptionError("--plan and --plan-set need --llm replay")
     chat = build_chat(args)
-    return LLMPlanner(chat, model=args.model).plan(scene, args.instruction), chat.stats
+    planner = LLMPlanner(chat, model=args.model, structured=args.schema == "on")
+    plan = planner.plan(scene, args.instruction)
+    return plan, chat.stats, getattr(chat.backend, "structured_form", None)
 
 
 def build_chat(args: argparse.Namespace) -> CachedChat:

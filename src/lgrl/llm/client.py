@@ -32,6 +32,13 @@ from lgrl.llm.errors import (
     LLMResponseError,
     LLMRetriesExhaustedError,
 )
+from lgrl.llm.structured import (
+    FORMS,
+    ResponseSchema,
+    is_format_refusal,
+    next_form,
+    request_params,
+)
 
 log = logging.getLogger(__name__)
 
@@ -50,6 +57,9 @@ class ChatRequest:
     max_tokens: int | None = None
     #: Identifies the prompt template (name and content hash) that produced ``messages``.
     prompt_version: str = ""
+    #: The answer's JSON schema, sent as structured output where the server takes it
+    #: (:mod:`lgrl.llm.structured`); None: the prompt alone asks for the format.
+    response_schema: ResponseSchema | None = None
 
     @classmethod
     def build(cls, model: str, messages: Sequence[dict[str, str]], **params: Any) -> ChatRequest:
@@ -59,13 +69,19 @@ class ChatRequest:
         return [{"role": role, "content": content} for role, content in self.messages]
 
     def to_dict(self) -> dict[str, Any]:
-        return {
+        out: dict[str, Any] = {
             "model": self.model,
             "messages": self.message_dicts(),
             "temperature": self.temperature,
             "max_tokens": self.max_tokens,
             "prompt_version": self.prompt_version,
         }
+        if self.response_schema is not None:  # absent otherwise: earlier cache keys stay valid
+            out["response_schema"] = {
+                "name": self.response_schema.name,
+                "schema": self.response_schema.schema,
+            }
+        return out
 
 
 class ChatBackend(Protocol):
@@ -108,8 +124,17 @@ class _Transient(Exception):
 
 
 @dataclass
+class _FormRefused(Exception):
+    """The server refused the request's structured-output form (the next one may do)."""
+
+    reason: str
+
+
+@dataclass
 class OpenAIChatBackend:
-    """A :class:`ChatBackend` talking to one server; ``requests`` counts HTTP attempts made."""
+    """A :class:`ChatBackend` talking to one server; ``requests`` counts HTTP attempts made, and
+    ``structured_form`` is the structured-output form (:data:`lgrl.llm.structured.FORMS`) the
+    server took, once a request with a schema has been answered."""
 
     api_key: str = field(repr=False)
     base_url: str | None = None
@@ -117,6 +142,7 @@ class OpenAIChatBackend:
     retry: RetryPolicy = field(default_factory=RetryPolicy)
     sleep: Callable[[float], None] = field(default=time.sleep, repr=False)
     requests: int = field(default=0, init=False)
+    structured_form: str | None = field(default=None, init=False)
 
     def __post_init__(self) -> None:
         if not self.api_key:
@@ -153,12 +179,38 @@ class OpenAIChatBackend:
         )
 
     def _attempt(self, request: ChatRequest) -> str:
-        """One HTTP request; raises :class:`_Transient` for failures worth retrying."""
-        params: dict[str, Any] = {"temperature": request.temperature}
+        """One request (with a schema, one per structured-output form the server refuses, at
+        most one of each); raises :class:`_Transient` for failures worth retrying."""
+        schema = request.response_schema
+        if schema is None:
+            return self._reply_text(self._create(request, {}))
+        form: str | None = self.structured_form or FORMS[0]
+        while form is not None:
+            try:
+                response = self._create(request, request_params(form, schema))
+            except _FormRefused as refusal:
+                following = next_form(form)
+                log.info(
+                    "LLM server %s does not take structured output as %s (%s); trying %s",
+                    self.server,
+                    form,
+                    refusal.reason,
+                    following,
+                )
+                form = following
+                self.requests += 1
+                continue
+            self.structured_form = form
+            return self._reply_text(response)
+        raise AssertionError("the prompt-only form sends no schema, so it is never refused")
+
+    def _create(self, request: ChatRequest, extra: dict[str, Any]) -> object:
+        """One HTTP request with ``extra`` keyword arguments (a structured-output form)."""
+        params: dict[str, Any] = {"temperature": request.temperature, **extra}
         if request.max_tokens is not None:
             params["max_tokens"] = request.max_tokens
         try:
-            response = self._client.chat.completions.create(
+            return self._client.chat.completions.create(
                 model=request.model, messages=self._message_params(request), **params
             )
         except openai.APITimeoutError:
@@ -167,6 +219,8 @@ class OpenAIChatBackend:
             raise _Transient(f"connection error: {self._scrub(_root_cause(err))}") from None
         except openai.APIStatusError as err:
             reason = f"HTTP {err.status_code}: {self._scrub(_one_line(err.message))}"
+            if extra and is_format_refusal(err.status_code, err.message):
+                raise _FormRefused(reason) from None
             if err.status_code in _TRANSIENT_STATUS or err.status_code >= 500:
                 raise _Transient(reason, _retry_after(err)) from None
             raise LLMRequestError(
@@ -174,7 +228,6 @@ class OpenAIChatBackend:
             ) from None
         except (openai.APIResponseValidationError, ValueError) as err:
             raise self._not_a_completion(f"unreadable response ({_one_line(str(err))})") from None
-        return self._reply_text(response)
 
     def _message_params(self, request: ChatRequest) -> list[ChatCompletionMessageParam]:
         """The request's messages as the SDK's typed dicts (the same {"role", "content"} dicts)."""

@@ -21,8 +21,11 @@ from lgrl.envs.scene import SceneDescription
 from lgrl.errors import LgrlError
 from lgrl.llm.client import ChatBackend, ChatRequest
 from lgrl.llm.jsonparse import NoJSONError, extract_json
+from lgrl.llm.structured import ResponseSchema
+from lgrl.planning.json_schema import REASONING_KEY, list_of, model_schema, with_reasoning
 from lgrl.planning.plan import Plan, TaskPlanAnswer, task_plan_problems
 from lgrl.planning.schemas import (
+    MAX_PRIMITIVES,
     ModalityAnswer,
     PlanStep,
     PrimitiveCall,
@@ -39,8 +42,6 @@ T = TypeVar("T")
 PROMPTS = {"task": "task_planner", "modality": "modality_identifier"}
 _TITLES = {"task": "task planner", "modality": "affordance modality identifier"}
 _REASK = "reask"
-#: Free-text key the prompts allow before the answer; dropped before validation.
-_REASONING_KEY = "reasoning"
 
 
 class PlanningError(LgrlError, RuntimeError):
@@ -60,6 +61,9 @@ class LLMPlanner:
     temperature: float = 0.0
     max_tokens: int | None = 1024
     max_attempts: int = 3
+    #: Send each answer's JSON schema, with the scene's names as enums, as structured output
+    #: (:mod:`lgrl.planning.json_schema`); off: the prompts alone ask for the format.
+    structured: bool = True
 
     def plan(self, scene: SceneDescription, instruction: str | None = None) -> Plan:
         """The full plan: primitives, their alternatives and a pose spec for each."""
@@ -107,10 +111,12 @@ class LLMPlanner:
             _raise_problems(task_plan_problems(scene, calls))
             return calls
 
+        calls = [p.call_schema(scene) for p in primitives().values()]
         return self._ask(
             load_prompt(PROMPTS["task"]),
             _TITLES["task"],
             check,
+            list_of("primitives", calls, 1, MAX_PRIMITIVES),
             scene=context.scene,
             instruction=context.instruction,
             primitives=render_primitives(),
@@ -124,6 +130,7 @@ class LLMPlanner:
             load_prompt(PROMPTS["modality"]),
             f"{_TITLES['modality']} for {call.signature()}",
             lambda data: ModalityAnswer.model_validate(data).alternatives,
+            model_schema(ModalityAnswer),
             **context.values(),
             primitive=f"step {index + 1} of {count}: {call.signature()}",
         )
@@ -143,23 +150,33 @@ class LLMPlanner:
             primitive.affordance_prompt(),
             f"{primitive.affordance_title} for {call.signature()} {alternative!r}",
             check,
+            primitive.spec_schema(scene, call),
             **context.values(),
             primitive=call.signature(),
             alternative=alternative,
         )
 
     def _ask(
-        self, template: PromptTemplate, title: str, check: Callable[[Any], T], **values: str
+        self,
+        template: PromptTemplate,
+        title: str,
+        check: Callable[[Any], T],
+        schema: dict[str, Any],
+        **values: str,
     ) -> T:
-        """One planner query with bounded re-asks; ``check`` turns parsed JSON into the answer.
+        """One planner query with bounded re-asks; ``check`` turns parsed JSON into the answer,
+        whose JSON schema is ``schema`` (sent when :attr:`structured`).
 
         ``title`` (e.g. ``pick affordance planner for pick(Peg) 'from above'``) names the planner
         in the error message.
         """
         messages = template.render(**values)
+        response_schema = (
+            ResponseSchema.of(template.name, with_reasoning(schema)) if self.structured else None
+        )
         problem = ""
         for _ in range(self.max_attempts):
-            reply = self.chat.complete(self._request(template, messages))
+            reply = self.chat.complete(self._request(template, messages, response_schema))
             try:
                 return check(_without_reasoning(extract_json(reply)))
             except ValidationError as err:
@@ -173,13 +190,19 @@ class LLMPlanner:
             f"last problem: {problem}"
         )
 
-    def _request(self, template: PromptTemplate, messages: Sequence[dict[str, str]]) -> ChatRequest:
+    def _request(
+        self,
+        template: PromptTemplate,
+        messages: Sequence[dict[str, str]],
+        response_schema: ResponseSchema | None,
+    ) -> ChatRequest:
         return ChatRequest.build(
             self.model,
             messages,
             temperature=self.temperature,
             max_tokens=self.max_tokens,
             prompt_version=template.version,
+            response_schema=response_schema,
         )
 
 
@@ -197,7 +220,7 @@ class _Context:
 
 def _without_reasoning(data: Any) -> Any:
     if isinstance(data, dict):
-        return {k: v for k, v in data.items() if k != _REASONING_KEY}
+        return {k: v for k, v in data.items() if k != REASONING_KEY}
     return data
 
 

@@ -95,3 +95,30 @@ def role_problems(
         f"{where}: {name} has the role '{role.value}' and cannot be {action}; "
         f"objects that can: {', '.join(able) or 'none'}"
     ]
+
+
+def keypoint_refs(scene: SceneDescription, owner: str) -> list[str]:
+    """Every ``Object.keypoint`` of ``owner`` (what :func:`keypoint_problems` accepts for it)."""
+    if owner not in scene.object_names():
+        return []
+    return [f"{owner}.{k}" for k in scene.object(owner).keypoints]
+
+
+def axis_refs(
+    scene: SceneDescription,
+    owners: Sequence[str] | None = None,
+    allow_world: bool = True,
+    allow_default: bool = False,
+) -> list[str]:
+    """Every axis reference :func:`axis_problems` accepts with the same arguments, reversed
+    forms included."""
+    names = [o for o in (owners or scene.object_names()) if o in scene.object_names()]
+    axes = list(WORLD_AXES) if allow_world else []
+    axes += [f"{o}.{a}" for o in names for a in scene.object(o).axes]
+    refs = axes + [f"{REVERSED}{a}" for a in axes]
+    return refs + [DEFAULT_AXIS] if allow_default else refs
+
+
+def objects_with_roles(scene: SceneDescription, roles: Sequence[Role]) -> list[str]:
+    """The scene's objects whose role is one of ``roles``."""
+    return [o.name for o in scene.objects if o.role in roles]

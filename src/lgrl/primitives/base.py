@@ -33,6 +33,9 @@ from typing import TYPE_CHECKING, Any, ClassVar, Generic, Literal, TypeVar
 import torch
 from pydantic import BaseModel
 
+from lgrl.envs.scene import Role
+from lgrl.planning.json_schema import Allowed, model_schema
+from lgrl.planning.scene_check import objects_with_roles
 from lgrl.planning.schemas import PlanStep, PrimitiveCall
 from lgrl.primitives.pd import pose_error
 
@@ -188,6 +191,24 @@ class Primitive(ABC, Generic[StepT, SpecT, ParamsT]):
     affordance_title: ClassVar[str]
     #: Per-env values (name -> width) the executor keeps for this primitive's steps.
     slot_widths: ClassVar[dict[str, int]] = {}
+    #: Roles of the objects a call may name as its ``object`` (its checks and its schema).
+    object_roles: ClassVar[tuple[Role, ...]] = tuple(Role)
+
+    # ------------------------------------------------------------------ answer schemas
+    def call_enums(self, scene: SceneDescription) -> dict[str, Allowed]:
+        """Names each field of a call may take in ``scene`` (the schema the task planner gets);
+        a primitive with more named fields adds them."""
+        return {"object": objects_with_roles(scene, self.object_roles)}
+
+    def spec_enums(self, scene: SceneDescription, call: StepT) -> dict[str, Allowed]:
+        """Names each field of ``call``'s spec may take (the affordance planner's schema)."""
+        return {}
+
+    def call_schema(self, scene: SceneDescription) -> dict[str, Any]:
+        return model_schema(self.call_model, self.call_enums(scene))
+
+    def spec_schema(self, scene: SceneDescription, call: StepT) -> dict[str, Any]:
+        return model_schema(self.spec_model, self.spec_enums(scene, call))
 
     # ------------------------------------------------------------------ planning
     @abstractmethod

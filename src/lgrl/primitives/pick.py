@@ -25,7 +25,15 @@ from pydantic import Field
 from lgrl.envs.scene import DEFAULT_AXIS, ObjectFrames, Role, SceneDescription, resolve_keypoint
 from lgrl.envs.state import TaskState
 from lgrl.geometry import normalize, quat_apply, quat_from_frame_axes
-from lgrl.planning.scene_check import axis_problems, keypoint_problems, ref_object, role_problems
+from lgrl.planning.json_schema import Allowed
+from lgrl.planning.scene_check import (
+    axis_problems,
+    axis_refs,
+    keypoint_problems,
+    keypoint_refs,
+    ref_object,
+    role_problems,
+)
 from lgrl.planning.schemas import (
     MAX_ALTERNATIVES,
     Alternative,
@@ -134,6 +142,7 @@ class Pick(Primitive[PickStep, PickSpec, PickParams]):
         '`{"name": "pick", "object": "<object>"}`.'
     )
     slot_widths = {"object_start": 3}
+    object_roles = tuple(r for r in Role if r.graspable)
 
     def affordance_prompt(self) -> PromptTemplate:
         return load_prompt("pick_affordance")
@@ -142,9 +151,12 @@ class Pick(Primitive[PickStep, PickSpec, PickParams]):
         self, scene: SceneDescription, call: PickStep, held: str | None, where: str
     ) -> tuple[list[str], str | None]:
         problems, _ = super().call_problems(scene, call, held, where)
-        allowed = [r for r in Role if r.graspable]
-        problems += role_problems(scene, call.object, where, allowed, "picked")
+        problems += role_problems(scene, call.object, where, self.object_roles, "picked")
         return problems, call.object
+
+    def spec_enums(self, scene: SceneDescription, call: PickStep) -> dict[str, Allowed]:
+        axes = axis_refs(scene, allow_default=True)
+        return {"position": keypoint_refs(scene, call.object), "z_axis": axes, "x_axis": axes}
 
     def spec_problems(self, scene: SceneDescription, call: PickStep, spec: PickSpec) -> list[str]:
         where = call.signature()

@@ -41,7 +41,14 @@ from lgrl.geometry import (
     quat_from_frame_axes,
     quat_multiply,
 )
-from lgrl.planning.scene_check import axis_problems, keypoint_problems, role_problems
+from lgrl.planning.json_schema import Allowed
+from lgrl.planning.scene_check import (
+    axis_problems,
+    axis_refs,
+    keypoint_problems,
+    keypoint_refs,
+    role_problems,
+)
 from lgrl.planning.schemas import (
     MAX_ALTERNATIVES,
     Alternative,
@@ -204,6 +211,21 @@ class Transport(Primitive[TransportStep, TransportSpec, TransportParams]):
         '"mode": "<DEFAULT|PLACE|INSERT>"}`.'
     )
     slot_widths = {"object_goal": 7, "grasp_start": 7}
+    object_roles = tuple(r for r in Role if r.graspable)
+
+    def call_enums(self, scene: SceneDescription) -> dict[str, Allowed]:
+        return {**super().call_enums(scene), "target": scene.object_names()}
+
+    def spec_enums(self, scene: SceneDescription, call: TransportStep) -> dict[str, Allowed]:
+        return {
+            "object_keypoint": keypoint_refs(scene, call.object),
+            "target_keypoint": keypoint_refs(scene, call.target),
+            "aligned_axes": (
+                axis_refs(scene, [call.object], allow_world=False),
+                axis_refs(scene, [call.target]),
+            ),
+            "approach_axis": axis_refs(scene, [call.target]),
+        }
 
     def affordance_prompt(self) -> PromptTemplate:
         return load_prompt("transport_affordance")
@@ -211,8 +233,7 @@ class Transport(Primitive[TransportStep, TransportSpec, TransportParams]):
     def call_problems(
         self, scene: SceneDescription, call: TransportStep, held: str | None, where: str
     ) -> tuple[list[str], str | None]:
-        allowed = [r for r in Role if r.graspable]
-        problems = role_problems(scene, call.object, where, allowed, "transported")
+        problems = role_problems(scene, call.object, where, self.object_roles, "transported")
         if call.target == call.object:
             problems.append(f"{where}: an object cannot be transported onto itself")
         if held != call.object:

@@ -1,0 +1,112 @@
+"""Structured outputs: each planner sends its answer's schema with the scene's names as enums, in
+the form the server takes (falling back when a server refuses one, remembered for the run)."""
+
+from __future__ import annotations
+
+import pytest
+
+from lgrl.llm import CachedChat, CacheMode, ChatRequest, OpenAIChatBackend, RetryPolicy
+from lgrl.llm.structured import FORMS, ResponseSchema, is_format_refusal, request_params
+from lgrl.planning import LLMPlanner, load_plan
+from lgrl.planning.store import scene_for_task
+from llm_server import FakeLLMServer, Reply, Request, ScriptedPlanners
+
+KEY = "sk-structured-secret"
+#: What llama-cpp-python's server 0.3.x answers to OpenAI's json_schema form (measured).
+LLAMA_CPP_REFUSAL = "response_format.type must be 'text' or 'json_object' (got 'json_schema')"
+
+
+def _form(request: Request) -> str:
+    """Which structured-output form a request used."""
+    response_format = request.body.get("response_format")
+    if response_format is None:
+        return "ollama_format" if "format" in request.body else "prompt"
+    if response_format["type"] == "json_schema":
+        return "json_schema"
+    return "json_object_schema" if "schema" in response_format else "json_object"
+
+
+class LlamaCppLike:
+    """Plays the planners, but refuses the forms a llama.cpp server refuses (and, with
+    ``refuse_all``, every form that sends a schema or JSON mode)."""
+
+    def __init__(self, planners: ScriptedPlanners, refuse_all: bool = False):
+        self.planners = planners
+        self.refuse_all = refuse_all
+
+    def __call__(self, request: Request) -> Reply | str:
+        form = _form(request)
+        if form == "json_schema" or (self.refuse_all and form != "prompt"):
+            return Reply.error(500, LLAMA_CPP_REFUSAL if form == "json_schema" else "bad format")
+        return self.planners(request)
+
+
+def _planner(
+    server: FakeLLMServer, structured: bool = True
+) -> tuple[LLMPlanner, OpenAIChatBackend]:
+    backend = OpenAIChatBackend(api_key=KEY, base_url=server.base_url, retry=RetryPolicy(0))
+    chat = CachedChat(backend, None, CacheMode.OFF)
+    return LLMPlanner(chat, model="fake-model", structured=structured), backend
+
+
+def test_a_refused_form_falls_back_and_the_working_one_is_kept_for_the_run() -> None:
+    reference = load_plan("StackCube-v1")
+    with FakeLLMServer(LlamaCppLike(ScriptedPlanners(reference))) as server:
+        planner, backend = _planner(server)
+        plan = planner.plan(scene_for_task("StackCube-v1"))
+    assert plan.primitives[0].object == "CubeA"
+    forms = [_form(r) for r in server.requests]
+    # One refusal, then every request in the llama.cpp server's own form.
+    assert forms[0] == "json_schema" and set(forms[1:]) == {"json_object_schema"}
+    assert backend.structured_form == "json_object_schema"
+    assert backend.requests == len(server.requests)
+
+
+def test_a_server_that_takes_no_form_is_asked_by_the_prompt_alone() -> None:
+    reference = load_plan("PickCube-v1")
+    with FakeLLMServer(LlamaCppLike(ScriptedPlanners(reference), refuse_all=True)) as server:
+        planner, backend = _planner(server)
+        planner.plan(scene_for_task("PickCube-v1"))
+    forms = [_form(r) for r in server.requests]
+    assert forms[: len(FORMS)] == list(FORMS)  # each form once, in order
+    assert set(forms[len(FORMS) :]) == {"prompt"}
+    assert backend.structured_form == "prompt"
+
+
+def test_schemas_name_only_what_the_scene_has_and_roles_allow() -> None:
+    reference = load_plan("StackCube-v1")
+    with FakeLLMServer(ScriptedPlanners(reference)) as server:
+        _planner(server)[0].plan(scene_for_task("StackCube-v1"))
+    by_planner = {r.planner(): r.body["response_format"]["json_schema"] for r in server.requests}
+    task = by_planner["task"]["schema"]
+    pick, transport = task["properties"]["primitives"]["items"]["anyOf"]
+    assert pick["properties"]["object"]["enum"] == ["CubeA"]  # CubeB is movable, not graspable
+    assert transport["properties"]["target"]["enum"] == ["CubeA", "CubeB"]
+    spec = by_planner["transport"]["schema"]["properties"]
+    assert spec["target_keypoint"]["enum"] == ["CubeB.centroid", "CubeB.top", "CubeB.bottom"]
+    assert "CubeA.z_axis" not in spec["approach_axis"]["enum"]  # the target's axes or the world's
+    assert "-WORLD_X" in spec["approach_axis"]["enum"]
+    assert "reasoning" in by_planner["modality"]["schema"]["properties"]
+
+
+def test_structured_outputs_off_sends_no_schema() -> None:
+    reference = load_plan("PickCube-v1")
+    with FakeLLMServer(ScriptedPlanners(reference)) as server:
+        planner, backend = _planner(server, structured=False)
+        planner.plan(scene_for_task("PickCube-v1"))
+    assert all(_form(r) == "prompt" for r in server.requests)
+    assert backend.structured_form is None
+
+
+def test_a_schema_changes_the_cache_key_and_other_errors_are_not_refusals() -> None:
+    schema = ResponseSchema.of("answer", {"type": "object"})
+    plain = ChatRequest.build("m", [{"role": "user", "content": "hi"}])
+    shaped = ChatRequest.build("m", [{"role": "user", "content": "hi"}], response_schema=schema)
+    assert "response_schema" not in plain.to_dict()  # earlier cache keys stay valid
+    assert shaped.to_dict()["response_schema"]["schema"] == {"type": "object"}
+    assert is_format_refusal(500, LLAMA_CPP_REFUSAL)
+    assert is_format_refusal(400, "Unrecognized request argument supplied: format")
+    assert not is_format_refusal(500, "internal server error")
+    assert not is_format_refusal(None, "response_format")
+    with pytest.raises(ValueError, match="unknown structured-output form"):
+        request_params("yaml", schema)
