@@ -110,3 +110,44 @@ def test_a_schema_changes_the_cache_key_and_other_errors_are_not_refusals() -> N
     assert not is_format_refusal(None, "response_format")
     with pytest.raises(ValueError, match="unknown structured-output form"):
         request_params("yaml", schema)
+
+
+def test_a_hanging_server_ends_in_one_line_within_the_deadline(tmp_path, monkeypatch) -> None:
+    """With ``--deadline 10`` a server that never answers ends planning in one line within 15 s
+    (the client's own timeout, 120 s, and its retries would take minutes), and the wait is
+    reported while the call is in flight."""
+    import time
+
+    from cli_helpers import error_lines, run_lgrl
+
+    monkeypatch.setenv("LGRL_LLM_API_KEY", KEY)
+    with FakeLLMServer([Reply(content="{}", delay_s=60.0)]) as server:
+        started = time.monotonic()
+        proc = run_lgrl(
+            "plan", "PickCube-v1", "--llm", "openai", "--base-url", server.base_url,
+            "--cache", "off", "--deadline", "10", timeout=60,
+        )  # fmt: skip
+        elapsed = time.monotonic() - started
+    assert proc.returncode == 2 and elapsed < 15.0, (elapsed, proc.stderr)
+    errors = [line for line in error_lines(proc) if "is waiting for the LLM" not in line]
+    assert len(errors) == 1 and "deadline of 10 s at the task planner" in errors[0], errors
+    assert KEY not in proc.stderr
+
+
+def test_the_planner_reports_its_wait_and_stops_at_the_deadline() -> None:
+    from lgrl.planning import PlanningError
+
+    waits: list[tuple[str, float]] = []
+    with FakeLLMServer([Reply(content="{}", delay_s=30.0)]) as server:
+        backend = OpenAIChatBackend(api_key=KEY, base_url=server.base_url, retry=RetryPolicy(3))
+        planner = LLMPlanner(
+            CachedChat(backend, None, CacheMode.OFF),
+            model="fake-model",
+            deadline_s=2.0,
+            on_wait=lambda title, waited: waits.append((title, waited)),
+            wait_report_s=0.5,
+        )
+        with pytest.raises(PlanningError, match="deadline of 2 s at the task planner"):
+            planner.plan(scene_for_task("PickCube-v1"))
+    assert server.count == 1  # no retry once the deadline has passed
+    assert len(waits) >= 2 and waits[0][0] == "task planner" and waits[-1][1] < 2.5

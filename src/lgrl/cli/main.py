@@ -14,9 +14,14 @@ import argparse
 import importlib
 import pkgutil
 import sys
+import time
 from pathlib import Path
 
 from lgrl.errors import LgrlError, UnknownTaskError
+
+#: When the command started (``time.monotonic()``): a deadline the user gives a command (``lgrl
+#: plan --deadline``) counts from here, imports and set-up included.
+STARTED = time.monotonic()
 
 #: The order ``--help`` lists commands in; commands not named here follow alphabetically.
 HELP_ORDER = ("doctor", "tasks", "rollout", "plan", "train", "eval")

@@ -11,9 +11,11 @@ import argparse
 import json
 import os
 import sys
+import time
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
+from lgrl.cli.main import STARTED
 from lgrl.errors import InvalidOptionError
 from lgrl.planning.plan_sets import DEFAULT_PLAN_SET, PLAN_SETS
 
@@ -113,6 +115,13 @@ def register(
         "structured output in the first form the server takes (default on); off: the prompts alone",
     )
     p.add_argument(
+        "--deadline",
+        type=float,
+        metavar="S",
+        help="with --llm openai: seconds the planning of a task may take in all (every call, "
+        "re-ask and retry); while a call is in flight a line says which planner waits",
+    )
+    p.add_argument(
         "--plan", type=Path, metavar="FILE", help="with --llm replay: read this plan file"
     )
     add_plan_set_option(p)
@@ -136,8 +145,9 @@ def run(args: argparse.Namespace) -> int:
 
         tasks = [t for t in tasks if (shipped_plans_dir() / args.plan_set / f"{t}.json").is_file()]
     plans, stats, forms = [], CallStats(), set()
-    for task in tasks:
-        plan, made, form = make_plan(task, args)
+    for index, task in enumerate(tasks):
+        # The first task's deadline counts from the command's start (imports included).
+        plan, made, form = make_plan(task, args, STARTED if index == 0 else time.monotonic())
         plans.append(plan)
         stats = CallStats(stats.calls + made.calls, stats.hits + made.hits)
         forms |= {form} if form else set()
@@ -158,7 +168,9 @@ def run(args: argparse.Namespace) -> int:
     return 0
 
 
-def make_plan(task: str, args: argparse.Namespace) -> tuple[Plan, CallStats, str | None]:
+def make_plan(
+    task: str, args: argparse.Namespace, started: float
+) -> tuple[Plan, CallStats, str | None]:
     """The task's plan as the options say: stored (replay) or made by the LLM planners; and the
     structured-output form the server took (None: none sent, or nothing sent)."""
     from lgrl.llm import CallStats
@@ -177,10 +189,22 @@ def make_plan(task: str, args: argparse.Namespace) -> tuple[Plan, CallStats, str
         return load_plan(source, scene=scene, expected_task=task), CallStats(), None
     if args.plan or args.plan_set:
         raise InvalidOptionError("--plan and --plan-set need --llm replay")
+    if args.deadline is not None and args.deadline <= 0:
+        raise InvalidOptionError(f"--deadline must be > 0 seconds, got {args.deadline:g}")
     chat = build_chat(args)
-    planner = LLMPlanner(chat, model=args.model, structured=args.schema == "on")
-    plan = planner.plan(scene, args.instruction)
+    planner = LLMPlanner(
+        chat,
+        model=args.model,
+        structured=args.schema == "on",
+        deadline_s=args.deadline,
+        on_wait=_print_wait,
+    )
+    plan = planner.plan(scene, args.instruction, started)
     return plan, chat.stats, getattr(chat.backend, "structured_form", None)
+
+
+def _print_wait(title: str, waited_s: float) -> None:
+    print(f"lgrl plan: the {title} is waiting for the LLM ({waited_s:.0f} s)", file=sys.stderr)
 
 
 def build_chat(args: argparse.Namespace) -> CachedChat:

@@ -19,6 +19,7 @@ from lgrl.llm.client import (
 from lgrl.llm.errors import (
     LLMCacheMissError,
     LLMConfigError,
+    LLMDeadlineError,
     LLMError,
     LLMRequestError,
     LLMResponseError,
@@ -39,6 +40,7 @@ __all__ = [
     "LLMError",
     "LLMRequestError",
     "LLMResponseError",
+    "LLMDeadlineError",
     "LLMRetriesExhaustedError",
     "OpenAIChatBackend",
     "RetryPolicy",

@@ -28,6 +28,7 @@ from openai.types.chat import (
 
 from lgrl.llm.errors import (
     LLMConfigError,
+    LLMDeadlineError,
     LLMRequestError,
     LLMResponseError,
     LLMRetriesExhaustedError,
@@ -60,6 +61,10 @@ class ChatRequest:
     #: The answer's JSON schema, sent as structured output where the server takes it
     #: (:mod:`lgrl.llm.structured`); None: the prompt alone asks for the format.
     response_schema: ResponseSchema | None = None
+    #: ``time.monotonic()`` by which the answer must have come (all attempts and waits between
+    #: them); None: only the per-request timeout and the retry budget bound it. Not part of
+    #: what determines the answer, so not of the cache key.
+    deadline: float | None = None
 
     @classmethod
     def build(cls, model: str, messages: Sequence[dict[str, str]], **params: Any) -> ChatRequest:
@@ -156,6 +161,7 @@ class OpenAIChatBackend:
         attempts = self.retry.max_retries + 1
         last: _Transient | None = None
         for attempt in range(attempts):
+            self._time_left(request, last)
             self.requests += 1
             try:
                 return self._attempt(request)
@@ -163,7 +169,9 @@ class OpenAIChatBackend:
                 last = failure
                 if attempt + 1 == attempts:
                     break
+                left = self._time_left(request, last)  # no retry once the deadline has passed
                 wait = self.retry.delay(attempt, failure.retry_after_s)
+                wait = wait if left is None else min(wait, left)
                 log.warning(
                     "LLM request to %s failed (%s); retry %d/%d in %.2g s",
                     self.server,
@@ -177,6 +185,16 @@ class OpenAIChatBackend:
         raise LLMRetriesExhaustedError(
             f"LLM server {self.server} failed {attempts} attempt(s) in a row, last: {last.reason}"
         )
+
+    def _time_left(self, request: ChatRequest, last: _Transient | None) -> float | None:
+        """Seconds to the request's deadline (None: none); raises once it has passed."""
+        if request.deadline is None:
+            return None
+        left = request.deadline - time.monotonic()
+        if left <= 0:
+            why = f", last: {last.reason}" if last else ""
+            raise LLMDeadlineError(f"no answer from LLM server {self.server} in time{why}")
+        return left
 
     def _attempt(self, request: ChatRequest) -> str:
         """One request (with a schema, one per structured-output form the server refuses, at
@@ -209,12 +227,16 @@ class OpenAIChatBackend:
         params: dict[str, Any] = {"temperature": request.temperature, **extra}
         if request.max_tokens is not None:
             params["max_tokens"] = request.max_tokens
+        timeout = self.timeout_s
+        if request.deadline is not None:
+            timeout = max(0.001, min(timeout, request.deadline - time.monotonic()))
+            params["timeout"] = timeout
         try:
             return self._client.chat.completions.create(
                 model=request.model, messages=self._message_params(request), **params
             )
         except openai.APITimeoutError:
-            raise _Transient(f"no answer within {self.timeout_s:g} s") from None
+            raise _Transient(f"no answer within {timeout:.3g} s") from None
         except openai.APIConnectionError as err:
             raise _Transient(f"connection error: {self._scrub(_root_cause(err))}") from None
         except openai.APIStatusError as err:

@@ -27,3 +27,7 @@ class LLMResponseError(LLMError):
 
 class LLMCacheMissError(LLMError):
     """Replay mode was asked for a request that is not in the cache."""
+
+
+class LLMDeadlineError(LLMError):
+    """No answer came before the caller's deadline (all attempts and waits included)."""

@@ -10,7 +10,10 @@ scene, and on failure re-asked with the problem appended (``max_attempts`` in al
 
 from __future__ import annotations
 
-from collections.abc import Callable, Sequence
+import threading
+import time
+from collections.abc import Callable, Iterator, Sequence
+from contextlib import contextmanager
 from dataclasses import dataclass
 from datetime import UTC, datetime
 from typing import Any, TypeVar
@@ -20,6 +23,7 @@ from pydantic import BaseModel, ValidationError
 from lgrl.envs.scene import SceneDescription
 from lgrl.errors import LgrlError
 from lgrl.llm.client import ChatBackend, ChatRequest
+from lgrl.llm.errors import LLMDeadlineError
 from lgrl.llm.jsonparse import NoJSONError, extract_json
 from lgrl.llm.structured import ResponseSchema
 from lgrl.planning.json_schema import REASONING_KEY, list_of, model_schema, with_reasoning
@@ -64,10 +68,32 @@ class LLMPlanner:
     #: Send each answer's JSON schema, with the scene's names as enums, as structured output
     #: (:mod:`lgrl.planning.json_schema`); off: the prompts alone ask for the format.
     structured: bool = True
+    #: Seconds the whole planning of a task may take (every call, re-ask, retry and wait);
+    #: None: each call is bounded by the client's timeout and retries only.
+    deadline_s: float | None = None
+    #: Called every ``wait_report_s`` while a call is in flight, with the planner's title and the
+    #: seconds it has waited (e.g. to print a progress line); None: silent.
+    on_wait: Callable[[str, float], None] | None = None
+    wait_report_s: float = 5.0
 
-    def plan(self, scene: SceneDescription, instruction: str | None = None) -> Plan:
-        """The full plan: primitives, their alternatives and a pose spec for each."""
+    def __post_init__(self) -> None:
+        if self.deadline_s is not None and self.deadline_s <= 0:
+            raise ValueError(f"the planning deadline must be > 0 s, got {self.deadline_s:g}")
+        self._deadline: float | None = None
+
+    def plan(
+        self,
+        scene: SceneDescription,
+        instruction: str | None = None,
+        started: float | None = None,
+    ) -> Plan:
+        """The full plan: primitives, their alternatives and a pose spec for each.
+
+        ``started`` (``time.monotonic()``) is when the deadline's clock started, if before this
+        call (a command's start-up counts towards the time its user gave it)."""
         instruction = instruction or scene.instruction
+        if self.deadline_s is not None:
+            self._deadline = (time.monotonic() if started is None else started) + self.deadline_s
         context = _Context(render_scene(scene), instruction)
         calls = self.task_plan(scene, context)
         context.plan = render_calls(calls)
@@ -176,7 +202,13 @@ class LLMPlanner:
         )
         problem = ""
         for _ in range(self.max_attempts):
-            reply = self.chat.complete(self._request(template, messages, response_schema))
+            if self._deadline is not None and time.monotonic() >= self._deadline:
+                raise self._late(title, problem)
+            try:
+                with self._reporting_wait(title):
+                    reply = self.chat.complete(self._request(template, messages, response_schema))
+            except LLMDeadlineError as err:
+                raise self._late(title, str(err)) from None
             try:
                 return check(_without_reasoning(extract_json(reply)))
             except ValidationError as err:
@@ -189,6 +221,34 @@ class LLMPlanner:
             f"the {title} gave no valid answer in {self.max_attempts} attempt(s); "
             f"last problem: {problem}"
         )
+
+    def _late(self, title: str, why: str) -> PlanningError:
+        return PlanningError(
+            f"planning ran past its deadline of {self.deadline_s:g} s at the {title}"
+            + (f" ({why})" if why else "")
+        )
+
+    @contextmanager
+    def _reporting_wait(self, title: str) -> Iterator[None]:
+        """Report every ``wait_report_s`` how long the call in flight has waited."""
+        if self.on_wait is None:
+            yield
+            return
+        done = threading.Event()
+        started = time.monotonic()
+        report = self.on_wait
+
+        def watch() -> None:
+            while not done.wait(self.wait_report_s):
+                report(title, time.monotonic() - started)
+
+        watcher = threading.Thread(target=watch, daemon=True)
+        watcher.start()
+        try:
+            yield
+        finally:
+            done.set()
+            watcher.join()
 
     def _request(
         self,
@@ -203,6 +263,7 @@ class LLMPlanner:
             max_tokens=self.max_tokens,
             prompt_version=template.version,
             response_schema=response_schema,
+            deadline=self._deadline,
         )
 
 
