@@ -149,7 +149,9 @@ def test_llm_run_then_cache_then_offline_replay(env, monkeypatch, capsys, caplog
         second = capsys.readouterr()
     assert server.count == 6
     # The fake server takes OpenAI's structured-output form; the summary names it.
-    assert "LLM calls: 6 (cache hits: 0, sent: 6); structured output: json_schema" in first.err
+    # The fake server reports 1 + 1 tokens an answer and takes OpenAI's structured-output form.
+    assert "LLM calls: 6 (cache hits: 0, sent: 6); tokens: 6 in, 6 out;" in first.err
+    assert "s waiting for answers; structured output: json_schema" in first.err
     assert "LLM calls: 6 (cache hits: 6, sent: 0)" in second.out
     made = json.loads(first.out)
     assert made["provenance"]["source"] == "llm" and made["provenance"]["model"] == "fake-model"

@@ -151,3 +151,46 @@ def test_the_planner_reports_its_wait_and_stops_at_the_deadline() -> None:
             planner.plan(scene_for_task("PickCube-v1"))
     assert server.count == 1  # no retry once the deadline has passed
     assert len(waits) >= 2 and waits[0][0] == "task planner" and waits[-1][1] < 2.5
+
+
+def _cut_off(content: str) -> Reply:
+    """A chat completion the server ended at its token limit."""
+    import json
+
+    from llm_server import completion
+
+    body = completion(content)
+    body["choices"][0]["finish_reason"] = "length"
+    return Reply(body=json.dumps(body).encode())
+
+
+def test_an_answer_cut_off_at_the_token_limit_is_reasked_not_parsed(tmp_path) -> None:
+    import json
+
+    from lgrl.llm import DiskCache
+
+    reference = load_plan("PickCube-v1")
+    planners = ScriptedPlanners(reference)
+    # Cut off after its first primitive, the task plan would still parse (a plan of one pick).
+    cut = '{"primitives": [{"name": "pick", "object": "Cube"}]'
+
+    def responder(request: Request) -> Reply | str:
+        if request.planner() == "task" and len(request.messages) == 2:
+            return _cut_off(cut)
+        return planners(request)
+
+    with FakeLLMServer(responder) as server:
+        backend = OpenAIChatBackend(api_key=KEY, base_url=server.base_url, retry=RetryPolicy(0))
+        chat = CachedChat(backend, DiskCache(tmp_path), CacheMode.USE)
+        plan = LLMPlanner(chat, model="fake-model", max_tokens=16).plan(
+            scene_for_task("PickCube-v1")
+        )
+    assert [s.name for s in plan.primitives] == ["pick", "transport"]
+    second = server.requests[1]
+    assert second.planner() == "task" and second.messages[-2]["content"] == cut
+    assert "cut off at the length limit of 16 tokens" in second.messages[-1]["content"]
+    entries = [json.loads(p.read_text()) for p in tmp_path.glob("*/*.json")]
+    assert len(entries) == len(server.requests) - 1  # the cut-off answer is not cached
+    assert all(e["usage"]["prompt_tokens"] == 1 and e["usage"]["seconds"] >= 0 for e in entries)
+    assert KEY not in json.dumps(entries)
+    assert chat.stats.completion_tokens == len(entries)

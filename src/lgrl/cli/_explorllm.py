@@ -160,8 +160,7 @@ def _generate_code(args: argparse.Namespace, cfg: ExplorllmConfig, out: Path) ->
     cfg.high_level, cfg.low_level = str(high), [str(p) for p in lows]
     stats = chat.stats
     print(
-        f"code policy: {1 + len(lows)} LLM answers in {out / 'code'} (LLM calls: {stats.calls}, "
-        f"cache hits: {stats.hits})",
+        f"code policy: {1 + len(lows)} LLM answers in {out / 'code'} ({stats.summary()})",
         file=sys.stderr,
     )
 

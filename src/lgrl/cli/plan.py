@@ -149,7 +149,7 @@ def run(args: argparse.Namespace) -> int:
         # The first task's deadline counts from the command's start (imports included).
         plan, made, form = make_plan(task, args, STARTED if index == 0 else time.monotonic())
         plans.append(plan)
-        stats = CallStats(stats.calls + made.calls, stats.hits + made.hits)
+        stats = stats + made
         forms |= {form} if form else set()
     if args.out:
         from lgrl.planning.store import save_plan
@@ -159,7 +159,7 @@ def run(args: argparse.Namespace) -> int:
         print_table(plans, args.json)
     else:
         report(plans, args.json)
-    notes = [f"LLM calls: {stats.calls} (cache hits: {stats.hits}, sent: {stats.sent})"]
+    notes = [stats.summary()]
     if forms:
         notes[0] += f"; structured output: {', '.join(sorted(forms))}"
     if args.out:

@@ -188,7 +188,7 @@ def run_generate(args: argparse.Namespace) -> int:
     if args.out:
         save_reward(text, args.out)
     print(text, end="" if text.endswith("\n") else "\n")
-    notes = [f"LLM calls: {stats.calls} (cache hits: {stats.hits}, sent: {stats.sent})"]
+    notes = [stats.summary()]
     if args.out:
         notes.append(f"wrote {args.out}")
     print("\n".join(notes), file=sys.stderr)

@@ -18,7 +18,7 @@ from enum import Enum
 from pathlib import Path
 
 from lgrl.fileio import atomic_write_text
-from lgrl.llm.client import ChatBackend, ChatRequest
+from lgrl.llm.client import ChatBackend, ChatRequest, Usage
 from lgrl.llm.errors import LLMCacheMissError, LLMConfigError
 
 log = logging.getLogger(__name__)
@@ -76,14 +76,17 @@ class DiskCache:
             return None
         return reply
 
-    def put(self, key: str, request: ChatRequest, reply: str) -> Path:
-        record = {
+    def put(self, key: str, request: ChatRequest, reply: str, usage: Usage | None = None) -> Path:
+        """Store ``reply`` with what it cost (``usage``, where the backend reported it)."""
+        record: dict[str, object] = {
             "format": CACHE_FORMAT,
             "key": key,
             "created": datetime.now(UTC).isoformat(timespec="seconds"),
             "request": request.to_dict(),
             "response": reply,
         }
+        if usage is not None:
+            record["usage"] = usage.to_dict()
         return atomic_write_text(
             self.path(key), json.dumps(record, indent=2, ensure_ascii=False) + "\n"
         )
@@ -91,14 +94,42 @@ class DiskCache:
 
 @dataclass
 class CallStats:
-    """``calls`` asked of the LLM; ``hits`` of them were served by the cache."""
+    """``calls`` asked of the LLM; ``hits`` of them were served by the cache; the tokens and
+    seconds of the answers that were sent, summed over those whose backend reported them."""
 
     calls: int = 0
     hits: int = 0
+    prompt_tokens: int = 0
+    completion_tokens: int = 0
+    seconds: float = 0.0
 
     @property
     def sent(self) -> int:
         return self.calls - self.hits
+
+    def add_usage(self, usage: Usage) -> None:
+        self.prompt_tokens += usage.prompt_tokens or 0
+        self.completion_tokens += usage.completion_tokens or 0
+        self.seconds += usage.seconds
+
+    def __add__(self, other: CallStats) -> CallStats:
+        return CallStats(
+            self.calls + other.calls,
+            self.hits + other.hits,
+            self.prompt_tokens + other.prompt_tokens,
+            self.completion_tokens + other.completion_tokens,
+            self.seconds + other.seconds,
+        )
+
+    def summary(self) -> str:
+        """One line, e.g. ``LLM calls: 6 (cache hits: 0, sent: 6); tokens: 5120 in, 640 out;
+        41 s``."""
+        line = f"LLM calls: {self.calls} (cache hits: {self.hits}, sent: {self.sent})"
+        if self.prompt_tokens or self.completion_tokens:
+            line += f"; tokens: {self.prompt_tokens} in, {self.completion_tokens} out"
+        if self.sent:
+            line += f"; {self.seconds:.3g} s waiting for answers"
+        return line
 
 
 @dataclass
@@ -137,7 +168,10 @@ class CachedChat:
                 )
         assert self.backend is not None
         reply = self.backend.complete(request)
+        usage: Usage | None = getattr(self.backend, "last_usage", None)
+        if usage is not None:
+            self.stats.add_usage(usage)
         if self.mode is not CacheMode.OFF:
             assert self.cache is not None
-            self.cache.put(key, request, reply)
+            self.cache.put(key, request, reply, usage)
         return reply

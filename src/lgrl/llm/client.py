@@ -32,6 +32,7 @@ from lgrl.llm.errors import (
     LLMRequestError,
     LLMResponseError,
     LLMRetriesExhaustedError,
+    LLMTruncatedError,
 )
 from lgrl.llm.structured import (
     FORMS,
@@ -96,6 +97,22 @@ class ChatBackend(Protocol):
 
 
 @dataclass(frozen=True)
+class Usage:
+    """What one answer cost, as the server reported it (tokens) and as measured (seconds)."""
+
+    prompt_tokens: int | None
+    completion_tokens: int | None
+    seconds: float
+
+    def to_dict(self) -> dict[str, Any]:
+        return {
+            "prompt_tokens": self.prompt_tokens,
+            "completion_tokens": self.completion_tokens,
+            "seconds": round(self.seconds, 3),
+        }
+
+
+@dataclass(frozen=True)
 class RetryPolicy:
     """Bounded retries: ``max_retries`` after the first attempt, delays doubling up to a cap."""
 
@@ -148,6 +165,8 @@ class OpenAIChatBackend:
     sleep: Callable[[float], None] = field(default=time.sleep, repr=False)
     requests: int = field(default=0, init=False)
     structured_form: str | None = field(default=None, init=False)
+    #: The usage of the last answer (None before one, or when the server reports none).
+    last_usage: Usage | None = field(default=None, init=False)
 
     def __post_init__(self) -> None:
         if not self.api_key:
@@ -158,6 +177,13 @@ class OpenAIChatBackend:
         self.server = str(self._client.base_url).rstrip("/")
 
     def complete(self, request: ChatRequest) -> str:
+        started = time.monotonic()
+        self.last_usage = None
+        reply, usage = self._complete(request)
+        self.last_usage = Usage(*usage, seconds=time.monotonic() - started)
+        return reply
+
+    def _complete(self, request: ChatRequest) -> tuple[str, tuple[int | None, int | None]]:
         attempts = self.retry.max_retries + 1
         last: _Transient | None = None
         for attempt in range(attempts):
@@ -196,12 +222,12 @@ class OpenAIChatBackend:
             raise LLMDeadlineError(f"no answer from LLM server {self.server} in time{why}")
         return left
 
-    def _attempt(self, request: ChatRequest) -> str:
+    def _attempt(self, request: ChatRequest) -> tuple[str, tuple[int | None, int | None]]:
         """One request (with a schema, one per structured-output form the server refuses, at
         most one of each); raises :class:`_Transient` for failures worth retrying."""
         schema = request.response_schema
         if schema is None:
-            return self._reply_text(self._create(request, {}))
+            return self._reply_text(request, self._create(request, {}))
         form: str | None = self.structured_form or FORMS[0]
         while form is not None:
             try:
@@ -219,7 +245,7 @@ class OpenAIChatBackend:
                 self.requests += 1
                 continue
             self.structured_form = form
-            return self._reply_text(response)
+            return self._reply_text(request, response)
         raise AssertionError("the prompt-only form sends no schema, so it is never refused")
 
     def _create(self, request: ChatRequest, extra: dict[str, Any]) -> object:
@@ -274,7 +300,10 @@ class OpenAIChatBackend:
                 )
         return params
 
-    def _reply_text(self, response: object) -> str:
+    def _reply_text(
+        self, request: ChatRequest, response: object
+    ) -> tuple[str, tuple[int | None, int | None]]:
+        """The answer's text and its (prompt, completion) token counts where reported."""
         if isinstance(response, str):
             raise self._not_a_completion(f"a non-JSON body: {_one_line(response)[:80]!r}")
         choices = getattr(response, "choices", None)
@@ -283,7 +312,19 @@ class OpenAIChatBackend:
         content = getattr(getattr(choices[0], "message", None), "content", None)
         if not isinstance(content, str):
             raise self._not_a_completion("a choice without message text")
-        return content
+        if getattr(choices[0], "finish_reason", None) == "length":
+            limit = f" of {request.max_tokens}" if request.max_tokens else ""
+            raise LLMTruncatedError(
+                f"the answer of LLM server {self.server} was cut off at its token limit{limit}",
+                content,
+                request.max_tokens,
+            )
+        usage = getattr(response, "usage", None)
+        tokens = (
+            _count(getattr(usage, "prompt_tokens", None)),
+            _count(getattr(usage, "completion_tokens", None)),
+        )
+        return content, tokens
 
     def _not_a_completion(self, what: str) -> LLMResponseError:
         return LLMResponseError(
@@ -293,6 +334,10 @@ class OpenAIChatBackend:
 
     def _scrub(self, text: str) -> str:
         return text.replace(self.api_key, "***")
+
+
+def _count(value: object) -> int | None:
+    return value if isinstance(value, int) else None
 
 
 def _one_line(text: str) -> str:

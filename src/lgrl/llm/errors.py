@@ -29,5 +29,15 @@ class LLMCacheMissError(LLMError):
     """Replay mode was asked for a request that is not in the cache."""
 
 
+class LLMTruncatedError(LLMResponseError):
+    """The answer was cut off at the server's token limit (``finish_reason: "length"``): the
+    text ends mid-answer, so it is re-asked (saying so), never parsed."""
+
+    def __init__(self, message: str, partial: str, max_tokens: int | None):
+        super().__init__(message)
+        self.partial = partial
+        self.max_tokens = max_tokens
+
+
 class LLMDeadlineError(LLMError):
     """No answer came before the caller's deadline (all attempts and waits included)."""

@@ -12,6 +12,7 @@ from collections.abc import Callable
 from typing import TypeVar
 
 from lgrl.llm.client import ChatBackend, ChatRequest
+from lgrl.llm.errors import LLMTruncatedError
 
 T = TypeVar("T")
 Messages = list[dict[str, str]]
@@ -31,6 +32,15 @@ def request_builder(
     return build
 
 
+def truncation_problem(cut: LLMTruncatedError) -> str:
+    """What the model is told when its answer was cut off at the token limit."""
+    limit = f" of {cut.max_tokens} tokens" if cut.max_tokens else ""
+    return (
+        f"your answer was cut off at the length limit{limit} before it ended; answer again, "
+        "shorter: the answer alone, with no text around it"
+    )
+
+
 def ask_until_accepted(
     chat: ChatBackend,
     request: Callable[[Messages], ChatRequest],
@@ -45,7 +55,12 @@ def ask_until_accepted(
     ``give_up(last problem)`` when no attempt was accepted."""
     problem = ""
     for attempt in range(1, max_attempts + 1):
-        reply = chat.complete(request(messages))
+        try:
+            reply = chat.complete(request(messages))
+        except LLMTruncatedError as cut:
+            reply, problem = cut.partial, truncation_problem(cut)
+            messages = [*messages, {"role": "assistant", "content": reply}, *reask(problem)]
+            continue
         try:
             return accept(reply), attempt
         except Exception as err:

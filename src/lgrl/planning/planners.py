@@ -23,8 +23,9 @@ from pydantic import BaseModel, ValidationError
 from lgrl.envs.scene import SceneDescription
 from lgrl.errors import LgrlError
 from lgrl.llm.client import ChatBackend, ChatRequest
-from lgrl.llm.errors import LLMDeadlineError
+from lgrl.llm.errors import LLMDeadlineError, LLMTruncatedError
 from lgrl.llm.jsonparse import NoJSONError, extract_json
+from lgrl.llm.reask import truncation_problem
 from lgrl.llm.structured import ResponseSchema
 from lgrl.planning.json_schema import REASONING_KEY, list_of, model_schema, with_reasoning
 from lgrl.planning.plan import Plan, TaskPlanAnswer, task_plan_problems
@@ -209,6 +210,12 @@ class LLMPlanner:
                     reply = self.chat.complete(self._request(template, messages, response_schema))
             except LLMDeadlineError as err:
                 raise self._late(title, str(err)) from None
+            except LLMTruncatedError as cut:
+                # Never parsed: a cut-off JSON could still parse (a list closed early).
+                reply, problem = cut.partial, truncation_problem(cut)
+                reask = load_prompt(_REASK).render(problem=problem)
+                messages = [*messages, {"role": "assistant", "content": reply}, *reask]
+                continue
             try:
                 return check(_without_reasoning(extract_json(reply)))
             except ValidationError as err:
