@@ -47,6 +47,8 @@ log = logging.getLogger(__name__)
 #: Environment variables read for the API key, first match wins.
 API_KEY_ENV_VARS: tuple[str, ...] = ("LGRL_LLM_API_KEY", "OPENAI_API_KEY")
 _TRANSIENT_STATUS = frozenset({408, 409, 429})
+#: Time left before a deadline below which no request is worth sending (nor retrying).
+_TOO_LATE_S = 0.05
 
 
 @dataclass(frozen=True)
@@ -217,7 +219,7 @@ class OpenAIChatBackend:
         if request.deadline is None:
             return None
         left = request.deadline - time.monotonic()
-        if left <= 0:
+        if left <= _TOO_LATE_S:
             why = f", last: {last.reason}" if last else ""
             raise LLMDeadlineError(f"no answer from LLM server {self.server} in time{why}")
         return left
