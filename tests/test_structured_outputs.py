@@ -194,3 +194,13 @@ def test_an_answer_cut_off_at_the_token_limit_is_reasked_not_parsed(tmp_path) ->
     assert all(e["usage"]["prompt_tokens"] == 1 and e["usage"]["seconds"] >= 0 for e in entries)
     assert KEY not in json.dumps(entries)
     assert chat.stats.completion_tokens == len(entries)
+
+
+def test_a_command_called_in_process_starts_its_own_deadline_clock() -> None:
+    import time
+
+    from lgrl.cli import main as cli
+
+    cli.command_start()  # whatever ran before in this process
+    before = time.monotonic()
+    assert cli.command_start() >= before  # a later call: now, not the process's import

@@ -19,9 +19,19 @@ from pathlib import Path
 
 from lgrl.errors import LgrlError, UnknownTaskError
 
-#: When the command started (``time.monotonic()``): a deadline the user gives a command (``lgrl
-#: plan --deadline``) counts from here, imports and set-up included.
-STARTED = time.monotonic()
+#: When the console script's process imported this module (``time.monotonic()``).
+_IMPORTED = time.monotonic()
+_first_call = True
+
+
+def command_start() -> float:
+    """When the running command started: a deadline the user gives it (``lgrl plan
+    --deadline``) counts from here. The first command of a process started when the process
+    imported the CLI (start-up included); a later one, in-process, when it was called."""
+    global _first_call
+    first, _first_call = _first_call, False
+    return _IMPORTED if first else time.monotonic()
+
 
 #: The order ``--help`` lists commands in; commands not named here follow alphabetically.
 HELP_ORDER = ("doctor", "tasks", "rollout", "plan", "train", "eval")
@@ -78,8 +88,10 @@ def build_parser() -> argparse.ArgumentParser:
 
 
 def main(argv: list[str] | None = None) -> int:
+    started = command_start()
     parser = build_parser()
     args = parser.parse_args(argv)
+    args.started = started
     try:
         if args.task_module and not getattr(args, "loads_task_modules", False):
             from lgrl.envs.registry import load_task_module

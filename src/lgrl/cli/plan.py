@@ -15,7 +15,6 @@ import time
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
-from lgrl.cli.main import STARTED
 from lgrl.errors import InvalidOptionError
 from lgrl.planning.plan_sets import DEFAULT_PLAN_SET, PLAN_SETS
 
@@ -147,7 +146,7 @@ def run(args: argparse.Namespace) -> int:
     plans, stats, forms = [], CallStats(), set()
     for index, task in enumerate(tasks):
         # The first task's deadline counts from the command's start (imports included).
-        plan, made, form = make_plan(task, args, STARTED if index == 0 else time.monotonic())
+        plan, made, form = make_plan(task, args, args.started if index == 0 else time.monotonic())
         plans.append(plan)
         stats = stats + made
         forms |= {form} if form else set()
