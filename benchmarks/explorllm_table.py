@@ -26,7 +26,7 @@ import argparse
 import json
 import shutil
 import time
-from dataclasses import replace
+from dataclasses import dataclass, replace
 from pathlib import Path
 from typing import Any
 
@@ -38,7 +38,7 @@ from lgrl.explorllm.train import (
     evaluate_policy,
 )
 from lgrl.fileio import atomic_write_text
-from lgrl.provenance import code_tree, git_commit
+from lgrl.provenance import code_tree, process_commit
 
 COLUMNS = {
     "SH-NO": ("PlaceLetterInBowl-v1", "NO", 25_000),
@@ -112,25 +112,57 @@ def train_row(
     finally:
         trainer.close()
     result["wall_s"] = time.perf_counter() - started
-    result["commit"] = git_commit()
+    result["commit"] = process_commit()
     atomic_write_text(result_file, json.dumps(result, indent=2))
     return result
 
 
+@dataclass(frozen=True)
+class Row:
+    """One row to produce: its config, and whether a recorded copy may stand in for it."""
+
+    cfg: ExplorllmConfig
+    may_read_recorded: bool = True
+
+
+def rows_to_train_first(
+    rows: dict[Path, ExplorllmConfig], retrain: list[str] | None, seed: int
+) -> dict[Path, Row]:
+    """``rows`` with the ones named by ``--retrain`` (all when it names none) marked to be trained
+    again and moved to the front, in the order named. An unknown name is refused in one line."""
+    if retrain is None:
+        return {out: Row(cfg) for out, cfg in rows.items()}
+    if not retrain:
+        return {out: Row(cfg, may_read_recorded=False) for out, cfg in rows.items()}
+    by_name = {out.name.removesuffix(f"-s{seed}"): out for out in rows}
+    unknown = [name for name in retrain if name not in by_name]
+    if unknown:
+        raise SystemExit(
+            f"--retrain: no row {', '.join(unknown)} in this table; its rows are "
+            f"{', '.join(by_name)}"
+        )
+    first = {by_name[name]: Row(rows[by_name[name]], may_read_recorded=False) for name in retrain}
+    return first | {out: Row(cfg) for out, cfg in rows.items() if out not in first}
+
+
 def train_rows(
-    rows: dict[Path, ExplorllmConfig], recorded: Path | None, accept_older: bool = False
+    rows: dict[Path, Row], recorded: Path, accept_older: bool = False
 ) -> dict[Path, dict[str, Any]]:
     """Every row's result: first the rows no other process holds, then, waiting for each, the
     ones another process was training."""
     results: dict[Path, dict[str, Any]] = {}
-    for out, cfg in rows.items():
+
+    def produce(out: Path, row: Row) -> dict[str, Any]:
+        return train_row(row.cfg, out, recorded if row.may_read_recorded else None, accept_older)
+
+    for out, row in rows.items():
         with claim(out) as mine:
             if mine:
-                results[out] = train_row(cfg, out, recorded, accept_older)
-    for out, cfg in rows.items():
+                results[out] = produce(out, row)
+    for out, row in rows.items():
         if out not in results:
             with claim(out, wait=True):
-                results[out] = train_row(cfg, out, recorded, accept_older)
+                results[out] = produce(out, row)
     return results
 
 
@@ -149,8 +181,11 @@ def main() -> None:
     parser.add_argument("--candidate-episodes", type=int, default=10)
     parser.add_argument(
         "--retrain",
-        action="store_true",
-        help=f"train every row, even one recorded with the same config in {RECORDED.name}/",
+        nargs="*",
+        metavar="ROW",
+        help=f"train these rows (e.g. SH-NO-eps0.2; every row when none is named) even if one is "
+        f"recorded with the same config in {RECORDED.name}/; the named rows are trained first, in "
+        "the order given, so the longest can be started first",
     )
     parser.add_argument(
         "--accept-older-rows",
@@ -180,7 +215,9 @@ def main() -> None:
         for eps in epsilons
         if (name, eps) not in NOT_IN_PAPER
     }
-    results = train_rows(rows, None if args.retrain else RECORDED, args.accept_older_rows)
+    results = train_rows(
+        rows_to_train_first(rows, args.retrain, args.seed), RECORDED, args.accept_older_rows
+    )
     lines = ["| method | " + " | ".join(columns) + " |", "|---" * (len(columns) + 1) + "|"]
     notes = []
     for eps in epsilons:

@@ -6,6 +6,7 @@ from __future__ import annotations
 import importlib.util
 import json
 import subprocess
+import sys
 from dataclasses import asdict
 from pathlib import Path
 from types import ModuleType
@@ -24,6 +25,7 @@ def table_script() -> ModuleType:
     )
     assert spec is not None and spec.loader is not None
     module = importlib.util.module_from_spec(spec)
+    sys.modules[spec.name] = module  # a dataclass looks its module up while it is being defined
     spec.loader.exec_module(module)
     return module
 
@@ -80,3 +82,18 @@ def test_a_process_names_the_commit_it_started_with(monkeypatch: pytest.MonkeyPa
         assert provenance.collect()["git_commit"] == "aaa"  # HEAD is "bbb" by now
     finally:
         provenance.process_commit.cache_clear()
+
+
+def test_retrain_names_rows_to_train_again_first_and_refuses_unknown_ones() -> None:
+    script = table_script()
+    rows = {Path(f"runs/{name}-s0"): ExplorllmConfig(steps=n) for n, name in enumerate("ABC")}
+    kept = script.rows_to_train_first(rows, None, seed=0)
+    assert [r.may_read_recorded for r in kept.values()] == [True, True, True]
+    every = script.rows_to_train_first(rows, [], seed=0)
+    assert [r.may_read_recorded for r in every.values()] == [False, False, False]
+    named = script.rows_to_train_first(rows, ["C", "A"], seed=0)
+    assert [out.name for out in named] == ["C-s0", "A-s0", "B-s0"]
+    assert [r.may_read_recorded for r in named.values()] == [False, False, True]
+    assert named[Path("runs/C-s0")].cfg.steps == 2
+    with pytest.raises(SystemExit, match="no row D in this table; its rows are A, B, C"):
+        script.rows_to_train_first(rows, ["D"], seed=0)
