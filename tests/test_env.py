@@ -44,9 +44,15 @@ def test_two_workers_auto_reset_semantics() -> None:
         assert not torch.equal(state.object_pose("Cube")[0], state.object_pose("Cube")[1])
         hold = torch.zeros(2, 7)
         hold[:, 6] = 1.0
+        ever = torch.zeros(2, dtype=torch.bool)
         for t in range(1, steps + 1):
             out = env.step(hold)
             assert out.reward.shape == (2,) and out.done.shape == (2,)
+            # The backend keeps success at any step of the episode: once set, it stays set.
+            assert out.episode_success.dtype == torch.bool and out.episode_success.shape == (2,)
+            assert (out.episode_success >= out.final_state.success).all()
+            assert (out.episode_success >= ever).all()
+            ever = out.episode_success
             if t < steps:
                 assert not out.done.any()
                 assert torch.equal(out.final_obs, out.obs)

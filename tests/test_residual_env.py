@@ -92,7 +92,7 @@ def test_a_driver_of_its_own_still_lets_evaluation_trust_the_critic() -> None:
         episodes = 0
         while not selector.trusted(0):
             out = env.step(torch.zeros(1, 7))
-            assert out.info["episode_success"].dtype == torch.bool
+            assert out.episode_success.dtype == torch.bool
             episodes += int(out.done.sum())
             assert episodes <= 40, "the selector never trusted the critic"
         assert selector.episodes == episodes

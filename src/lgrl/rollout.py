@@ -15,7 +15,6 @@ import torch
 from numpy.typing import NDArray
 
 from lgrl.envs.batched import BatchedEnv
-from lgrl.envs.episode_success import EpisodeSuccess
 from lgrl.envs.state import TaskState
 from lgrl.robot import RobotDescription
 
@@ -123,8 +122,6 @@ def run_episodes(
     """
     result = RolloutResult()
     obs, state = env.reset(seed=seed)
-    episode_success = EpisodeSuccess(env.num_envs)
-    episode_success.reset(state)
     returns = torch.zeros(env.num_envs)
     lengths = torch.zeros(env.num_envs, dtype=torch.long)
     still = torch.zeros(env.num_envs, dtype=torch.long)  # steps in a row without TCP motion
@@ -139,7 +136,7 @@ def run_episodes(
         still = torch.where(moved < STALL_SPEED, still + 1, 0)
         if "ik_failed" in step.final_state:
             unreachable += (step.final_state["ik_failed"].reshape(-1).cpu() > 0.5).long()
-        ever_success = episode_success.step(step)
+        ever_success = step.episode_success
         for i in torch.nonzero(step.done.cpu()).reshape(-1).tolist():
             if result.episodes >= episodes:
                 break

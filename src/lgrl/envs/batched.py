@@ -31,6 +31,7 @@ import torch
 from numpy.typing import NDArray
 
 from lgrl.envs.adapters import TaskAdapter
+from lgrl.envs.episode_success import EpisodeSuccess
 from lgrl.envs.registry import get_adapter, load_task_module, task_module_sources
 from lgrl.envs.state import TaskState
 from lgrl.errors import InvalidOptionError
@@ -107,6 +108,9 @@ class StepResult:
     state: TaskState
     final_obs: torch.Tensor
     final_state: TaskState
+    #: (N,) bool on the CPU: the episode succeeded at some step so far (for an env that ended, the
+    #: ended episode's), kept by the backend (:class:`~lgrl.envs.episode_success.EpisodeSuccess`).
+    episode_success: torch.Tensor
     #: Extra per-env tensors (N, ...) a wrapper reports, e.g. the residual env's primitive index.
     info: dict[str, torch.Tensor] = field(default_factory=dict)
 
@@ -128,6 +132,7 @@ class BatchedEnv(ABC):
         #: Seconds of simulated time per control step (ManiSkill's 1 / control_freq).
         self.control_dt: float = 0.05
         self.obs_dim: int = 0
+        self._episode_success = EpisodeSuccess(num_envs)
 
     @abstractmethod
     def reset(self, seed: int | None = None) -> tuple[torch.Tensor, TaskState]:
@@ -267,7 +272,9 @@ class CpuBatchedEnv(BatchedEnv):
         # same initial poses then drift apart at the first contact.
         options = {"reconfigure": True} if seed is not None else None
         obs, info = self._vec.reset(seed=seeds, options=options)
-        return torch.as_tensor(obs, dtype=torch.float32), self._states(info[STATE_INFO_KEY])
+        state = self._states(info[STATE_INFO_KEY])
+        self._episode_success.reset(state)
+        return torch.as_tensor(obs, dtype=torch.float32), state
 
     def step(self, action: torch.Tensor) -> StepResult:
         self.step_async(action)
@@ -282,6 +289,7 @@ class CpuBatchedEnv(BatchedEnv):
         state = self._states(info[STATE_INFO_KEY])
         final_obs, final_state = obs_t, state
         done = np.logical_or(terminated, truncated)
+        done_t = torch.as_tensor(done, dtype=torch.bool)
         if done.any():
             final_obs = obs_t.clone()
             final_flat = self._layout.pack(state).clone()
@@ -289,6 +297,7 @@ class CpuBatchedEnv(BatchedEnv):
                 final_obs[i] = torch.as_tensor(info["final_observation"][i], dtype=torch.float32)
                 final_flat[i] = torch.as_tensor(info["final_info"][i][STATE_INFO_KEY])
             final_state = self._layout.unpack(final_flat)
+        episode_success = self._episode_success.step(final_state, state, done_t)
         return StepResult(
             obs=obs_t,
             reward=torch.as_tensor(reward, dtype=torch.float32),
@@ -297,6 +306,7 @@ class CpuBatchedEnv(BatchedEnv):
             state=state,
             final_obs=final_obs,
             final_state=final_state,
+            episode_success=episode_success,
         )
 
     def render(self) -> NDArray[np.uint8]:
@@ -326,7 +336,9 @@ class GpuBatchedEnv(BatchedEnv):
 
     def reset(self, seed: int | None = None) -> tuple[torch.Tensor, TaskState]:
         obs, info = self._env.reset(seed=seed)
-        return obs.float(), self.adapter.read_state(self._base, info)
+        state = self.adapter.read_state(self._base, info)
+        self._episode_success.reset(state)
+        return obs.float(), state
 
     def step(self, action: torch.Tensor) -> StepResult:
         # ManiSkill's GPU env returns batched tensors where gymnasium's types say scalars.
@@ -347,7 +359,17 @@ class GpuBatchedEnv(BatchedEnv):
             obs, _ = self._env.reset(options={"env_idx": done.nonzero().reshape(-1)})
             obs = obs.float()
             state = self.adapter.read_state(self._base)
-        return StepResult(obs, reward.float(), terminated, truncated, state, final_obs, final_state)
+        episode_success = self._episode_success.step(final_state, state, done)
+        return StepResult(
+            obs,
+            reward.float(),
+            terminated,
+            truncated,
+            state,
+            final_obs,
+            final_state,
+            episode_success,
+        )
 
     def render(self) -> NDArray[np.uint8]:
         # ManiSkill renders the whole batch as one (N, H, W, 3) uint8 tensor.

@@ -4,14 +4,15 @@ ManiSkill's ``success`` is a flag of the current state (a cube lifted, then drop
 only while it is up); an episode counts as a success if the flag was set at any step of it (its
 ``success_once``), which is what the LGRL paper and ManiSkill's evaluations count, what the
 selector's evaluation rule learns from, and what every driver (the trainer, the residual env,
-the Gymnasium wrappers, the evaluation rollout) reports.
+the Gymnasium wrappers, the evaluation rollout) reports. The backends of
+:mod:`lgrl.envs.batched` keep it and hand it out as ``StepResult.episode_success``, so no driver
+keeps its own.
 """
 
 from __future__ import annotations
 
 import torch
 
-from lgrl.envs.batched import StepResult
 from lgrl.envs.state import TaskState
 
 
@@ -26,9 +27,10 @@ class EpisodeSuccess:
         self.ever = state.success.cpu().clone()
         return self.ever
 
-    def step(self, out: StepResult) -> torch.Tensor:
-        """The episodes' success after the step ``out`` (for an env that ended, its finished
-        episode's); an ended env's new episode then starts from its reset state."""
-        ever = self.ever | out.final_state.success.cpu()
-        self.ever = torch.where(out.done.cpu(), out.state.success.cpu(), ever)
+    def step(self, final_state: TaskState, state: TaskState, done: torch.Tensor) -> torch.Tensor:
+        """The episodes' success after a step that reached ``final_state`` (for an env that ended,
+        ``done``, its finished episode's); an ended env's new episode then starts from its reset
+        ``state``."""
+        ever = self.ever | final_state.success.cpu()
+        self.ever = torch.where(done.cpu(), state.success.cpu(), ever)
         return ever

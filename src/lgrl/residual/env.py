@@ -21,7 +21,6 @@ from typing import Literal
 import torch
 
 from lgrl.envs.batched import BatchedEnv, EnvWrapper, StepResult
-from lgrl.envs.episode_success import EpisodeSuccess
 from lgrl.envs.state import TaskState
 from lgrl.planning.plan import Plan
 from lgrl.primitives.base import Phase
@@ -117,7 +116,6 @@ class ResidualEnv(EnvWrapper):
             (env.num_envs, 1), self.config.residual_scale, device=env.device
         )
         self._elapsed = torch.zeros(env.num_envs, dtype=torch.long, device=env.device)
-        self._episode_success = EpisodeSuccess(env.num_envs)
         #: Plan features of the observation last returned (what the next action acts on).
         self._plan_features = self._current_features()
 
@@ -172,7 +170,6 @@ class ResidualEnv(EnvWrapper):
         obs, state = self.inner.reset(seed=seed)
         self._raw_obs = obs
         self._elapsed.zero_()
-        self._episode_success.reset(state)
         self._dealt = self._draws.take(self.num_envs)
         self.executor.reset(state)
         self._base_action = self.executor.act(state)
@@ -200,7 +197,7 @@ class ResidualEnv(EnvWrapper):
         self._elapsed += 1
         reward = self._reward(out)
         done = out.done
-        episode_success = self._episode_success.step(out)
+        episode_success = out.episode_success
         self._raw_obs = out.obs
         if done.any():
             ended = done.cpu()
@@ -220,18 +217,24 @@ class ResidualEnv(EnvWrapper):
         if done.any():
             final_obs = obs.clone()
             final_obs[done] = torch.cat([out.final_obs[done], features_before[done]], dim=-1)
-        # Per env, about the step just taken: success, success at any step of the episode so far
-        # (of the one that ended, for an env that did), the primitive and phase that acted (P =
+        # Per env, about the step just taken: success, the primitive and phase that acted (P =
         # plan finished) and the alternative chosen for every primitive in this episode.
         info = {
             "success": out.final_state.success,
-            "episode_success": episode_success,
             "primitive": acting,
             "phase": phase,
             "chosen": chosen,
         }
         return StepResult(
-            obs, reward, out.terminated, out.truncated, out.state, final_obs, out.final_state, info
+            obs,
+            reward,
+            out.terminated,
+            out.truncated,
+            out.state,
+            final_obs,
+            out.final_state,
+            episode_success,
+            info,
         )
 
     def _residual_weights(self, state: TaskState) -> torch.Tensor:

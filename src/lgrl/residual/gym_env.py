@@ -267,7 +267,7 @@ class ResidualGymEnv(_SelectorControls, gym.Env[Obs, Action]):
         chosen: NDArray[np.int64] = out.info["chosen"][0].cpu().numpy().astype(np.int64)
         return {
             "success": bool(out.final_state.success[0]),
-            "is_success": bool(out.info["episode_success"][0]),
+            "is_success": bool(out.episode_success[0]),
             "primitive": int(out.info["primitive"][0]),
             "chosen": chosen,
         }
@@ -354,7 +354,7 @@ class ResidualVectorEnv(_SelectorControls, gym.vector.VectorEnv):
             raise InvalidOptionError(f"actions must be {expected}, got {residual.shape}")
         out = self.residual.step(torch.as_tensor(residual))
         success = out.final_state.success.cpu()
-        ever = out.info["episode_success"].cpu()
+        ever = out.episode_success.cpu()
         done = out.done.cpu()
         everyone = np.ones(self.num_envs, bool)
         info: dict[str, Any] = {

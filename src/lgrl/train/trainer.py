@@ -24,7 +24,6 @@ from tqdm import tqdm
 
 from lgrl.algorithms import get_algorithm
 from lgrl.envs.batched import BatchedEnv, StepResult, make_env
-from lgrl.envs.episode_success import EpisodeSuccess
 from lgrl.envs.registry import get_adapter, load_task_module
 from lgrl.errors import InvalidOptionError
 from lgrl.fileio import atomic_torch_save, atomic_write_text
@@ -207,9 +206,7 @@ class Trainer:
         writer = SummaryWriter(str(self.run_dir.tensorboard))
         start_wall, start_step = time.perf_counter(), progress.step
         recent: deque[float] = deque(maxlen=50)
-        obs, state = env.reset(seed=cfg.seed + progress.step)
-        episode_success = EpisodeSuccess(env.num_envs)
-        episode_success.reset(state)
+        obs, _ = env.reset(seed=cfg.seed + progress.step)
         next_eval = (
             start_step
             if start_step == 0
@@ -244,7 +241,7 @@ class Trainer:
                 next_ckpt = progress.step + cfg.checkpoint_every
             out, metrics = training_step(env, agent, obs, off_policy)
             train_metrics = metrics or train_metrics
-            ever = episode_success.step(out)  # the residual env records the selector's outcomes
+            ever = out.episode_success  # the residual env records the selector's outcomes
             done = out.done.cpu()
             recent.extend(ever[done].float().tolist())
             progress.episodes += int(done.sum())
