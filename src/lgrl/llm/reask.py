@@ -8,11 +8,12 @@ else (a bad request, a broken sandbox) propagates at once: re-asking cannot fix 
 
 from __future__ import annotations
 
+import time
 from collections.abc import Callable
 from typing import TypeVar
 
 from lgrl.llm.client import ChatBackend, ChatRequest
-from lgrl.llm.errors import LLMTruncatedError
+from lgrl.llm.errors import LLMDeadlineError, LLMTruncatedError
 
 T = TypeVar("T")
 Messages = list[dict[str, str]]
@@ -50,14 +51,23 @@ def ask_until_accepted(
     max_attempts: int,
     is_problem: Callable[[Exception], bool],
     give_up: Callable[[str], Exception],
+    deadline: float | None = None,
+    late: Callable[[str], Exception] | None = None,
 ) -> tuple[T, int]:
     """The first accepted value and the attempt (1-based) that gave it; raises
-    ``give_up(last problem)`` when no attempt was accepted."""
+    ``give_up(last problem)`` when no attempt was accepted. With a ``deadline``
+    (``time.monotonic()``), no attempt starts after it, and ``late(why)`` is raised (why: the
+    last problem, or the backend's :class:`LLMDeadlineError`) once it has passed."""
     problem = ""
     for attempt in range(1, max_attempts + 1):
+        if deadline is not None and time.monotonic() >= deadline:
+            raise _late(late, problem)
         try:
             reply = chat.complete(request(messages))
+        except LLMDeadlineError as err:
+            raise _late(late, str(err)) from None
         except LLMTruncatedError as cut:
+            # Never parsed: a cut-off JSON could still parse (a list closed early).
             reply, problem = cut.partial, truncation_problem(cut)
             messages = [*messages, {"role": "assistant", "content": reply}, *reask(problem)]
             continue
@@ -69,3 +79,7 @@ def ask_until_accepted(
             problem = str(err)
         messages = [*messages, {"role": "assistant", "content": reply}, *reask(problem)]
     raise give_up(problem) from None
+
+
+def _late(late: Callable[[str], Exception] | None, why: str) -> Exception:
+    return late(why) if late is not None else LLMDeadlineError(why or "past the deadline")

@@ -12,8 +12,7 @@ from __future__ import annotations
 
 import threading
 import time
-from collections.abc import Callable, Iterator, Sequence
-from contextlib import contextmanager
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 from datetime import UTC, datetime
 from typing import Any, TypeVar
@@ -23,9 +22,8 @@ from pydantic import BaseModel, ValidationError
 from lgrl.envs.scene import SceneDescription
 from lgrl.errors import LgrlError
 from lgrl.llm.client import ChatBackend, ChatRequest
-from lgrl.llm.errors import LLMDeadlineError, LLMTruncatedError
 from lgrl.llm.jsonparse import NoJSONError, extract_json
-from lgrl.llm.reask import truncation_problem
+from lgrl.llm.reask import ask_until_accepted
 from lgrl.llm.structured import ResponseSchema
 from lgrl.planning.json_schema import REASONING_KEY, list_of, model_schema, with_reasoning
 from lgrl.planning.plan import Plan, TaskPlanAnswer, task_plan_problems
@@ -47,6 +45,36 @@ T = TypeVar("T")
 PROMPTS = {"task": "task_planner", "modality": "modality_identifier"}
 _TITLES = {"task": "task planner", "modality": "affordance modality identifier"}
 _REASK = "reask"
+
+
+@dataclass(frozen=True)
+class _WaitReporting:
+    """``chat`` whose every call in flight is reported to ``on_wait(title, seconds waited)``
+    every ``every_s`` (nothing is reported without ``on_wait``)."""
+
+    chat: ChatBackend
+    title: str
+    on_wait: Callable[[str, float], None] | None
+    every_s: float
+
+    def complete(self, request: ChatRequest) -> str:
+        if self.on_wait is None:
+            return self.chat.complete(request)
+        done = threading.Event()
+        started = time.monotonic()
+        report = self.on_wait
+
+        def watch() -> None:
+            while not done.wait(self.every_s):
+                report(self.title, time.monotonic() - started)
+
+        watcher = threading.Thread(target=watch, daemon=True)
+        watcher.start()
+        try:
+            return self.chat.complete(request)
+        finally:
+            done.set()
+            watcher.join()
 
 
 class PlanningError(LgrlError, RuntimeError):
@@ -197,65 +225,40 @@ class LLMPlanner:
         ``title`` (e.g. ``pick affordance planner for pick(Peg) 'from above'``) names the planner
         in the error message.
         """
-        messages = template.render(**values)
         response_schema = (
             ResponseSchema.of(template.name, with_reasoning(schema)) if self.structured else None
         )
-        problem = ""
-        for _ in range(self.max_attempts):
-            if self._deadline is not None and time.monotonic() >= self._deadline:
-                raise self._late(title, problem)
-            try:
-                with self._reporting_wait(title):
-                    reply = self.chat.complete(self._request(template, messages, response_schema))
-            except LLMDeadlineError as err:
-                raise self._late(title, str(err)) from None
-            except LLMTruncatedError as cut:
-                # Never parsed: a cut-off JSON could still parse (a list closed early).
-                reply, problem = cut.partial, truncation_problem(cut)
-                reask = load_prompt(_REASK).render(problem=problem)
-                messages = [*messages, {"role": "assistant", "content": reply}, *reask]
-                continue
+
+        def accept(reply: str) -> T:
             try:
                 return check(_without_reasoning(extract_json(reply)))
             except ValidationError as err:
-                problem = f"the JSON does not match the required format ({describe_validation_error(err)})"
-            except (NoJSONError, AnswerProblem) as err:
-                problem = str(err)
-            reask = load_prompt(_REASK).render(problem=problem)
-            messages = [*messages, {"role": "assistant", "content": reply}, *reask]
-        raise PlanningError(
-            f"the {title} gave no valid answer in {self.max_attempts} attempt(s); "
-            f"last problem: {problem}"
+                raise AnswerProblem(
+                    f"the JSON does not match the required format ({describe_validation_error(err)})"
+                ) from None
+
+        answer, _ = ask_until_accepted(
+            _WaitReporting(self.chat, title, self.on_wait, self.wait_report_s),
+            lambda messages: self._request(template, messages, response_schema),
+            template.render(**values),
+            accept,
+            lambda problem: load_prompt(_REASK).render(problem=problem),
+            self.max_attempts,
+            is_problem=lambda err: isinstance(err, NoJSONError | AnswerProblem),
+            give_up=lambda problem: PlanningError(
+                f"the {title} gave no valid answer in {self.max_attempts} attempt(s); "
+                f"last problem: {problem}"
+            ),
+            deadline=self._deadline,
+            late=lambda why: self._late(title, why),
         )
+        return answer
 
     def _late(self, title: str, why: str) -> PlanningError:
         return PlanningError(
             f"planning ran past its deadline of {self.deadline_s:g} s at the {title}"
             + (f" ({why})" if why else "")
         )
-
-    @contextmanager
-    def _reporting_wait(self, title: str) -> Iterator[None]:
-        """Report every ``wait_report_s`` how long the call in flight has waited."""
-        if self.on_wait is None:
-            yield
-            return
-        done = threading.Event()
-        started = time.monotonic()
-        report = self.on_wait
-
-        def watch() -> None:
-            while not done.wait(self.wait_report_s):
-                report(title, time.monotonic() - started)
-
-        watcher = threading.Thread(target=watch, daemon=True)
-        watcher.start()
-        try:
-            yield
-        finally:
-            done.set()
-            watcher.join()
 
     def _request(
         self,
