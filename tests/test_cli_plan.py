@@ -128,6 +128,12 @@ def test_missing_key_names_both_variables(monkeypatch, capsys):
     assert "LGRL_LLM_API_KEY" in err and "OPENAI_API_KEY" in err
 
 
+def test_local_llm_with_a_missing_model_file_is_one_line(tmp_path, capsys):
+    missing = str(tmp_path / "absent.gguf")
+    assert main(["plan", "PickCube-v1", "--llm", "local", "--model", missing]) == 2
+    assert f"no model file {missing}; give --model FILE.gguf" in one_line_error(capsys)
+
+
 def test_llm_run_then_cache_then_offline_replay(env, monkeypatch, capsys, caplog):
     caplog.set_level(logging.DEBUG)
     reference = load_plan("PegInsertionSide-v1")

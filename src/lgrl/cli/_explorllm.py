@@ -51,7 +51,7 @@ def add_train_options(p: argparse.ArgumentParser) -> None:
         "--code-candidates",
         type=int,
         default=3,
-        help="with --llm openai: low-level candidates to ask the LLM for (default 3)",
+        help="with --llm openai or local: low-level candidates to ask the LLM for (default 3)",
     )
     g.add_argument(
         "--candidate-episodes",
@@ -151,9 +151,9 @@ def _generate_code(args: argparse.Namespace, cfg: ExplorllmConfig, out: Path) ->
     if args.code_candidates < 1:
         raise InvalidOptionError(f"--code-candidates must be >= 1, got {args.code_candidates}")
     if args.high_level is not None or args.low_level is not None:
-        raise InvalidOptionError("--high-level/--low-level are files; --llm openai writes its own")
-    chat = build_chat(args)
-    generator = CodeGenerator(chat, model=args.model, crop_width_m=2 * cfg.crop_radius)
+        raise InvalidOptionError("--high-level/--low-level are files; an LLM writes its own")
+    chat, model = build_chat(args)
+    generator = CodeGenerator(chat, model=model, crop_width_m=2 * cfg.crop_radius)
     high, lows = generator.generate_files(
         TABLETOP_TASKS[cfg.task].code_instruction, args.code_candidates, out / "code"
     )

@@ -2,7 +2,8 @@
 
 ``--llm replay`` (the default) reads the shipped plan (or ``--plan FILE``) and makes no LLM call.
 ``--llm openai`` runs the three planners against any OpenAI-compatible server, with the disk cache
-in front (``--cache``/``--refresh``); ``--cache replay`` re-runs them offline from the cache alone.
+in front (``--cache``/``--refresh``); ``--llm local`` runs them on a GGUF model in this process
+(:mod:`lgrl.llm.local`); ``--cache replay`` re-runs them offline from the cache alone.
 """
 
 from __future__ import annotations
@@ -45,9 +46,10 @@ def add_llm_options(p: argparse._ActionsContainer, llm_help: str) -> None:
     """The options of every command that can ask an LLM: which one, where, and its cache."""
     p.add_argument(
         "--llm",
-        choices=("replay", "openai"),
+        choices=("replay", "openai", "local"),
         default="replay",
-        help=llm_help,
+        help=f"{llm_help}; local: the same with a GGUF model run in this process by llama.cpp "
+        "(no server, no key; the embedded SmolLM2-135M unless --model FILE.gguf)",
     )
     p.add_argument(
         "--base-url",
@@ -56,8 +58,8 @@ def add_llm_options(p: argparse._ActionsContainer, llm_help: str) -> None:
     )
     p.add_argument(
         "--model",
-        default=os.environ.get("LGRL_LLM_MODEL", DEFAULT_MODEL),
-        help=f"model name (default: $LGRL_LLM_MODEL, else {DEFAULT_MODEL})",
+        help=f"--llm openai: the model's name (default: $LGRL_LLM_MODEL, else {DEFAULT_MODEL}); "
+        "--llm local: a GGUF model file (default: the embedded SmolLM2-135M-Instruct)",
     )
     p.add_argument(
         "--cache",
@@ -110,14 +112,14 @@ def register(
         "--schema",
         choices=("on", "off"),
         default="on",
-        help="with --llm openai: send each answer's JSON schema, the scene's names as enums, as "
+        help="with --llm openai or local: send each answer's JSON schema, the scene's names as enums, as "
         "structured output in the first form the server takes (default on); off: the prompts alone",
     )
     p.add_argument(
         "--deadline",
         type=float,
         metavar="S",
-        help="with --llm openai: seconds the planning of a task may take in all (every call, "
+        help="with --llm openai or local: seconds the planning of a task may take in all (every call, "
         "re-ask and retry); while a call is in flight a line says which planner waits",
     )
     p.add_argument(
@@ -180,7 +182,7 @@ def make_plan(
     if args.llm == "replay":
         if args.instruction:
             raise InvalidOptionError(
-                "--instruction needs --llm openai; a stored plan keeps its own"
+                "--instruction needs --llm openai or local; a stored plan keeps its own"
             )
         source = plan_source(
             task, str(args.plan) if args.plan else None, args.plan_set or DEFAULT_PLAN_SET
@@ -190,10 +192,10 @@ def make_plan(
         raise InvalidOptionError("--plan and --plan-set need --llm replay")
     if args.deadline is not None and args.deadline <= 0:
         raise InvalidOptionError(f"--deadline must be > 0 seconds, got {args.deadline:g}")
-    chat = build_chat(args)
+    chat, model = build_chat(args)
     planner = LLMPlanner(
         chat,
-        model=args.model,
+        model=model,
         structured=args.schema == "on",
         deadline_s=args.deadline,
         on_wait=_print_wait,
@@ -206,11 +208,13 @@ def _print_wait(title: str, waited_s: float) -> None:
     print(f"lgrl plan: the {title} is waiting for the LLM ({waited_s:.0f} s)", file=sys.stderr)
 
 
-def build_chat(args: argparse.Namespace) -> CachedChat:
-    """Cache in front of the server; no server (nor key) is needed in cache replay mode."""
+def build_chat(args: argparse.Namespace) -> tuple[CachedChat, str]:
+    """Cache in front of the server (or the local model), and the model's name in requests; no
+    server, key or loaded model is needed in cache replay mode."""
     from lgrl.llm import (
         CachedChat,
         CacheMode,
+        ChatBackend,
         DiskCache,
         OpenAIChatBackend,
         RetryPolicy,
@@ -222,7 +226,14 @@ def build_chat(args: argparse.Namespace) -> CachedChat:
         raise InvalidOptionError("--timeout must be > 0 and --max-retries >= 0")
     mode = CacheMode.REFRESH if args.refresh else CacheMode(args.cache)
     cache = None if mode is CacheMode.OFF else DiskCache(args.cache_dir or default_cache_dir())
-    backend = None
+    backend: ChatBackend | None = None
+    if args.llm == "local":
+        from lgrl.llm.local import LocalLlamaBackend, model_file, model_id
+
+        path = model_file(args.model)
+        if mode is not CacheMode.REPLAY:
+            backend = LocalLlamaBackend(path)
+        return CachedChat(backend, cache, mode), model_id(path)
     if mode is not CacheMode.REPLAY:
         backend = OpenAIChatBackend(
             api_key=api_key_from_env(),
@@ -230,7 +241,8 @@ def build_chat(args: argparse.Namespace) -> CachedChat:
             timeout_s=args.timeout,
             retry=RetryPolicy(max_retries=args.max_retries),
         )
-    return CachedChat(backend, cache, mode)
+    model = args.model or os.environ.get("LGRL_LLM_MODEL") or DEFAULT_MODEL
+    return CachedChat(backend, cache, mode), model
 
 
 def report(plans: list[Plan], as_json: bool) -> None:

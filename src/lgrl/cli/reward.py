@@ -177,12 +177,12 @@ def run_generate(args: argparse.Namespace) -> int:
     if args.llm == "replay":
         if args.instruction or args.numpy_only:
             raise InvalidOptionError(
-                "--instruction and --numpy-only need --llm openai; the shipped reward is fixed"
+                "--instruction and --numpy-only need --llm openai or local; the shipped reward is fixed"
             )
         text, stats = load_reward(args.task).source, CallStats()
     else:
-        chat = build_chat(args)
-        generator = RewardGenerator(chat, model=args.model, allow_torch=not args.numpy_only)
+        chat, model = build_chat(args)
+        generator = RewardGenerator(chat, model=model, allow_torch=not args.numpy_only)
         text = generator.generate(EnvAbstraction(adapter), args.instruction).file_text()
         stats = chat.stats
     if args.out:
