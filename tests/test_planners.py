@@ -91,8 +91,10 @@ def test_invalid_json_is_reasked_with_the_problem():
     reference = load_plan("PickCube-v1")
     script = ScriptedPlanners(reference, overrides={"task": ['{"primitives": [{"name": "pick",']})
     with FakeLLMServer(script) as server:
-        plan = planner_for(server).plan(scene_for_task("PickCube-v1"))
+        planner = planner_for(server)
+        plan = planner.plan(scene_for_task("PickCube-v1"))
     assert server.count == expected_calls(reference) + 1
+    assert (planner.queries, planner.calls, planner.reasks) == (server.count - 1, server.count, 1)
     reask = server.requests[1].messages
     assert reask[-2] == {"role": "assistant", "content": '{"primitives": [{"name": "pick",'}
     assert "could not be used: invalid JSON" in reask[-1]["content"]
@@ -111,9 +113,12 @@ def test_schema_error_is_reasked_naming_the_field():
 
 def test_unknown_object_is_reasked_then_fails_clearly():
     bad = json.dumps({"primitives": [{"name": "pick", "object": "Drawer"}]})
+    planner = None
     with FakeLLMServer([bad]) as server, pytest.raises(PlanningError) as info:
-        planner_for(server).plan(scene_for_task("PegInsertionSide-v1"))
+        planner = planner_for(server)
+        planner.plan(scene_for_task("PegInsertionSide-v1"))
     assert server.count == 3  # first try + two re-asks
+    assert planner is not None and (planner.queries, planner.reasks) == (1, 2)
     message = str(info.value)
     assert "task planner" in message and "3 attempt(s)" in message
     assert "unknown object 'Drawer'" in message and "Peg, Hole" in message

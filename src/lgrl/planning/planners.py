@@ -49,29 +49,29 @@ _REASK = "reask"
 
 @dataclass(frozen=True)
 class _WaitReporting:
-    """``chat`` whose every call in flight is reported to ``on_wait(title, seconds waited)``
-    every ``every_s`` (nothing is reported without ``on_wait``)."""
+    """The planner's chat for one query: each call is counted, and while one is in flight it is
+    reported to the planner's ``on_wait(title, seconds waited)`` every ``wait_report_s``."""
 
-    chat: ChatBackend
+    planner: LLMPlanner
     title: str
-    on_wait: Callable[[str, float], None] | None
-    every_s: float
 
     def complete(self, request: ChatRequest) -> str:
-        if self.on_wait is None:
-            return self.chat.complete(request)
+        planner = self.planner
+        planner.calls += 1
+        if planner.on_wait is None:
+            return planner.chat.complete(request)
         done = threading.Event()
         started = time.monotonic()
-        report = self.on_wait
+        report = planner.on_wait
 
         def watch() -> None:
-            while not done.wait(self.every_s):
+            while not done.wait(planner.wait_report_s):
                 report(self.title, time.monotonic() - started)
 
         watcher = threading.Thread(target=watch, daemon=True)
         watcher.start()
         try:
-            return self.chat.complete(request)
+            return planner.chat.complete(request)
         finally:
             done.set()
             watcher.join()
@@ -109,6 +109,14 @@ class LLMPlanner:
         if self.deadline_s is not None and self.deadline_s <= 0:
             raise ValueError(f"the planning deadline must be > 0 s, got {self.deadline_s:g}")
         self._deadline: float | None = None
+        #: Planner queries begun and LLM calls made by the last :meth:`plan` (the calls beyond
+        #: one per query were re-asks), whether it gave a plan or not.
+        self.queries = 0
+        self.calls = 0
+
+    @property
+    def reasks(self) -> int:
+        return self.calls - self.queries
 
     def plan(
         self,
@@ -121,6 +129,7 @@ class LLMPlanner:
         ``started`` (``time.monotonic()``) is when the deadline's clock started, if before this
         call (a command's start-up counts towards the time its user gave it)."""
         instruction = instruction or scene.instruction
+        self.queries = self.calls = 0
         if self.deadline_s is not None:
             self._deadline = (time.monotonic() if started is None else started) + self.deadline_s
         context = _Context(render_scene(scene), instruction)
@@ -237,8 +246,9 @@ class LLMPlanner:
                     f"the JSON does not match the required format ({describe_validation_error(err)})"
                 ) from None
 
+        self.queries += 1
         answer, _ = ask_until_accepted(
-            _WaitReporting(self.chat, title, self.on_wait, self.wait_report_s),
+            _WaitReporting(self, title),
             lambda messages: self._request(template, messages, response_schema),
             template.render(**values),
             accept,
