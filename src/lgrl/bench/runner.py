@@ -11,19 +11,17 @@ the same command in a second process runs a second run at once: each run is clai
 
 from __future__ import annotations
 
-import sys
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
+from functools import partial
 from pathlib import Path
-from typing import Literal
 
 from lgrl.bench.claim import claim
+from lgrl.bench.executors import Job, LocalExecutor, RayExecutor, State, run_state, say
 from lgrl.bench.layout import BenchDir
 from lgrl.bench.spec import NO_PLAN, BenchSpec, MethodSpec, train_config
 from lgrl.train.config import TrainConfig
 from lgrl.train.rundir import RunDir
-
-State = Literal["done", "resume", "start", "busy"]
 
 
 @dataclass(frozen=True)
@@ -39,28 +37,12 @@ class PlannedRun:
         return run_state(RunDir(self.path))
 
 
-def run_state(run_dir: RunDir) -> State:
-    """Finished (``result.json``), resumable (a checkpoint) or to be started."""
-    if run_dir.result.exists():
-        return "done"
-    if run_dir.checkpoint.exists():
-        return "resume"
-    return "start"
-
-
 def planned_runs(spec: BenchSpec, bench: BenchDir) -> list[PlannedRun]:
     """Every trained run, in the order of :meth:`BenchSpec.runs`."""
     return [
         PlannedRun(task, plan_set, method, seed, bench.run(task, plan_set, method.label, seed))
         for task, plan_set, method, seed in spec.runs()
     ]
-
-
-def _say(line: str) -> None:
-    """A line that does not break a tqdm bar (the trainer's) on stderr."""
-    from tqdm import tqdm
-
-    tqdm.write(line, file=sys.stderr)
 
 
 def make_demos(task: str, n: int, path: Path, fits: int) -> Path:
@@ -100,18 +82,10 @@ def ensure_demos(spec: BenchSpec, bench: BenchDir) -> dict[tuple[str, int], Path
             path = bench.demos(task, method.demos)
             with claim(path, wait=True):  # a second process waits, then reuses
                 if not path.exists():
-                    _say(f"making {method.demos} demos of {task} for {method.label}: {path}")
+                    say(f"making {method.demos} demos of {task} for {method.label}: {path}")
                     make_demos(task, method.demos, path, spec.horizon(task))
             files[task, method.demos] = path
     return files
-
-
-_WHAT: dict[State, str] = {
-    "done": "finished, skipped",
-    "resume": "resuming",
-    "start": "starting",
-    "busy": "training in another process, skipped",
-}
 
 
 def _plans(plan_set: str) -> str:
@@ -125,42 +99,45 @@ def train_run(config: TrainConfig, run_dir: RunDir, resume: bool) -> None:
     Trainer(config, run_dir, resume=resume).run()
 
 
+def _train_job(config: TrainConfig, path: Path, resume: bool) -> None:
+    """A job's work: start ``config`` in ``path``, or resume it with the config it started with."""
+    from lgrl.train.config import config_from_dict
+
+    run_dir = RunDir(path)
+    if resume:
+        config = config_from_dict(run_dir.read_json(run_dir.config))
+    train_run(config, run_dir, resume)
+
+
+def bench_jobs(spec: BenchSpec, bench: BenchDir, task_modules: Sequence[str] = ()) -> list[Job]:
+    """Every planned run as a :class:`~lgrl.bench.executors.Job` (RLPD's demos made first)."""
+    demos = ensure_demos(spec, bench)
+    jobs = []
+    for run in planned_runs(spec, bench):
+        demo_file = demos.get((run.task, run.method.demos or 0))
+        config = train_config(
+            spec, run.task, run.method, run.seed, run.plan_set, demo_file, task_modules
+        )
+        label = f"{run.task} {_plans(run.plan_set)} {run.method.label} seed {run.seed}"
+        # A CPU run occupies its env workers (one per env, the learner in the first one's
+        # core); a GPU run one process and a GPU.
+        gpu = spec.backend == "gpu"
+        cpus = 1.0 if gpu else float(max(1, spec.num_envs))
+        jobs.append(Job(label, run.path, partial(_train_job, config, run.path), cpus, float(gpu)))
+    return jobs
+
+
 def run_bench(
     spec: BenchSpec,
     bench: BenchDir,
     task_modules: Sequence[str] = (),
     after_run: Callable[[], object] | None = None,
+    executor: LocalExecutor | RayExecutor | None = None,
 ) -> dict[State, int]:
-    """Every planned run, skipping finished ones and resuming checkpointed ones; ``after_run`` is
-    called after each run that trained (the CLI refreshes the report there). Returns how many
-    runs were in each state when reached."""
+    """Every planned run, skipping finished ones and resuming checkpointed ones, on ``executor``
+    (default: this process); ``after_run`` is called after each run that trained (the CLI
+    refreshes the report there). Returns how many runs were in each state when reached."""
     from lgrl import provenance
-    from lgrl.train.config import config_from_dict
 
     provenance.process_commit()  # the code this process loaded, for every run it trains
-    demos = ensure_demos(spec, bench)
-    runs = planned_runs(spec, bench)
-    counts: dict[State, int] = {"done": 0, "resume": 0, "start": 0, "busy": 0}
-    for i, run in enumerate(runs, start=1):
-        with claim(run.path) as mine:
-            state: State = run.state if mine else "busy"  # read once claimed: it may be done now
-            counts[state] += 1
-            _say(
-                f"run {i}/{len(runs)}: {run.task} {_plans(run.plan_set)} {run.method.label} "
-                f"seed {run.seed} "
-                f"({_WHAT[state]})"
-            )
-            if state in ("done", "busy"):
-                continue
-            run_dir = RunDir(run.path)
-            if state == "resume":
-                config = config_from_dict(run_dir.read_json(run_dir.config))
-            else:
-                demo_file = demos.get((run.task, run.method.demos or 0))
-                config = train_config(
-                    spec, run.task, run.method, run.seed, run.plan_set, demo_file, task_modules
-                )
-            train_run(config, run_dir, state == "resume")
-            if after_run is not None:
-                after_run()
-    return counts
+    return (executor or LocalExecutor()).run(bench_jobs(spec, bench, task_modules), after_run)
