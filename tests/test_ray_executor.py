@@ -8,6 +8,7 @@ import csv
 import json
 import os
 import re
+import secrets
 import socket
 import subprocess
 import sys
@@ -34,9 +35,12 @@ def free_port() -> int:
 
 @pytest.fixture(scope="module")
 def head(tmp_path_factory: pytest.TempPathFactory) -> Iterator[str]:
-    """A Ray cluster of this machine, 2 CPUs, on 127.0.0.1, as `ray start --head` makes one."""
+    """A Ray cluster of this machine, 2 CPUs, on 127.0.0.1, as `ray start --head` makes one.
+    Ray (2.61) authenticates every client with a token: this process's environment carries it
+    to the drivers the tests start."""
     port = free_port()
     temp = tmp_path_factory.mktemp("ray")
+    os.environ["RAY_AUTH_TOKEN"] = secrets.token_hex(16)
     env = {**os.environ, "RAY_TMPDIR": str(temp)}
     subprocess.run(
         [str(RAY), "start", "--head", "--node-ip-address", "127.0.0.1", "--port", str(port),
@@ -47,6 +51,7 @@ def head(tmp_path_factory: pytest.TempPathFactory) -> Iterator[str]:
         yield f"127.0.0.1:{port}"
     finally:
         subprocess.run([str(RAY), "stop", "--force"], capture_output=True, env=env, timeout=120)
+        os.environ.pop("RAY_AUTH_TOKEN", None)
 
 
 def tiny(out: Path, *extra: str, tasks: tuple[str, ...] = (PICK, STACK)) -> list[str]:

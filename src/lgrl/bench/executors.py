@@ -13,6 +13,7 @@ it asks for (CPU workers, a GPU share), and restarts a trial whose process or no
 
 from __future__ import annotations
 
+import logging
 import socket
 import sys
 import tempfile
@@ -134,9 +135,14 @@ class RayExecutor:
             return
         try:
             if self.address is None:
-                ray.init(num_cpus=self.num_cpus, include_dashboard=False, log_to_driver=False)
+                ray.init(
+                    num_cpus=self.num_cpus,
+                    include_dashboard=False,
+                    log_to_driver=False,
+                    logging_level=logging.ERROR,  # lgrl's own lines say what happens
+                )
             else:
-                ray.init(address=self.address, log_to_driver=False)
+                ray.init(address=self.address, log_to_driver=False, logging_level=logging.ERROR)
         except (ConnectionError, RuntimeError, ValueError) as err:
             where = self.address or "a local cluster"
             raise InvalidOptionError(f"--executor ray: cannot connect to {where} ({err})") from None
@@ -162,10 +168,11 @@ class RayExecutor:
             state = claim_and_run(by_label[config["label"]])
             tune.report({"state": state})
 
-        trainable = tune.with_resources(
-            trial, lambda config: {"cpu": by_label[config["label"]].cpus,
-                                   "gpu": by_label[config["label"]].gpus}
-        )  # fmt: skip
+        def resources(config: dict[str, Any]) -> tune.PlacementGroupFactory:
+            job = by_label[config["label"]]
+            return tune.PlacementGroupFactory([{"CPU": job.cpus, "GPU": job.gpus}])
+
+        trainable = tune.with_resources(trial, resources)
         storage = self.storage or tempfile.mkdtemp(prefix="lgrl-ray-")
         tuner = tune.Tuner(
             trainable,
@@ -179,7 +186,8 @@ class RayExecutor:
             ),
         )
         results = tuner.fit()
-        for result in results:
+        for index in range(len(results)):
+            result = results[index]
             if result.error is not None:
                 raise RuntimeError(
                     f"a Ray trial failed {self.max_failures + 1} times: {result.error}"
