@@ -109,7 +109,9 @@ def test_a_killed_trial_resumes_from_its_checkpoint_and_is_recorded_once(
     while not (run / "checkpoints" / "last.pt").exists() and time.monotonic() < deadline:
         time.sleep(0.5)
     assert (run / "checkpoints" / "last.pt").exists(), "the trial checkpointed"
-    killed = subprocess.run(["pkill", "-KILL", "-f", "ray::"], capture_output=True)
+    killed = subprocess.run(
+        ["pkill", "-KILL", "-f", "^ray::"], capture_output=True
+    )  # workers, not the raylet
     assert killed.returncode == 0, "a trial process was running"
     out_text, err = driver.communicate(timeout=900)
     assert driver.returncode == 0, err
