@@ -9,12 +9,14 @@ import json
 import os
 import re
 import secrets
+import signal
 import socket
 import subprocess
 import sys
 import time
 from collections.abc import Iterator
 from pathlib import Path
+from typing import IO
 
 import pytest
 
@@ -91,6 +93,31 @@ def test_ray_rows_equal_the_local_executors(head: str, tmp_path: Path) -> None:
     assert curves(on_ray) == curves(local)
 
 
+class Driver(subprocess.Popen[str]):
+    """``lgrl ARGV`` writing to ``sink``, killed if the test leaves its ``with`` early."""
+
+    def __init__(self, argv: list[str], sink: IO[str]):
+        lgrl = str(Path(sys.executable).with_name("lgrl"))
+        super().__init__([lgrl, *argv], stdout=sink, stderr=subprocess.STDOUT, text=True)
+
+    def __exit__(self, *exc: object) -> None:
+        if self.poll() is None:
+            self.kill()
+        super().__exit__(*exc)  # type: ignore[arg-type]
+
+
+def lock_holder(lock: Path) -> int:
+    """The process holding ``lock`` (the run's claim, an flock), from ``/proc/locks``: the trial
+    itself, found without guessing Ray's process titles (its agents' titles start with ``ray::``
+    too, and the raylet does not outlive them)."""
+    inode = lock.stat().st_ino
+    for line in Path("/proc/locks").read_text().splitlines():
+        fields = line.split()
+        if fields[1] == "FLOCK" and int(fields[5].rsplit(":", 1)[1]) == inode:
+            return int(fields[4])
+    raise AssertionError(f"nobody holds {lock}")
+
+
 def test_a_killed_trial_resumes_from_its_checkpoint_and_is_recorded_once(
     head: str, tmp_path: Path
 ) -> None:
@@ -98,23 +125,16 @@ def test_a_killed_trial_resumes_from_its_checkpoint_and_is_recorded_once(
     argv = tiny(out, "--executor", "ray", "--address", head, "--record", str(rows), tasks=(PICK,))
     argv[argv.index("--steps") + 1] = "600"
     argv[argv.index("--eval-every") + 1] = "100"
-    driver = subprocess.Popen(
-        [str(Path(sys.executable).with_name("lgrl")), *argv],
-        stdout=subprocess.PIPE,
-        stderr=subprocess.PIPE,
-        text=True,
-    )
-    run = BenchDir(out).run(PICK, "reference", "lgrl-td3", 0)
-    deadline = time.monotonic() + 600
-    while not (run / "checkpoints" / "last.pt").exists() and time.monotonic() < deadline:
-        time.sleep(0.5)
-    assert (run / "checkpoints" / "last.pt").exists(), "the trial checkpointed"
-    killed = subprocess.run(
-        ["pkill", "-KILL", "-f", "^ray::"], capture_output=True
-    )  # workers, not the raylet
-    assert killed.returncode == 0, "a trial process was running"
-    out_text, err = driver.communicate(timeout=900)
-    assert driver.returncode == 0, err
+    log = tmp_path / "driver.log"
+    with log.open("w") as sink, Driver(argv, sink) as driver:
+        run = BenchDir(out).run(PICK, "reference", "lgrl-td3", 0)
+        deadline = time.monotonic() + 600
+        while not (run / "checkpoints" / "last.pt").exists() and time.monotonic() < deadline:
+            assert driver.poll() is None, log.read_text()[-2000:]
+            time.sleep(0.5)
+        assert (run / "checkpoints" / "last.pt").exists(), log.read_text()[-2000:]
+        os.kill(lock_holder(run.with_name(run.name + ".lock")), signal.SIGKILL)
+        assert driver.wait(timeout=900) == 0, log.read_text()[-2000:]
     steps = [int(r["step"]) for r in curves(out) if r["method"] == "lgrl-td3"]
     assert steps == sorted(set(steps)) and steps[-1] == 600, "resumed, no evaluation twice"
     starts = json.loads((run / "provenance.json").read_text())
