@@ -130,5 +130,7 @@ def test_without_llama_cpp_the_error_says_how_to_install_it(
     monkeypatch: pytest.MonkeyPatch, gguf: Path
 ) -> None:
     monkeypatch.setitem(sys.modules, "llama_cpp", None)  # import raises ImportError
-    with pytest.raises(LLMConfigError, match="needs llama-cpp-python.*scripts/setup.sh"):
+    with pytest.raises(
+        LLMConfigError, match="needs llama-cpp-python.*pip install llama-cpp-python==0.3.38"
+    ):
         LocalLlamaBackend(gguf)
