@@ -31,17 +31,18 @@ from lgrl.llm.local import LocalLlamaBackend, model_file, model_id
 from lgrl.llm.server import LlamaServer
 from lgrl.planning import LLMPlanner, Plan, load_plan
 from lgrl.planning.store import scene_for_task
+from lgrl.rl.seeding import EVAL_SEED_BASE
 from lgrl.train.evaluate import evaluate, make_eval_env
 
 WAYS = ("server", "local")
 SCHEMA = ("on", "off")
-EVAL_SEED = 20_000  # the trainers' evaluation episodes (lgrl.rl.seeding.EVAL_SEED_BASE + seed 0)
 
 
 def llm_only(task: str, plan: Plan, episodes: int) -> float:
     profile = get_adapter(task).profile()
     with make_eval_env(task, plan, profile.episode_steps, profile.residual, None, seed=0) as env:
-        return evaluate(env, None, episodes, seed=EVAL_SEED).success_rate
+        # The trainers' evaluation episodes of seed 0.
+        return evaluate(env, None, episodes, seed=EVAL_SEED_BASE).success_rate
 
 
 def plan_row(
