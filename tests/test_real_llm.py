@@ -93,8 +93,9 @@ def plan_or_one_line(task: str, extra: list[str], cache: Path) -> tuple[int, str
         load_plan(plan_file, scene=scene_for_task(task), expected_task=task)  # checks it again
     else:
         assert proc.returncode == 2, proc.stderr
-        (line,) = error_lines(proc)
-        assert line.startswith("lgrl plan: error: ")
+        lines = error_lines(proc)  # progress and retry lines, then the error
+        assert [line for line in lines if "error" in line] == lines[-1:], proc.stderr
+        assert lines[-1].startswith("lgrl plan: error: ") and "Traceback" not in proc.stderr
     return proc.returncode, proc.stdout, proc.stderr
 
 

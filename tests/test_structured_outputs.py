@@ -3,6 +3,8 @@ the form the server takes (falling back when a server refuses one, remembered fo
 
 from __future__ import annotations
 
+import json
+
 import pytest
 
 from lgrl.llm import CachedChat, CacheMode, ChatRequest, OpenAIChatBackend, RetryPolicy
@@ -110,6 +112,21 @@ def test_a_schema_changes_the_cache_key_and_other_errors_are_not_refusals() -> N
     assert not is_format_refusal(None, "response_format")
     with pytest.raises(ValueError, match="unknown structured-output form"):
         request_params("yaml", schema)
+
+
+def test_the_sent_schemas_have_no_string_length_bounds() -> None:
+    # llama.cpp's grammar needs one nested rule per character of a length bound; a description's
+    # 300 broke its depth limit, and its server. The bounds are still checked on the answer.
+    with FakeLLMServer(ScriptedPlanners(load_plan("PickCube-v1"))) as server:
+        planner, _ = _planner(server)
+        planner.plan(scene_for_task("PickCube-v1"))
+    sent = [json.dumps(r.body["response_format"]) for r in server.requests]
+    assert sent and all("minLength" not in s and "maxLength" not in s for s in sent)
+    named = ResponseSchema.of(
+        "answer",
+        {"properties": {"maxLength": {"type": "string", "maxLength": 3}}, "minLength": 1},
+    )
+    assert named.schema == {"properties": {"maxLength": {"type": "string"}}}
 
 
 def test_a_hanging_server_ends_in_one_line_within_the_deadline(tmp_path, monkeypatch) -> None:

@@ -18,7 +18,7 @@ from dataclasses import dataclass, field
 from functools import lru_cache
 from importlib import metadata
 from pathlib import Path
-from typing import Any
+from typing import Any, cast
 
 from lgrl.llm.client import ChatRequest, Usage
 from lgrl.llm.errors import LLMConfigError, LLMDeadlineError, LLMRequestError, LLMTruncatedError
@@ -138,9 +138,14 @@ class LocalLlamaBackend:
             params |= request_params(LOCAL_FORM, request.response_schema)
         if request.deadline is not None:
             params["logits_processor"] = self._logits_processors([_stop_at(request.deadline)])
-        messages = [{"role": _ROLES.get(r, r), "content": c} for r, c in request.messages]
+        messages: list[Any] = [
+            {"role": _ROLES.get(r, r), "content": c} for r, c in request.messages
+        ]
         try:
-            response = self._llm.create_chat_completion(messages=messages, **params)
+            # Not streamed, so one response (llama_cpp's stubs also allow a stream of chunks).
+            response = cast(
+                "dict[str, Any]", self._llm.create_chat_completion(messages=messages, **params)
+            )
         except _PastDeadline:
             raise LLMDeadlineError(f"no answer from the {self.server} in time") from None
         except ValueError as err:  # e.g. a prompt longer than the context

@@ -36,12 +36,39 @@ class ResponseSchema:
 
     @classmethod
     def of(cls, name: str, schema: dict[str, Any]) -> ResponseSchema:
-        return cls(name, json.dumps(schema, sort_keys=True, separators=(",", ":")))
+        """``schema`` as sent: without string length bounds (:func:`without_string_lengths`)."""
+        wire = without_string_lengths(schema)
+        return cls(name, json.dumps(wire, sort_keys=True, separators=(",", ":")))
 
     @property
     def schema(self) -> dict[str, Any]:
         value: dict[str, Any] = json.loads(self.schema_json)
         return value
+
+
+#: String length bounds, dropped from a schema before it is sent.
+_STRING_LENGTHS = ("minLength", "maxLength")
+#: Keywords whose value maps names (which may be anything) to schemas.
+_NAMED_SCHEMAS = ("properties", "$defs", "definitions", "patternProperties")
+
+
+def without_string_lengths(schema: Any) -> Any:
+    """``schema`` with no ``minLength``/``maxLength`` anywhere. llama.cpp turns a length bound into
+    one nested grammar rule per character: a description's 300 (``planning.schemas``) exceeds its
+    grammar depth limit of 256, the grammar fails to parse, and llama-cpp-python's server 0.3.38
+    then dies (measured). Nothing is lost: the answer's lengths are checked when it is validated,
+    and a violation is re-asked like any other."""
+    if isinstance(schema, list):
+        return [without_string_lengths(value) for value in schema]
+    if not isinstance(schema, dict):
+        return schema
+    out: dict[str, Any] = {}
+    for key, value in schema.items():
+        if key in _NAMED_SCHEMAS and isinstance(value, dict):  # names are not keywords
+            out[key] = {name: without_string_lengths(sub) for name, sub in value.items()}
+        elif key not in _STRING_LENGTHS:
+            out[key] = without_string_lengths(value)
+    return out
 
 
 def request_params(form: str, schema: ResponseSchema) -> dict[str, Any]:
