@@ -12,9 +12,11 @@ the code policy alone (evaluated, not trained), open loop as a Code-as-Policies 
 pick and one place per move) and closed loop (retrying within the step limit). Each cell is
 success over 50 evaluation episodes and the low-level error rate; the held-out split and wall
 time are printed beside. Runs live under ``--runs``: a finished one (result.json) is read back, so the script can
-be stopped and started again (an unfinished one starts over: its crops buffer is not saved). The
-same command in a second shell trains other rows at the same time (each run is claimed with
-``lgrl.bench.claim``); either prints the table once every row is finished. A row recorded in
+be stopped and started again (an unfinished one starts over, as its crops buffer is not saved,
+unless ``--resume-unfinished``). The same command in a second shell trains other rows at the same
+time (each run is claimed with ``lgrl.bench.claim``); either prints the table once every row is
+finished. ``--executor ray [--address HOST:PORT]`` trains every row as a Ray Tune trial on a
+cluster, through the executors of ``lgrl bench`` (docs/cluster.md). A row recorded in
 ``benchmarks/results/explorllm/`` with the same config is read from there (``--retrain`` trains
 it again), so the table can be finished over several sessions. One seed; figures on a shared
 2-core machine are noisy.
@@ -24,21 +26,20 @@ from __future__ import annotations
 
 import argparse
 import json
-import shutil
-import time
 from dataclasses import dataclass, replace
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 from lgrl.bench.claim import claim
-from lgrl.explorllm.train import (
-    ExplorllmConfig,
-    ExplorllmTrainer,
-    config_from_dict,
-    evaluate_policy,
-)
-from lgrl.fileio import atomic_write_text
-from lgrl.provenance import code_tree, process_commit
+from lgrl.cli.executor_options import add_executor_options, make_executor
+from lgrl.errors import LgrlError
+from lgrl.explorllm.jobs import row_job
+from lgrl.explorllm.train import ExplorllmConfig, config_from_dict, evaluate_policy
+from lgrl.provenance import code_tree
+from lgrl.train.rundir import RunDir
+
+if TYPE_CHECKING:
+    from lgrl.bench.executors import LocalExecutor, RayExecutor
 
 COLUMNS = {
     "SH-NO": ("PlaceLetterInBowl-v1", "NO", 25_000),
@@ -88,35 +89,6 @@ def recorded_result(
     return result
 
 
-def train_row(
-    cfg: ExplorllmConfig, out: Path, recorded: Path | None = None, accept_older: bool = False
-) -> dict[str, Any]:
-    result_file = out / "result.json"
-    if result_file.exists():
-        result: dict[str, Any] = json.loads(result_file.read_text())
-        return result
-    kept = recorded_result(cfg, out.name, recorded, accept_older)
-    if kept is not None:
-        return kept
-    if out.exists():
-        # An unfinished row starts over (its crops buffer was not saved, and a refilled one
-        # would change its curve); what it had is kept beside it, not deleted.
-        aside = out.with_name(out.name + ".unfinished")
-        shutil.rmtree(aside, ignore_errors=True)
-        out.rename(aside)
-        print(f"{out}: unfinished, starts over (the old run is in {aside})")
-    started = time.perf_counter()
-    trainer = ExplorllmTrainer(cfg, out)
-    try:
-        result = trainer.train()
-    finally:
-        trainer.close()
-    result["wall_s"] = time.perf_counter() - started
-    result["commit"] = process_commit()
-    atomic_write_text(result_file, json.dumps(result, indent=2))
-    return result
-
-
 @dataclass(frozen=True)
 class Row:
     """One row to produce: its config, and whether a recorded copy may stand in for it."""
@@ -146,23 +118,32 @@ def rows_to_train_first(
 
 
 def train_rows(
-    rows: dict[Path, Row], recorded: Path, accept_older: bool = False
+    rows: dict[Path, Row],
+    recorded: Path,
+    executor: LocalExecutor | RayExecutor,
+    accept_older: bool = False,
+    resume_unfinished: bool = False,
 ) -> dict[Path, dict[str, Any]]:
-    """Every row's result: first the rows no other process holds, then, waiting for each, the
-    ones another process was training."""
+    """Every row's result: finished in ``--runs`` or recorded, else trained on ``executor``;
+    then, waiting for each, the rows another process was training (and any it left unfinished)."""
     results: dict[Path, dict[str, Any]] = {}
-
-    def produce(out: Path, row: Row) -> dict[str, Any]:
-        return train_row(row.cfg, out, recorded if row.may_read_recorded else None, accept_older)
-
+    jobs = []
     for out, row in rows.items():
-        with claim(out) as mine:
-            if mine:
-                results[out] = produce(out, row)
-    for out, row in rows.items():
-        if out not in results:
-            with claim(out, wait=True):
-                results[out] = produce(out, row)
+        kept = None
+        if not RunDir(out).result.exists():
+            kept = recorded_result(
+                row.cfg, out.name, recorded if row.may_read_recorded else None, accept_older
+            )
+        if kept is not None:
+            results[out] = kept
+        else:
+            jobs.append(row_job(row.cfg, out, resume_unfinished))
+    executor.run(jobs)
+    for job in jobs:
+        with claim(job.path, wait=True):
+            if job.state != "done":  # trained by another process that stopped before the end
+                job.work(job.state == "resume")
+            results[job.path] = json.loads(RunDir(job.path).result.read_text())
     return results
 
 
@@ -193,7 +174,19 @@ def main() -> None:
         help=f"use a row recorded in {RECORDED.name}/ by other library code than this checkout's "
         "(marked * in the table) instead of training it again",
     )
+    parser.add_argument(
+        "--resume-unfinished",
+        action="store_true",
+        help="resume an unfinished row from its checkpoint (with a refilled replay buffer, which "
+        "changes its curve; result.json names the step in resumed_at) instead of starting it "
+        "over; this holds too for a Ray trial started again after its process or node died",
+    )
+    add_executor_options(parser)
     args = parser.parse_args()
+    try:
+        executor = make_executor(args, gpus_needed=False)
+    except LgrlError as err:
+        parser.error(str(err))
     base = ExplorllmConfig(
         seed=args.seed,
         eval_episodes=args.eval_episodes,
@@ -216,7 +209,11 @@ def main() -> None:
         if (name, eps) not in NOT_IN_PAPER
     }
     results = train_rows(
-        rows_to_train_first(rows, args.retrain, args.seed), RECORDED, args.accept_older_rows
+        rows_to_train_first(rows, args.retrain, args.seed),
+        RECORDED,
+        executor,
+        args.accept_older_rows,
+        args.resume_unfinished,
     )
     lines = ["| method | " + " | ".join(columns) + " |", "|---" * (len(columns) + 1) + "|"]
     notes = []

@@ -191,3 +191,24 @@ def test_the_local_path_imports_no_ray() -> None:
     code = "import lgrl.bench.runner, lgrl.cli.bench, sys; print('ray' in sys.modules)"
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
     assert out.stdout.strip() == "False"
+
+
+def test_the_explorllm_table_trains_its_rows_on_ray(head: str, tmp_path: Path) -> None:
+    # Issue 22, item 2: the table script on the same executors; a tiny Table II (SH-NO, four
+    # epsilons), every row trained as a Ray trial and read back into the table.
+    runs = tmp_path / "runs"
+    script = Path(__file__).parents[1] / "benchmarks" / "explorllm_table.py"
+    smoke = ["--scale", "0.001", "--eval-every", "50000", "--eval-episodes", "1"]
+    proc = subprocess.run(
+        [sys.executable, str(script), "--table", "2", "--runs", str(runs), *smoke,
+         "--candidate-episodes", "1", "--retrain", "--executor", "ray", "--address", head],
+        capture_output=True, text=True, timeout=1200,
+    )  # fmt: skip
+    assert proc.returncode == 0, proc.stderr[-2000:]
+    rows = sorted(p.parent.name for p in runs.glob("*/result.json"))
+    assert rows == [f"SH-NO-eps{e}-s0" for e in ("0", "0.2", "0.5", "0.9")]
+    assert all(json.loads((runs / r / "result.json").read_text())["commit"] for r in rows)
+    assert (
+        proc.stdout.count("| ExploRLLM (epsilon") == 3
+        and "| plain SAC (epsilon 0) |" in proc.stdout
+    )

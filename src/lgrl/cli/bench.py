@@ -4,13 +4,10 @@ from __future__ import annotations
 
 import argparse
 from pathlib import Path
-from typing import TYPE_CHECKING
 
+from lgrl.cli.executor_options import add_executor_options, make_executor
 from lgrl.cli.main import subcommand_task_module_option
 from lgrl.planning.plan_sets import DEFAULT_PLAN_SET, PLAN_SETS
-
-if TYPE_CHECKING:  # Ray loads only for --executor ray
-    from lgrl.bench.executors import LocalExecutor, RayExecutor
 
 #: The options that make up a benchmark's settings (compared with DIR/bench.json).
 SETTINGS = (
@@ -108,37 +105,7 @@ def register(
         "with the commit that made it; 'lgrl bench report ROWS' rebuilds the table from them",
     )
     se.add_argument("--out", required=True, metavar="DIR", help="the benchmark folder")
-    cluster = se.add_argument_group(
-        "cluster (--executor ray; docs/cluster.md)",
-        "Each unfinished run becomes one Ray Tune trial with the resources it needs (a CPU per "
-        "env worker, or a GPU with --backend gpu), restarted from the run's last checkpoint when "
-        "its process or node dies. DIR must be on a file system every node mounts.",
-    )
-    cluster.add_argument(
-        "--executor",
-        choices=("local", "ray"),
-        default="local",
-        help="local: every run in this process, one after another (default); ray: on a Ray "
-        "cluster",
-    )
-    cluster.add_argument(
-        "--address",
-        metavar="HOST:PORT",
-        help="the Ray head node (`ray start --head` prints it; default: a cluster of this machine)",
-    )
-    cluster.add_argument(
-        "--storage",
-        metavar="PATH|URI",
-        help="where Ray keeps its experiment state: a folder every node sees, or a URI Ray "
-        "takes such as s3://bucket/prefix (default: a temporary folder)",
-    )
-    cluster.add_argument(
-        "--max-failures",
-        type=int,
-        default=3,
-        metavar="N",
-        help="restarts of a run whose process or node died (default 3)",
-    )
+    add_executor_options(se)
     se.add_argument(
         "--eval-every",
         type=int,
@@ -249,24 +216,6 @@ def run_sample_efficiency(args: argparse.Namespace) -> int:
     print(bench.table.read_text(encoding="utf-8"), end="")
     print(f"finished runs: {len(records)}; curves: {bench.curves}; plot: {bench.plot}")
     return 0
-
-
-def make_executor(args: argparse.Namespace, gpus_needed: bool) -> LocalExecutor | RayExecutor:
-    """The executor the options name, checked before anything is written (a Ray cluster that
-    cannot be reached, storage that cannot be written, GPUs the cluster lacks: one line)."""
-    from lgrl.bench.executors import LocalExecutor, RayExecutor
-    from lgrl.errors import InvalidOptionError
-
-    if args.executor == "local":
-        given = [f"--{n}" for n in ("address", "storage") if getattr(args, n) is not None]
-        if given:
-            raise InvalidOptionError(f"{' and '.join(given)} need --executor ray")
-        return LocalExecutor()
-    if args.max_failures < 0:
-        raise InvalidOptionError(f"--max-failures must be >= 0, got {args.max_failures}")
-    executor = RayExecutor(args.address, args.storage, args.max_failures)
-    executor.check(gpus_needed)
-    return executor
 
 
 def run_report(args: argparse.Namespace) -> int:
