@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import logging
-import socket
 import time
 
 import pytest
@@ -18,6 +17,7 @@ from lgrl.llm import (
     RetryPolicy,
     api_key_from_env,
 )
+from lgrl.llm.server import free_port
 from llm_server import FakeLLMServer, Reply
 
 KEY = "sk-test-secret-0123456789"
@@ -120,9 +120,7 @@ def test_non_http_garbage_is_a_bounded_connection_failure():
 
 
 def test_connection_refused_is_retried_then_reported():
-    with socket.socket() as sock:  # a port nobody listens on
-        sock.bind(("127.0.0.1", 0))
-        port = sock.getsockname()[1]
+    port = free_port()  # a port nobody listens on
     client = OpenAIChatBackend(api_key=KEY, base_url=f"http://127.0.0.1:{port}/v1", retry=FAST)
     with pytest.raises(LLMRetriesExhaustedError, match="connection error"):
         client.complete(REQUEST)

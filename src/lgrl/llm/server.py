@@ -24,6 +24,7 @@ START_TIMEOUT_S = 120.0
 
 
 def free_port() -> int:
+    """A loopback port nobody listens on now (the OS picks it)."""
     with socket.socket(socket.AF_INET, socket.SOCK_STREAM) as s:
         s.bind(("127.0.0.1", 0))
         port: int = s.getsockname()[1]
