@@ -10,7 +10,6 @@ import os
 import re
 import secrets
 import signal
-import socket
 import subprocess
 import sys
 import time
@@ -22,17 +21,11 @@ import pytest
 
 from cli_helpers import error_lines, run_lgrl
 from lgrl.bench.layout import BenchDir
+from lgrl.llm.server import free_port
 
 pytestmark = pytest.mark.sim
 PICK, STACK = "PickCube-v1", "StackCube-v1"
 RAY = Path(sys.executable).with_name("ray")
-
-
-def free_port() -> int:
-    with socket.socket() as s:
-        s.bind(("127.0.0.1", 0))
-        port: int = s.getsockname()[1]
-        return port
 
 
 @pytest.fixture(scope="module")
