@@ -31,7 +31,7 @@ from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
 from lgrl.bench.claim import claim
-from lgrl.cli.executor_options import add_executor_options, make_executor
+from lgrl.bench.executor_options import add_executor_options, make_executor
 from lgrl.errors import LgrlError
 from lgrl.explorllm.jobs import row_job
 from lgrl.explorllm.train import ExplorllmConfig, config_from_dict, evaluate_policy

@@ -128,6 +128,9 @@ def test_a_killed_trial_resumes_from_its_checkpoint_and_is_recorded_once(
         assert (run / "checkpoints" / "last.pt").exists(), log.read_text()[-2000:]
         os.kill(lock_holder(run.with_name(run.name + ".lock")), signal.SIGKILL)
         assert driver.wait(timeout=900) == 0, log.read_text()[-2000:]
+    said = log.read_text()
+    assert "its process or node died; starting it again from its checkpoint" in said
+    assert "Traceback" not in said and "Configuration for experiment" not in said, said[-2000:]
     steps = [int(r["step"]) for r in curves(out) if r["method"] == "lgrl-td3"]
     assert steps == sorted(set(steps)) and steps[-1] == 600, "resumed, no evaluation twice"
     starts = json.loads((run / "provenance.json").read_text())

@@ -14,6 +14,7 @@ it asks for (CPU workers, a GPU share), and restarts a trial whose process or no
 from __future__ import annotations
 
 import logging
+import os
 import socket
 import sys
 import tempfile
@@ -173,6 +174,7 @@ class RayExecutor:
             return tune.PlacementGroupFactory([{"CPU": job.cpus, "GPU": job.gpus}])
 
         trainable = tune.with_resources(trial, resources)
+        quiet_tune()
         storage = self.storage or tempfile.mkdtemp(prefix="lgrl-ray-")
         tuner = tune.Tuner(
             trainable,
@@ -183,6 +185,7 @@ class RayExecutor:
                 name="lgrl-bench",
                 failure_config=tune.FailureConfig(max_failures=self.max_failures),
                 verbose=0,
+                callbacks=[trial_lines(self.max_failures)],
             ),
         )
         results = tuner.fit()
@@ -199,6 +202,42 @@ class RayExecutor:
         if after_run is not None:
             after_run()
         return counts
+
+
+def quiet_tune() -> None:
+    """Tune's own console output off: its boxes, its TensorBoard hint (each run writes its own
+    TensorBoard logs) and a killed trial's traceback; :func:`trial_lines` says what happened."""
+    os.environ["RAY_AIR_NEW_OUTPUT"] = "0"  # the legacy reporter, which verbose=0 silences
+    os.environ["TUNE_DISABLE_AUTO_CALLBACK_LOGGERS"] = "1"
+    logging.getLogger("ray.tune").setLevel(logging.CRITICAL)
+
+
+def trial_lines(max_failures: int) -> Any:
+    """A Tune callback that says, in one line each, where a trial started, that one died and is
+    restarted from its run's checkpoint, and that one failed for good."""
+    from ray.tune import Callback
+
+    class TrialLines(Callback):
+        def on_trial_start(
+            self, iteration: int, trials: list[Any], trial: Any, **info: Any
+        ) -> None:
+            node = trial.node_ip
+            say(f"{trial.config['label']}: started on Ray" + (f" ({node})" if node else ""))
+
+        def on_trial_recover(
+            self, iteration: int, trials: list[Any], trial: Any, **info: Any
+        ) -> None:
+            say(
+                f"{trial.config['label']}: its process or node died; starting it again from its "
+                f"checkpoint (restart {trial.num_failures} of {max_failures})"
+            )
+
+        def on_trial_error(
+            self, iteration: int, trials: list[Any], trial: Any, **info: Any
+        ) -> None:
+            say(f"{trial.config['label']}: failed {max_failures + 1} times, given up")
+
+    return TrialLines()
 
 
 def _check_reachable(address: str, timeout_s: float = 5.0) -> None:

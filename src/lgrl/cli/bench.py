@@ -5,7 +5,7 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
-from lgrl.cli.executor_options import add_executor_options, make_executor
+from lgrl.bench.executor_options import add_executor_options, make_executor
 from lgrl.cli.main import subcommand_task_module_option
 from lgrl.planning.plan_sets import DEFAULT_PLAN_SET, PLAN_SETS
 
