@@ -16,7 +16,7 @@ import pytest
 from cli_helpers import error_lines, run_lgrl
 from lgrl.llm.cache import CachedChat, CacheMode, DiskCache
 from lgrl.llm.client import ChatRequest, OpenAIChatBackend
-from lgrl.llm.errors import LLMTruncatedError
+from lgrl.llm.errors import LLMConfigError, LLMTruncatedError
 from lgrl.llm.server import LlamaServer
 from lgrl.llm.structured import ResponseSchema
 from lgrl.planning.planners import LLMPlanner, PlanningError
@@ -118,3 +118,21 @@ def test_plan_in_process_is_a_valid_plan_or_one_line(tmp_path: Path) -> None:
     code, _, err = plan_or_one_line("PickCube-v1", ["--llm", "local"], tmp_path / "cache")
     if code == 0:
         assert "tokens:" in err
+
+
+def test_a_server_that_cannot_load_its_model_is_one_line_naming_it(tmp_path: Path) -> None:
+    broken = tmp_path / "broken.gguf"
+    broken.write_bytes(b"GGUF" + bytes(60))  # the magic of a GGUF file, no model behind it
+    with pytest.raises(LLMConfigError) as caught, LlamaServer(str(broken), start_timeout_s=120):
+        pass
+    message = str(caught.value)
+    assert "the llama.cpp server for broken.gguf exited with code" in message
+    assert "\n" not in message
+
+
+def test_a_server_that_does_not_answer_in_time_is_one_line_naming_it() -> None:
+    with pytest.raises(LLMConfigError) as caught, LlamaServer(start_timeout_s=0.01):
+        pass
+    message = str(caught.value)
+    assert "did not answer at http://127.0.0.1:" in message and "within 0.01 s" in message
+    assert "\n" not in message
