@@ -45,6 +45,18 @@ def llm_only(task: str, plan: Plan, episodes: int) -> float:
         return evaluate(env, None, episodes, seed=EVAL_SEED_BASE).success_rate
 
 
+def reference_llm_only(task: str, episodes: int, rows_dir: Path) -> float:
+    """The reference plan's LLM-only success, measured once and kept beside the rows."""
+    file = rows_dir / f"{task}-reference-llm-only-{episodes}.json"
+    if file.exists():
+        success: float = json.loads(file.read_text())["llm_only"]
+        return success
+    print(f"LLM-only with the reference plan of {task}", flush=True)
+    success = llm_only(task, load_plan(task), episodes)
+    atomic_write_text(file, json.dumps({"llm_only": success}))
+    return success
+
+
 def plan_row(
     task: str, chat: ChatBackend, model: str, schema: str, deadline_s: float
 ) -> dict[str, Any]:
@@ -65,7 +77,8 @@ def plan_row(
         "reasks": planner.reasks,
         "prompt_tokens": stats.prompt_tokens,
         "completion_tokens": stats.completion_tokens,
-        "structured_form": getattr(chat, "structured_form", None),
+        # The form the backend settled on; with the schema off none was sent.
+        "structured_form": getattr(chat, "structured_form", None) if schema == "on" else None,
     }
     return row
 
@@ -96,7 +109,7 @@ def main() -> None:
     name = model_id(path)
     rows_dir = args.out / "rows"
     rows_dir.mkdir(parents=True, exist_ok=True)
-    references = {t: llm_only(t, load_plan(t), args.episodes) for t in tasks}
+    references = {t: reference_llm_only(t, args.episodes, rows_dir) for t in tasks}
     lines = [
         f"model: {name}",
         "| task | way | schema | valid | calls / re-asks | tokens in / out | s | LLM-only |",

@@ -98,6 +98,9 @@ def test_an_answer_cut_at_the_token_limit_is_not_returned(backend: LocalLlamaBac
     with pytest.raises(LLMTruncatedError, match="cut off at its token limit of 5") as cut:
         backend.complete(ChatRequest.build("m", [{"role": "user", "content": "go"}], max_tokens=5))
     assert cut.value.partial == '{"ok": tr'
+    # A cut-off answer was paid for: its tokens are counted like any other answer's.
+    assert cut.value.tokens == (11, 3)
+    assert backend.last_usage is not None and backend.last_usage.completion_tokens == 3
 
 
 def test_generation_stops_at_the_deadline(backend: LocalLlamaBackend) -> None:

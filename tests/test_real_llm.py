@@ -78,6 +78,7 @@ def test_an_answer_cut_off_at_max_tokens_is_reasked_and_never_parsed(
     with pytest.raises(PlanningError, match="cut off at the length limit of 8 tokens"):
         planner.plan(scene_for_task("PickCube-v1"))
     assert cached.stats.sent == 2  # both attempts asked, each told it was cut off
+    assert cached.stats.completion_tokens == 16  # the cut-off answers' tokens are counted
 
 
 def plan_or_one_line(task: str, extra: list[str], cache: Path) -> tuple[int, str, str]:

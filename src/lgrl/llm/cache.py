@@ -167,10 +167,12 @@ class CachedChat:
                     "server to fill the cache"
                 )
         assert self.backend is not None
-        reply = self.backend.complete(request)
-        usage: Usage | None = getattr(self.backend, "last_usage", None)
-        if usage is not None:
-            self.stats.add_usage(usage)
+        try:
+            reply = self.backend.complete(request)
+        finally:  # an answer cut off at the token limit was paid for too
+            usage: Usage | None = getattr(self.backend, "last_usage", None)
+            if usage is not None:
+                self.stats.add_usage(usage)
         if self.mode is not CacheMode.OFF:
             assert self.cache is not None
             self.cache.put(key, request, reply, usage)

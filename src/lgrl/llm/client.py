@@ -181,7 +181,11 @@ class OpenAIChatBackend:
     def complete(self, request: ChatRequest) -> str:
         started = time.monotonic()
         self.last_usage = None
-        reply, usage = self._complete(request)
+        try:
+            reply, usage = self._complete(request)
+        except LLMTruncatedError as cut:
+            self.last_usage = Usage(*cut.tokens, seconds=time.monotonic() - started)
+            raise
         self.last_usage = Usage(*usage, seconds=time.monotonic() - started)
         return reply
 
@@ -314,18 +318,19 @@ class OpenAIChatBackend:
         content = getattr(getattr(choices[0], "message", None), "content", None)
         if not isinstance(content, str):
             raise self._not_a_completion("a choice without message text")
+        usage = getattr(response, "usage", None)
+        tokens = (
+            _count(getattr(usage, "prompt_tokens", None)),
+            _count(getattr(usage, "completion_tokens", None)),
+        )
         if getattr(choices[0], "finish_reason", None) == "length":
             limit = f" of {request.max_tokens}" if request.max_tokens else ""
             raise LLMTruncatedError(
                 f"the answer of LLM server {self.server} was cut off at its token limit{limit}",
                 content,
                 request.max_tokens,
+                tokens,
             )
-        usage = getattr(response, "usage", None)
-        tokens = (
-            _count(getattr(usage, "prompt_tokens", None)),
-            _count(getattr(usage, "completion_tokens", None)),
-        )
         return content, tokens
 
     def _not_a_completion(self, what: str) -> LLMResponseError:

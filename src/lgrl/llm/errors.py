@@ -33,10 +33,17 @@ class LLMTruncatedError(LLMResponseError):
     """The answer was cut off at the server's token limit (``finish_reason: "length"``): the
     text ends mid-answer, so it is re-asked (saying so), never parsed."""
 
-    def __init__(self, message: str, partial: str, max_tokens: int | None):
+    def __init__(
+        self,
+        message: str,
+        partial: str,
+        max_tokens: int | None,
+        tokens: tuple[int | None, int | None] = (None, None),
+    ):
         super().__init__(message)
         self.partial = partial
         self.max_tokens = max_tokens
+        self.tokens = tokens  # (prompt, completion) as reported: a cut-off answer costs them too
 
 
 class LLMDeadlineError(LLMError):

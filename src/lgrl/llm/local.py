@@ -154,17 +154,17 @@ class LocalLlamaBackend:
             self.structured_form = LOCAL_FORM
         choice = response["choices"][0]
         content = choice["message"].get("content") or ""
+        usage = response.get("usage") or {}
+        tokens = (usage.get("prompt_tokens"), usage.get("completion_tokens"))
+        self.last_usage = Usage(*tokens, time.monotonic() - started)
         if choice.get("finish_reason") == "length":
             limit = f" of {request.max_tokens}" if request.max_tokens else f" of {self.n_ctx}"
             raise LLMTruncatedError(
                 f"the answer of the {self.server} was cut off at its token limit{limit}",
                 content,
                 request.max_tokens,
+                tokens,
             )
-        usage = response.get("usage") or {}
-        self.last_usage = Usage(
-            usage.get("prompt_tokens"), usage.get("completion_tokens"), time.monotonic() - started
-        )
         return str(content)
 
 
