@@ -82,6 +82,7 @@ def test_a_schema_goes_as_llama_cpp_json_mode_and_roles_it_knows(
     assert call["response_format"] == {"type": "json_object", "schema": schema.schema}
     assert [m["role"] for m in call["messages"]] == ["system", "user"]
     assert call["max_tokens"] == 64 and call["temperature"] == 0.0
+    assert call["repeat_penalty"] == 1.1  # the server's default, so both answer alike
     assert backend.structured_form == "json_object_schema"
     assert backend.last_usage is not None
     assert (backend.last_usage.prompt_tokens, backend.last_usage.completion_tokens) == (11, 3)

@@ -17,6 +17,7 @@ from cli_helpers import error_lines, run_lgrl
 from lgrl.llm.cache import CachedChat, CacheMode, DiskCache
 from lgrl.llm.client import ChatRequest, OpenAIChatBackend
 from lgrl.llm.errors import LLMConfigError, LLMTruncatedError
+from lgrl.llm.local import LocalLlamaBackend, embedded_model
 from lgrl.llm.server import LlamaServer
 from lgrl.llm.structured import ResponseSchema
 from lgrl.planning.planners import LLMPlanner, PlanningError
@@ -119,6 +120,33 @@ def test_plan_in_process_is_a_valid_plan_or_one_line(tmp_path: Path) -> None:
     code, _, err = plan_or_one_line("PickCube-v1", ["--llm", "local"], tmp_path / "cache")
     if code == 0:
         assert "tokens:" in err
+
+
+class Recorder:
+    """A chat backend that keeps the requests it is sent and answers each with an empty object."""
+
+    structured_form = None
+    last_usage = None
+
+    def __init__(self) -> None:
+        self.requests: list[ChatRequest] = []
+
+    def complete(self, request: ChatRequest) -> str:
+        self.requests.append(request)
+        return "{}"
+
+
+def test_in_process_and_served_the_model_answers_a_planners_request_alike(
+    server: LlamaServer,
+) -> None:
+    # Same model, same request, greedy decoding: the in-process backend samples with the
+    # server's defaults, so an offline plan is the plan the served model would give.
+    recorder = Recorder()
+    with pytest.raises(PlanningError):
+        LLMPlanner(recorder, model="smollm2", max_attempts=1).plan(scene_for_task("StackCube-v1"))
+    (request,) = recorder.requests  # the task planner's first request
+    local = LocalLlamaBackend(embedded_model(), n_threads=1)
+    assert local.complete(request) == backend(server).complete(request)
 
 
 def test_a_server_that_cannot_load_its_model_is_one_line_naming_it(tmp_path: Path) -> None:

@@ -82,6 +82,13 @@ def model_id(path: Path) -> str:
     return f"{path.name}@sha256:{digest.hexdigest()[:16]}"
 
 
+#: llama-cpp-python's server samples with a repeat penalty of 1.1 by default, its in-process
+#: ``create_chat_completion`` with 1.0. The local backend takes the server's, so the same model
+#: answers the same in this process and behind the server; at 1.0, SmolLM2-135M repeats a plan
+#: step until its token limit (measured on PickCube-v1 with the answer schema sent).
+SERVER_REPEAT_PENALTY = 1.1
+
+
 class _PastDeadline(Exception):
     """Raised from inside generation (a logits processor) to stop it at the request's deadline."""
 
@@ -131,7 +138,11 @@ class LocalLlamaBackend:
         started = time.monotonic()
         self.last_usage = None
         self.requests += 1
-        params: dict[str, Any] = {"temperature": request.temperature, "seed": self.seed}
+        params: dict[str, Any] = {
+            "temperature": request.temperature,
+            "seed": self.seed,
+            "repeat_penalty": SERVER_REPEAT_PENALTY,
+        }
         if request.max_tokens is not None:
             params["max_tokens"] = request.max_tokens
         if request.response_schema is not None:
