@@ -208,3 +208,14 @@ def test_the_explorllm_table_trains_its_rows_on_ray(head: str, tmp_path: Path) -
         proc.stdout.count("| ExploRLLM (epsilon") == 3
         and "| plain SAC (epsilon 0) |" in proc.stdout
     )
+
+
+def test_the_ray_executor_without_ray_installed_is_one_line(
+    monkeypatch: pytest.MonkeyPatch,
+) -> None:
+    from lgrl.bench.executors import RayExecutor
+    from lgrl.errors import InvalidOptionError
+
+    monkeypatch.setitem(sys.modules, "ray.tune", None)  # as if the extra were not installed
+    with pytest.raises(InvalidOptionError, match=r"--executor ray needs Ray Tune.*\.\[ray\]"):
+        RayExecutor().check(gpus_needed=False)

@@ -115,6 +115,7 @@ class RayExecutor:
     def check(self, gpus_needed: bool) -> None:
         """One-line errors before anything is written: an address nothing answers at, a storage
         path that cannot be written, GPUs asked of a cluster that has none."""
+        _require_ray()
         if self.address is not None:
             _check_reachable(self.address)
         if self.storage is not None and "://" not in self.storage:
@@ -238,6 +239,16 @@ def trial_lines(max_failures: int) -> Any:
             say(f"{trial.config['label']}: failed {max_failures + 1} times, given up")
 
     return TrialLines()
+
+
+def _require_ray() -> None:
+    try:
+        import ray.tune  # noqa: F401  (the optional `ray` extra)
+    except ImportError:
+        raise InvalidOptionError(
+            "--executor ray needs Ray Tune, which is not installed: `.venv/bin/pip install -e "
+            "'.[ray]'` (or `pip install 'ray[tune]'`), or leave --executor out to train here"
+        ) from None
 
 
 def _check_reachable(address: str, timeout_s: float = 5.0) -> None:
