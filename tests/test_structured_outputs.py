@@ -210,7 +210,8 @@ def test_an_answer_cut_off_at_the_token_limit_is_reasked_not_parsed(tmp_path) ->
     assert len(entries) == len(server.requests) - 1  # the cut-off answer is not cached
     assert all(e["usage"]["prompt_tokens"] == 1 and e["usage"]["seconds"] >= 0 for e in entries)
     assert KEY not in json.dumps(entries)
-    assert chat.stats.completion_tokens == len(entries)
+    # Every answer was paid for, the cut-off one too (1 token each from the fake server).
+    assert chat.stats.completion_tokens == len(server.requests) == len(entries) + 1
 
 
 def test_a_command_called_in_process_starts_its_own_deadline_clock() -> None:
