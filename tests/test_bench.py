@@ -162,6 +162,18 @@ def test_each_run_trains_its_method_on_the_benchmark_schedule(tmp_path: Path) ->
     assert rlpd.resolved().sac.utd_ratio == 8.0
 
 
+def test_off_policy_runs_checkpoint_their_replay_buffer_so_a_resume_continues_the_same_run() -> (
+    None
+):
+    spec = build_spec(tasks=[PICK], methods=["lgrl-td3", "lgrl-ppo", "sac-dense"], steps=500)
+    saves = {
+        label: train_config(spec, PICK, parse_method(label), seed=0).save_buffer
+        for label in ("lgrl-td3", "lgrl-ppo", "sac-dense", "td3-sparse")
+    }
+    # PPO's rollout is consumed at every update; nothing outlives a checkpoint interval.
+    assert saves == {"lgrl-td3": True, "lgrl-ppo": False, "sac-dense": True, "td3-sparse": True}
+
+
 def test_other_settings_on_an_existing_benchmark_are_refused(
     tmp_path: Path, capsys: pytest.CaptureFixture[str]
 ) -> None:

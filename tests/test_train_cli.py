@@ -63,6 +63,7 @@ def test_kill_9_then_resume_continues_from_the_checkpoint(tmp_path: Path) -> Non
     resumed = run_lgrl("train", "PickCube-v1", "--out", str(run), "--resume", "--json")
     assert resumed.returncode == 0, resumed.stderr
     assert f"from its checkpoint at step {saved}" in resumed.stderr
+    assert "holds no replay buffer" in resumed.stderr  # started without --save-buffer
     result = json.loads(resumed.stdout.strip().splitlines()[-1])
     assert result["steps"] == 600
     steps = [

@@ -391,7 +391,12 @@ def train_config(
     task_modules: Sequence[str] = (),
 ) -> TrainConfig:
     """The run's config: the benchmark's budget and evaluation schedule, a checkpoint at every
-    evaluation (an interrupted run loses at most one interval), no video (the figure needs none)."""
+    evaluation (an interrupted run loses at most one interval), no video (the figure needs none).
+
+    Off-policy runs checkpoint their replay buffer too: without it a resumed run refills an
+    empty buffer for ``learning_starts`` steps (uniform random actions for the from-scratch
+    methods) before it updates again, so a row from a run killed and resumed would not be the
+    row of the same run left alone."""
     if not method.trained or method.algo not in _ALGOS:
         raise ValueError(f"{method.label} is not trained")
     if method.demos is not None and demos is None:
@@ -411,6 +416,7 @@ def train_config(
         eval_episodes=spec.eval_episodes,
         final_eval_episodes=spec.final_eval_episodes,
         checkpoint_every=every,
+        save_buffer=method.algo != "ppo",
         video_episodes=0,
         utd_ratio=spec.rlpd_utd if method.demos is not None else None,
         demos=str(demos.resolve()) if demos is not None else None,
