@@ -555,6 +555,37 @@ def test_recorded_rows_rebuild_the_table_and_mark_older_code(
     assert "| td3-sparse * (seeds 0) |" in capsys.readouterr().out
 
 
+def test_a_run_resumed_without_its_replay_buffer_is_recorded_and_marked(tmp_path: Path) -> None:
+    from lgrl.bench.results import read_run, summary, table_markdown
+
+    def run(name: str, algo: str, save_buffer: bool, starts: int) -> RunDir:
+        run_dir = RunDir(tmp_path / name)
+        config = {"algo": algo, "save_buffer": save_buffer, "episode_steps": 30}
+        run_dir.write_json(run_dir.config, config)
+        run_dir.write_json(run_dir.provenance, [{"git_commit": None}] * starts)
+        fake_run(run_dir.root, [0, 100], [0.0, 0.5], 0.5, 30.0)
+        return run_dir
+
+    cases = {
+        "lost": ("td3", False, 3),
+        "kept": ("sac", True, 2),
+        "ppo": ("ppo", False, 2),
+        "once": ("td3", False, 1),
+    }
+    records = {}
+    for seed, (name, (algo, save, starts)) in enumerate(cases.items()):
+        record = read_run(PICK, "reference", name, seed, run(name, algo, save, starts))
+        assert record is not None
+        records[name] = record
+    lost = {n: (r.resumes, r.resumes_without_buffer) for n, r in records.items()}
+    assert lost == {"lost": (2, 2), "kept": (1, 0), "ppo": (1, 0), "once": (0, 0)}
+    rows = summary(list(records.values()))
+    marked = {r["method"]: r["resumed_without_buffer"] for r in rows}
+    assert marked == {"lost": [0], "kept": [], "ppo": [], "once": []}
+    table = table_rows(table_markdown(rows), PICK)
+    assert "lost † (seeds 0)" in table and "kept" in table
+
+
 def test_a_bench_json_from_before_plan_sets_and_seed_lists_still_reads() -> None:
     spec = build_spec(tasks=[PICK], methods=["lgrl-td3"], steps=100, seeds=[0, 1])
     old = spec.to_dict()

@@ -29,6 +29,7 @@ from collections.abc import Sequence
 from dataclasses import asdict, dataclass
 from typing import Any
 
+from lgrl.algorithms import ALGORITHMS, get_algorithm
 from lgrl.bench.layout import BenchDir
 from lgrl.bench.spec import NO_PLAN, BenchSpec
 from lgrl.train.rundir import RunDir
@@ -63,6 +64,11 @@ class RunRecord:
     #: Control steps per episode, training and evaluation (None: a row from before it was
     #: recorded).
     episode_steps: int | None = None
+    #: Times the run was resumed from a checkpoint (``provenance.json`` holds a record per start).
+    resumes: int | None = None
+    #: Of those, the resumes that refilled an empty replay buffer (an off-policy run started
+    #: without ``save_buffer``): its curve is not quite that of the run left alone.
+    resumes_without_buffer: int | None = None
 
     @property
     def panel(self) -> Panel:
@@ -110,6 +116,9 @@ def read_run(task: str, plan_set: str, method: str, seed: int, run_dir: RunDir) 
         sps = float(result["steps"]) / float(result["wall_s"])
     starts = run_dir.read_json(run_dir.provenance) if run_dir.provenance.exists() else []
     config = run_dir.read_json(run_dir.config) if run_dir.config.exists() else {}
+    resumes = max(0, len(starts) - 1)
+    algo = config.get("algo")
+    off_policy = algo in ALGORITHMS and get_algorithm(algo).off_policy
     return RunRecord(
         task=task,
         plan_set=plan_set,
@@ -122,6 +131,8 @@ def read_run(task: str, plan_set: str, method: str, seed: int, run_dir: RunDir) 
         sps=sps,
         commit=starts[0].get("git_commit") if starts else None,
         episode_steps=config.get("episode_steps"),
+        resumes=resumes,
+        resumes_without_buffer=resumes if off_policy and not config.get("save_buffer") else 0,
     )
 
 
@@ -276,6 +287,7 @@ def summary(
                     if value is None
                     else dict(zip(("mean", "low", "high"), value, strict=True))
                 )
+            refilled = [r.seed for r in mine if r.resumes_without_buffer]
             older = None
             if current_code is not None:
                 older = [r.seed for r in mine if r.commit and code_tree(r.commit) != current_code]
@@ -297,6 +309,7 @@ def summary(
                     "sps": statistics.fmean(s) if (s := [r.sps for r in mine if r.sps]) else None,
                     "commits": sorted({r.commit or "unknown" for r in mine}),
                     "older_code": older,
+                    "resumed_without_buffer": sorted(refilled),
                 }
             )
     return rows
@@ -334,7 +347,8 @@ def table_markdown(rows: Sequence[dict[str, Any]], preamble: str = "") -> str:
         "LLM-only success on the same evaluation episodes, mean over seeds [95 % t-interval] "
         "(plan-using methods only); steps to X: the first evaluation at which the mean reaches "
         "X. A method "
-        "marked * has seeds made by other training code than this checkout's (listed)."
+        "marked * has seeds made by other training code than this checkout's (listed); one "
+        "marked † has seeds resumed from a checkpoint without their replay buffer (listed)."
         + (f" {preamble}" if preamble else ""),
     ]
     by_group: dict[Panel, list[dict[str, Any]]] = {}
@@ -356,7 +370,9 @@ def table_markdown(rows: Sequence[dict[str, Any]], preamble: str = "") -> str:
         lines.append("| llm-only | — | " + " | ".join(llm_cells) + " |")
         for row in mine:
             older = row["older_code"] or []
+            refilled = row.get("resumed_without_buffer") or []
             name = row["method"] + (f" * (seeds {', '.join(map(str, older))})" if older else "")
+            name += f" † (seeds {', '.join(map(str, refilled))})" if refilled else ""
             cells = [_interval_cell(row["success"].get(m)) for m in marks]
             cells.append(_cell(row["best"]))
             cells.append(_gain_cell(row["gain"]))

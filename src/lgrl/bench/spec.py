@@ -22,6 +22,7 @@ from dataclasses import MISSING, dataclass
 from pathlib import Path
 from typing import Any, Literal, cast
 
+from lgrl.algorithms import get_algorithm
 from lgrl.bench.layout import BenchDir
 from lgrl.errors import InvalidOptionError, UnknownTaskError
 from lgrl.fileio import atomic_write_text
@@ -416,7 +417,7 @@ def train_config(
         eval_episodes=spec.eval_episodes,
         final_eval_episodes=spec.final_eval_episodes,
         checkpoint_every=every,
-        save_buffer=method.algo != "ppo",
+        save_buffer=get_algorithm(method.algo).off_policy,
         video_episodes=0,
         utd_ratio=spec.rlpd_utd if method.demos is not None else None,
         demos=str(demos.resolve()) if demos is not None else None,

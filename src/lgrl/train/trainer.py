@@ -35,7 +35,6 @@ from lgrl.residual.config import ResidualConfig
 from lgrl.residual.env import ResidualEnv
 from lgrl.rl import make_agent
 from lgrl.rl.base import Agent
-from lgrl.rl.off_policy import OffPolicyAgent
 from lgrl.rl.seeding import (
     EVAL_SEED_BASE,
     SHOWCASE_SEED_BASE,
@@ -270,7 +269,7 @@ class Trainer:
             f"resuming {self.run_dir.root} from its checkpoint at step {progress.step}",
             file=sys.stderr,
         )
-        if isinstance(agent, OffPolicyAgent) and "buffer" not in ckpt["agent"]:
+        if get_algorithm(self.config.algo).off_policy and "buffer" not in ckpt["agent"]:
             tqdm.write(
                 "warning: the checkpoint holds no replay buffer (the run was started without "
                 "--save-buffer), so this run refills an empty one before it learns again and "
