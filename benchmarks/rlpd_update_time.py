@@ -7,8 +7,9 @@ RLPD's resolved config (``lgrl train --method rlpd --dry-run``) and its offline 
 batch is sampled from one pre-filled buffer; the cost is the networks'):
 
 1. one critic update of RLPD's 10 LayerNorm critics, and of the twin critic TD3 and SAC use;
-2. one actor update through the 10 critics, with and without the critic's parameter gradients
-   (lgrl skips them: ``lgrl.rl.networks.no_parameter_grads``);
+2. one actor step through the 10 critics (SAC's actor loss, its backward pass and an Adam step;
+   no temperature update), with and without the critic's parameter gradients (lgrl skips them:
+   ``lgrl.rl.networks.no_parameter_grads``);
 3. the learner's time per env step (``SACAgent.update`` after one transition) with the actor
    after every critic update (``policy_delay=1``, lgrl's RLPD until the fifteenth session) and
    once per transition (``policy_delay`` = UTD, RLPD's reference), and their ratio.
@@ -24,12 +25,11 @@ import contextlib
 import dataclasses
 import statistics
 import time
-from collections.abc import Callable, Iterator
+from collections.abc import Callable
 
 import torch
 
-import lgrl.rl.sac as sac_module
-from lgrl.rl.networks import QEnsemble
+from lgrl.rl.networks import QEnsemble, no_parameter_grads
 from lgrl.rl.sac import SACAgent
 from lgrl.train.config import TrainConfig
 
@@ -45,9 +45,10 @@ def rlpd_agent(utd: float, policy_delay: int | None = None) -> SACAgent:
     agent = SACAgent(OBS_DIM, ACT_DIM, sac)
     fill = sac.learning_starts + BATCH
     obs, next_obs = torch.randn(2, fill, OBS_DIM)
-    no_ends = torch.zeros(2, fill, dtype=torch.bool)
-    agent.observe(obs, torch.rand(fill, ACT_DIM) * 2 - 1, torch.randn(fill), next_obs, *no_ends)
-    agent._update_credit = 0.0  # the fill's credit is not what is timed
+    # Straight into the buffer, not through ``observe``: the fill earns no update credit, so
+    # each timed env step takes only the updates its own transition earns.
+    action = torch.rand(fill, ACT_DIM) * 2 - 1
+    agent.buffer.add(obs, action, torch.randn(fill), next_obs, torch.zeros(fill, dtype=torch.bool))
     return agent
 
 
@@ -76,28 +77,23 @@ def critic_update(critic: QEnsemble) -> Callable[[], None]:
 
 
 def actor_update(agent: SACAgent, critic_grads: bool) -> Callable[[], None]:
+    """SAC's actor loss through the agent's critics, its backward pass and an Adam step."""
     obs = torch.randn(BATCH, OBS_DIM)
+    generator = torch.Generator().manual_seed(0)
+    optimizer = torch.optim.Adam(agent.actor.parameters(), lr=3e-4)
 
     def step() -> None:
-        if critic_grads:  # the critic's parameter gradients computed again, as before
-            with _critic_grads_on():
-                agent._actor_step(obs)
-        else:
-            agent._actor_step(obs)
+        action, logp = agent.actor.sample(obs, generator)
+        skip = contextlib.nullcontext() if critic_grads else no_parameter_grads(agent.critic)
+        with skip:
+            q = agent.critic(obs, action).mean(0)
+        loss = (0.1 * logp - q).mean()
+        optimizer.zero_grad(set_to_none=True)
+        loss.backward()
+        optimizer.step()
+        agent.critic.zero_grad(set_to_none=True)
 
     return step
-
-
-@contextlib.contextmanager
-def _critic_grads_on() -> Iterator[None]:
-    """The actor's update as it was: the critic's parameter gradients computed too."""
-    name = "no_parameter_grads"
-    skip = getattr(sac_module, name)
-    setattr(sac_module, name, lambda _module: contextlib.nullcontext())
-    try:
-        yield
-    finally:
-        setattr(sac_module, name, skip)
 
 
 def main() -> None:
