@@ -4,9 +4,9 @@ reward, PickCube-v1, 500k env steps: the budget and settings of ManiSkill's own 
 
     OMP_NUM_THREADS=1 .venv/bin/python benchmarks/sac_dense_pickcube.py --out runs/sac-dense-pick
 
-Resumable: run the same command again and it continues from the run's last checkpoint. It prints
-the evaluation curve (50 evaluation episodes at the end) from ``metrics.csv``. Settings that differ
-from ours by default, each as that reference sets it:
+Resumable: run the same command again and it continues from the run's last checkpoint, replay
+buffer included. It prints the evaluation curve (50 evaluation episodes at the end) from
+``metrics.csv``. Settings that differ from ours by default, each as that reference sets it:
 
 - episode length 50 (ManiSkill's PickCube-v1 length, its ``num_steps``), success at any step;
 - discount 0.8 (``gamma``); bootstrapping through success and time limits (``bootstrap_at_done``
@@ -53,6 +53,7 @@ def config(steps: int, seed: int, eval_every: int) -> TrainConfig:
         eval_episodes=20,
         final_eval_episodes=50,
         checkpoint_every=eval_every,
+        save_buffer=True,  # a resumed run goes on with its data (as ``lgrl bench`` runs do)
         video_episodes=0,
         sac=dataclasses.replace(REFERENCE_SAC, seed=seed),
         utd_ratio=REFERENCE_SAC.utd_ratio,
