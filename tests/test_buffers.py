@@ -73,9 +73,13 @@ def test_replay_state_round_trip_gives_same_samples() -> None:
 
 
 def test_partial_buffer_state_holds_only_filled_slots() -> None:
-    buffer = ReplayBuffer(1000, obs_dim=2, act_dim=1)
+    buffer = ReplayBuffer(100_000, obs_dim=2, act_dim=1)
     add_steps(buffer, 0, 3)
     assert buffer.state_dict()["obs"].shape == (3, 2)
+    saved = io.BytesIO()
+    torch.save(buffer.state_dict(), saved)
+    # The empty slots are not written: the obs storage alone is 800 kB.
+    assert saved.tell() < 20_000
 
 
 def test_gae_hand_computed() -> None:
@@ -114,6 +118,9 @@ def test_rollout_buffer_fills_clears_and_round_trips() -> None:
     }
     rollout.add(**step)
     state = rollout.state_dict()
+    assert all(
+        state[name].untyped_storage().nbytes() == state[name].nbytes for name in rollout.FIELDS
+    )
     rollout.add(**step)
     assert rollout.full
     with pytest.raises(RuntimeError, match="full"):

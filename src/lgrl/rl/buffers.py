@@ -24,6 +24,13 @@ class Batch(NamedTuple):
     terminated: Tensor  # float 0/1: 1 cuts the bootstrap (a true terminal, not a time limit)
 
 
+def owned_cpu_copy(view: Tensor) -> Tensor:
+    """A CPU tensor holding only ``view``'s elements. ``torch.save`` writes the whole storage under
+    a view, and ``.cpu()`` of a CPU tensor is that same view: a 1M-slot buffer's first 12k
+    transitions would be written at the size of all 1M."""
+    return view.to("cpu", copy=True)
+
+
 class ReplayBuffer:
     """Fixed-capacity FIFO of transitions; uniform sampling with its own seeded generator.
 
@@ -99,11 +106,11 @@ class ReplayBuffer:
             "capacity": self.capacity,
             "pos": self.pos,
             "size": n,
-            "obs": self.obs[:n].cpu(),
-            "action": self.action[:n].cpu(),
-            "reward": self.reward[:n].cpu(),
-            "next_obs": self.next_obs[:n].cpu(),
-            "terminated": self.terminated[:n].cpu(),
+            "obs": owned_cpu_copy(self.obs[:n]),
+            "action": owned_cpu_copy(self.action[:n]),
+            "reward": owned_cpu_copy(self.reward[:n]),
+            "next_obs": owned_cpu_copy(self.next_obs[:n]),
+            "terminated": owned_cpu_copy(self.terminated[:n]),
             "generator": generator_state(self.generator),
         }
 
@@ -223,7 +230,7 @@ class RolloutBuffer:
     def state_dict(self) -> dict[str, Any]:
         state: dict[str, Any] = {"step": self.step, "num_envs": self.num_envs}
         for name in self.FIELDS:
-            state[name] = getattr(self, name)[: self.step].cpu()
+            state[name] = owned_cpu_copy(getattr(self, name)[: self.step])
         return state
 
     def load_state_dict(self, state: dict[str, Any]) -> None:
