@@ -112,8 +112,8 @@ def main() -> None:
         "critic update, twin critic (TD3/SAC)": critic_update(
             QEnsemble(OBS_DIM, ACT_DIM, [256, 256], "relu", 2)
         ),
-        "actor update with the critic's gradients": actor_update(actor_agent, critic_grads=True),
-        "actor update without them (lgrl)": actor_update(actor_agent, critic_grads=False),
+        "actor step with the critic's gradients": actor_update(actor_agent, critic_grads=True),
+        "actor step without them (as lgrl's update)": actor_update(actor_agent, critic_grads=False),
         "env step, actor every critic update": one_env_step(rlpd_agent(args.utd, 1)),
         "env step, actor once per transition (lgrl)": one_env_step(rlpd_agent(args.utd)),
     }

@@ -4,8 +4,8 @@ reward, PickCube-v1, 500k env steps: the budget and settings of ManiSkill's own 
 
     OMP_NUM_THREADS=1 .venv/bin/python benchmarks/sac_dense_pickcube.py --out runs/sac-dense-pick
 
-Resumable: run the same command again and it continues from the run's last checkpoint, replay
-buffer included. It prints the evaluation curve (50 evaluation episodes at the end) from
+Resumable: run the same command again and it continues from the run's last checkpoint, with the
+settings it started with and its replay buffer. It prints the evaluation curve (50 evaluation episodes at the end) from
 ``metrics.csv``. Settings that differ from ours by default, each as that reference sets it:
 
 - episode length 50 (ManiSkill's PickCube-v1 length, its ``num_steps``), success at any step;
@@ -25,8 +25,9 @@ import csv
 import dataclasses
 from pathlib import Path
 
+from lgrl.bench.spec import keeping_experience
 from lgrl.rl.sac import SACConfig
-from lgrl.train.config import TrainConfig
+from lgrl.train.config import TrainConfig, config_from_dict
 from lgrl.train.rundir import RunDir
 from lgrl.train.trainer import Trainer
 
@@ -53,7 +54,7 @@ def config(steps: int, seed: int, eval_every: int) -> TrainConfig:
         eval_episodes=20,
         final_eval_episodes=50,
         checkpoint_every=eval_every,
-        save_buffer=True,  # a resumed run goes on with its data (as ``lgrl bench`` runs do)
+        save_buffer=True,  # a resumed run goes on with its data, as ``lgrl bench`` runs do
         video_episodes=0,
         sac=dataclasses.replace(REFERENCE_SAC, seed=seed),
         utd_ratio=REFERENCE_SAC.utd_ratio,
@@ -70,7 +71,10 @@ def main() -> None:
     run_dir = RunDir(args.out)
     if not run_dir.result.exists():
         resume = run_dir.checkpoint.exists()
-        Trainer(config(args.steps, args.seed, args.eval_every), run_dir, resume=resume).run()
+        settings = config(args.steps, args.seed, args.eval_every)
+        if resume:  # the settings it started with, its buffer kept from now on if it was not
+            settings = keeping_experience(config_from_dict(run_dir.read_json(run_dir.config)))
+        Trainer(settings, run_dir, resume=resume).run()
     with open(run_dir.root / "metrics.csv", newline="") as f:
         rows = list(csv.DictReader(f))
     print("step,success_rate,episodes,sps")

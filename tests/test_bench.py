@@ -162,16 +162,11 @@ def test_each_run_trains_its_method_on_the_benchmark_schedule(tmp_path: Path) ->
     assert rlpd.resolved().sac.utd_ratio == 8.0
 
 
-def test_off_policy_runs_checkpoint_their_replay_buffer_so_a_resume_continues_the_same_run() -> (
-    None
-):
-    spec = build_spec(tasks=[PICK], methods=["lgrl-td3", "lgrl-ppo", "sac-dense"], steps=500)
-    saves = {
-        label: train_config(spec, PICK, parse_method(label), seed=0).save_buffer
-        for label in ("lgrl-td3", "lgrl-ppo", "sac-dense", "td3-sparse")
-    }
-    # PPO's rollout is consumed at every update; nothing outlives a checkpoint interval.
-    assert saves == {"lgrl-td3": True, "lgrl-ppo": False, "sac-dense": True, "td3-sparse": True}
+def test_every_run_checkpoints_its_experience_so_a_resume_continues_with_its_data() -> None:
+    labels = ["lgrl-td3", "lgrl-ppo", "sac-dense", "td3-sparse"]
+    spec = build_spec(tasks=[PICK], methods=labels, steps=500)
+    # A checkpoint falls mid-rollout for PPO too (every eval_every steps, not per rollout).
+    assert all(train_config(spec, PICK, parse_method(m), seed=0).save_buffer for m in labels)
 
 
 def test_other_settings_on_an_existing_benchmark_are_refused(
@@ -399,7 +394,9 @@ def test_finished_runs_are_skipped_checkpointed_ones_resumed_and_the_rest_starte
     fake_run(bench.run(PICK, "reference", "lgrl-td3", 0), [0, 100], [0.2, 0.9], 0.5, 30.0)
     killed = RunDir(bench.run(PICK, "reference", "lgrl-td3", 1))
     started = train_config(spec, PICK, parse_method("lgrl-td3"), 1)
-    killed.write_json(killed.config, {**started.to_dict(), "eval_episodes": 7})
+    # Started before benchmark runs kept their replay buffer.
+    old = {**started.to_dict(), "eval_episodes": 7, "save_buffer": False}
+    killed.write_json(killed.config, old)
     killed.checkpoint.parent.mkdir(parents=True)
     killed.checkpoint.write_bytes(b"checkpoint")
 
@@ -414,6 +411,7 @@ def test_finished_runs_are_skipped_checkpointed_ones_resumed_and_the_rest_starte
     calls: list[tuple[str, str, int, bool, int, str | None]] = []
 
     def train_run(config: TrainConfig, run_dir: RunDir, resume: bool) -> None:
+        assert config.save_buffer  # a run started before buffers were kept keeps it from now on
         calls.append(
             (
                 run_dir.root.parent.name,
@@ -558,30 +556,45 @@ def test_recorded_rows_rebuild_the_table_and_mark_older_code(
 def test_a_run_resumed_without_its_replay_buffer_is_recorded_and_marked(tmp_path: Path) -> None:
     from lgrl.bench.results import read_run, summary, table_markdown
 
-    def run(name: str, algo: str, save_buffer: bool, starts: int) -> RunDir:
+    def run(name: str, algo: str, save_buffer: bool, starts: list[dict[str, object]]) -> RunDir:
         run_dir = RunDir(tmp_path / name)
         config = {"algo": algo, "save_buffer": save_buffer, "episode_steps": 30}
         run_dir.write_json(run_dir.config, config)
-        run_dir.write_json(run_dir.provenance, [{"git_commit": None}] * starts)
+        run_dir.write_json(run_dir.provenance, starts)
         fake_run(run_dir.root, [0, 100], [0.0, 0.5], 0.5, 30.0)
         return run_dir
 
+    legacy = {"git_commit": None}  # a record from before a start said whether it resumed
+    start, kept, refilled = (
+        {"resume": False},
+        {"resume": True, "experience_restored": True},
+        {"resume": True, "experience_restored": False},
+    )
     cases = {
-        "lost": ("td3", False, 3),
-        "kept": ("sac", True, 2),
-        "ppo": ("ppo", False, 2),
-        "once": ("td3", False, 1),
+        "lost": ("td3", False, [legacy] * 3),
+        "kept": ("sac", True, [legacy] * 2),
+        "ppo": ("ppo", False, [legacy] * 2),
+        "once": ("td3", False, [legacy]),
+        "told": ("td3", True, [start, kept, refilled]),
+        "started-over": ("sac", False, [start, start]),
     }
     records = {}
     for seed, (name, (algo, save, starts)) in enumerate(cases.items()):
         record = read_run(PICK, "reference", name, seed, run(name, algo, save, starts))
         assert record is not None
         records[name] = record
-    lost = {n: (r.resumes, r.resumes_without_buffer) for n, r in records.items()}
-    assert lost == {"lost": (2, 2), "kept": (1, 0), "ppo": (1, 0), "once": (0, 0)}
+    counted = {n: (r.resumes, r.resumes_without_buffer) for n, r in records.items()}
+    assert counted == {
+        "lost": (2, 2),
+        "kept": (1, 0),
+        "ppo": (1, 0),
+        "once": (0, 0),
+        "told": (2, 1),
+        "started-over": (0, 0),
+    }
     rows = summary(list(records.values()))
     marked = {r["method"]: r["resumed_without_buffer"] for r in rows}
-    assert marked == {"lost": [0], "kept": [], "ppo": [], "once": []}
+    assert marked == {n: [] for n in cases} | {"lost": [0], "told": [4]}
     table = table_rows(table_markdown(rows), PICK)
     assert "lost † (seeds 0)" in table and "kept" in table
 

@@ -80,6 +80,9 @@ def test_partial_buffer_state_holds_only_filled_slots() -> None:
     torch.save(buffer.state_dict(), saved)
     # The empty slots are not written: the obs storage alone is 800 kB.
     assert saved.tell() < 20_000
+    full = ReplayBuffer(4, obs_dim=2, act_dim=1)
+    add_steps(full, 0, 4)  # a full buffer's state is the buffer itself, not a second copy
+    assert full.state_dict()["obs"].data_ptr() == full.obs.data_ptr()
 
 
 def test_gae_hand_computed() -> None:

@@ -26,11 +26,15 @@ def _checkpoint_step(run: Path) -> int:
     return int(torch.load(run / "checkpoints" / "last.pt", weights_only=True)["step"])
 
 
-def test_kill_9_then_resume_continues_from_the_checkpoint(tmp_path: Path) -> None:
+@pytest.mark.parametrize("save_buffer", [False, True])
+def test_kill_9_then_resume_continues_from_the_checkpoint(
+    tmp_path: Path, save_buffer: bool
+) -> None:
     run = tmp_path / "run"
     args = [
         "train",
         "PickCube-v1",
+        *(["--save-buffer"] if save_buffer else []),
         "--steps",
         "600",
         "--checkpoint-every",
@@ -63,7 +67,7 @@ def test_kill_9_then_resume_continues_from_the_checkpoint(tmp_path: Path) -> Non
     resumed = run_lgrl("train", "PickCube-v1", "--out", str(run), "--resume", "--json")
     assert resumed.returncode == 0, resumed.stderr
     assert f"from its checkpoint at step {saved}" in resumed.stderr
-    assert "holds no replay buffer" in resumed.stderr  # started without --save-buffer
+    assert ("holds no replay buffer" in resumed.stderr) is not save_buffer
     result = json.loads(resumed.stdout.strip().splitlines()[-1])
     assert result["steps"] == 600
     steps = [
@@ -73,6 +77,9 @@ def test_kill_9_then_resume_continues_from_the_checkpoint(tmp_path: Path) -> Non
     starts = json.loads((run / "provenance.json").read_text())
     assert len(starts) == 2, "one provenance record for the start, one for the resume"
     assert starts[0]["git_commit"] == starts[1]["git_commit"] and starts[0]["torch"]
+    assert [s["resume"] for s in starts] == [False, True]
+    assert starts[1]["resumed_from_step"] == saved
+    assert starts[1]["experience_restored"] is save_buffer
 
     evaluated = run_lgrl("eval", "PickCube-v1", "--policy", str(run), "--episodes", "2", "--json")
     assert evaluated.returncode == 0, evaluated.stderr

@@ -64,10 +64,10 @@ class RunRecord:
     #: Control steps per episode, training and evaluation (None: a row from before it was
     #: recorded).
     episode_steps: int | None = None
-    #: Times the run was resumed from a checkpoint (``provenance.json`` holds a record per start).
+    #: Times the run was resumed from a checkpoint (:func:`count_resumes`).
     resumes: int | None = None
-    #: Of those, the resumes that refilled an empty replay buffer (an off-policy run started
-    #: without ``save_buffer``): its curve is not quite that of the run left alone.
+    #: Of those, the resumes whose checkpoint held no replay buffer (or PPO rollout): the run
+    #: then collected its experience afresh, so its curve is not quite that of the run left alone.
     resumes_without_buffer: int | None = None
 
     @property
@@ -116,9 +116,7 @@ def read_run(task: str, plan_set: str, method: str, seed: int, run_dir: RunDir) 
         sps = float(result["steps"]) / float(result["wall_s"])
     starts = run_dir.read_json(run_dir.provenance) if run_dir.provenance.exists() else []
     config = run_dir.read_json(run_dir.config) if run_dir.config.exists() else {}
-    resumes = max(0, len(starts) - 1)
-    algo = config.get("algo")
-    off_policy = algo in ALGORITHMS and get_algorithm(algo).off_policy
+    resumes, without_buffer = count_resumes(starts, config) if starts else (None, None)
     return RunRecord(
         task=task,
         plan_set=plan_set,
@@ -132,8 +130,31 @@ def read_run(task: str, plan_set: str, method: str, seed: int, run_dir: RunDir) 
         commit=starts[0].get("git_commit") if starts else None,
         episode_steps=config.get("episode_steps"),
         resumes=resumes,
-        resumes_without_buffer=resumes if off_policy and not config.get("save_buffer") else 0,
+        resumes_without_buffer=without_buffer,
     )
+
+
+def count_resumes(starts: Sequence[dict[str, Any]], config: dict[str, Any]) -> tuple[int, int]:
+    """(resumes, resumes without the stored experience) from a run's provenance records.
+
+    A record says whether its start resumed and whether the checkpoint gave the experience back
+    (:meth:`lgrl.train.rundir.RunDir.note_resume`). Records from before that was written count
+    every start after the first as a resume, without experience when the run is off-policy and
+    its config did not save the buffer (a start over after a kill before the first checkpoint
+    is then counted too)."""
+    resumes = without = 0
+    algo = config.get("algo")
+    off_policy = algo in ALGORITHMS and get_algorithm(algo).off_policy
+    for index, record in enumerate(starts):
+        if "resume" in record:
+            resumed = bool(record["resume"])
+            lost = resumed and not record.get("experience_restored", False)
+        else:
+            resumed = index > 0
+            lost = resumed and off_policy and not config.get("save_buffer", False)
+        resumes += resumed
+        without += lost
+    return resumes, without
 
 
 def collect(spec: BenchSpec, bench: BenchDir) -> list[RunRecord]:

@@ -19,7 +19,7 @@ from pathlib import Path
 from lgrl.bench.claim import claim
 from lgrl.bench.executors import Job, LocalExecutor, RayExecutor, State, run_state, say
 from lgrl.bench.layout import BenchDir
-from lgrl.bench.spec import NO_PLAN, BenchSpec, MethodSpec, train_config
+from lgrl.bench.spec import NO_PLAN, BenchSpec, MethodSpec, keeping_experience, train_config
 from lgrl.train.config import TrainConfig
 from lgrl.train.rundir import RunDir
 
@@ -105,7 +105,8 @@ def _train_job(config: TrainConfig, path: Path, resume: bool) -> None:
 
     run_dir = RunDir(path)
     if resume:
-        config = config_from_dict(run_dir.read_json(run_dir.config))
+        # A run started before benchmarks kept their experience keeps it from this resume on.
+        config = keeping_experience(config_from_dict(run_dir.read_json(run_dir.config)))
     train_run(config, run_dir, resume)
 
 

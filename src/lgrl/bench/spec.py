@@ -22,7 +22,6 @@ from dataclasses import MISSING, dataclass
 from pathlib import Path
 from typing import Any, Literal, cast
 
-from lgrl.algorithms import get_algorithm
 from lgrl.bench.layout import BenchDir
 from lgrl.errors import InvalidOptionError, UnknownTaskError
 from lgrl.fileio import atomic_write_text
@@ -392,18 +391,14 @@ def train_config(
     task_modules: Sequence[str] = (),
 ) -> TrainConfig:
     """The run's config: the benchmark's budget and evaluation schedule, a checkpoint at every
-    evaluation (an interrupted run loses at most one interval), no video (the figure needs none).
-
-    Off-policy runs checkpoint their replay buffer too: without it a resumed run refills an
-    empty buffer for ``learning_starts`` steps (uniform random actions for the from-scratch
-    methods) before it updates again, so a row from a run killed and resumed would not be the
-    row of the same run left alone."""
+    evaluation (an interrupted run loses at most one interval), no video (the figure needs none),
+    and its stored experience checkpointed too (:func:`keeping_experience`)."""
     if not method.trained or method.algo not in _ALGOS:
         raise ValueError(f"{method.label} is not trained")
     if method.demos is not None and demos is None:
         raise ValueError(f"{method.label} needs its demonstrations file")
     every = spec.eval_every[task]
-    return TrainConfig(
+    config = TrainConfig(
         task=task,
         method=method.method,
         algo=cast(Literal["td3", "ppo", "sac"], method.algo),
@@ -417,9 +412,17 @@ def train_config(
         eval_episodes=spec.eval_episodes,
         final_eval_episodes=spec.final_eval_episodes,
         checkpoint_every=every,
-        save_buffer=get_algorithm(method.algo).off_policy,
         video_episodes=0,
         utd_ratio=spec.rlpd_utd if method.demos is not None else None,
         demos=str(demos.resolve()) if demos is not None else None,
         task_modules=list(task_modules),
     )
+    return keeping_experience(config)
+
+
+def keeping_experience(config: TrainConfig) -> TrainConfig:
+    """``config`` with its replay buffer (or PPO's partial rollout) in every checkpoint. Without
+    it a resumed off-policy run refills an empty buffer for ``learning_starts`` steps (uniform
+    random actions for the from-scratch methods) before it updates again, and learns from that
+    fresh data only: a killed and resumed run would not continue as the same run."""
+    return dataclasses.replace(config, save_buffer=True)

@@ -27,8 +27,10 @@ class Batch(NamedTuple):
 def owned_cpu_copy(view: Tensor) -> Tensor:
     """A CPU tensor holding only ``view``'s elements. ``torch.save`` writes the whole storage under
     a view, and ``.cpu()`` of a CPU tensor is that same view: a 1M-slot buffer's first 12k
-    transitions would be written at the size of all 1M."""
-    return view.to("cpu", copy=True)
+    transitions would be written at the size of all 1M. A view that is its whole storage (a full
+    buffer) is returned as it is, not copied: no second buffer in memory at each checkpoint."""
+    whole = view.storage_offset() == 0 and view.untyped_storage().nbytes() == view.nbytes
+    return view.cpu() if whole and view.is_contiguous() else view.to("cpu", copy=True)
 
 
 class ReplayBuffer:

@@ -57,12 +57,13 @@ class RunDir:
         else:
             self.root.mkdir(parents=True, exist_ok=True)
             self.write_json(self.config, config)
-        self.record_provenance()
+        self.record_provenance(resume)
 
-    def record_provenance(self) -> None:
-        """Append this start's code version; warn when a resume runs other code than the start."""
+    def record_provenance(self, resume: bool = False) -> None:
+        """Append this start's code version and whether it resumes; warn when a resume runs other
+        code than the start."""
         records = self.read_json(self.provenance) if self.provenance.exists() else []
-        now = provenance.collect()
+        now = provenance.collect() | {"resume": resume}
         if records and records[0].get("git_commit") != now["git_commit"]:
             tqdm.write(
                 f"warning: {self.root} was started with code {records[0].get('git_commit')} and "
@@ -70,6 +71,13 @@ class RunDir:
                 file=sys.stderr,
             )
         self.write_json(self.provenance, [*records, now])
+
+    def note_resume(self, step: int, experience_restored: bool) -> None:
+        """Add to this start's provenance record the step it resumed from and whether the
+        checkpoint gave back the stored experience (benchmark rows report it)."""
+        records = self.read_json(self.provenance)
+        records[-1] |= {"resumed_from_step": step, "experience_restored": experience_restored}
+        self.write_json(self.provenance, records)
 
     def write_json(self, path: Path, data: Any) -> None:
         atomic_write_text(path, json.dumps(data, indent=2, default=str) + "\n")

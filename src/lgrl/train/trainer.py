@@ -269,11 +269,15 @@ class Trainer:
             f"resuming {self.run_dir.root} from its checkpoint at step {progress.step}",
             file=sys.stderr,
         )
-        if get_algorithm(self.config.algo).off_policy and "buffer" not in ckpt["agent"]:
+        # Checkpoints from before the flag was written held experience exactly when they hold
+        # the agent's "buffer" (off-policy) or "rollout" (PPO) entry.
+        restored = bool(ckpt.get("experience", {"buffer", "rollout"} & ckpt["agent"].keys()))
+        self.run_dir.note_resume(progress.step, restored)
+        if not restored:
             tqdm.write(
-                "warning: the checkpoint holds no replay buffer (the run was started without "
-                "--save-buffer), so this run refills an empty one before it learns again and "
-                "will differ from one left uninterrupted",
+                "warning: the checkpoint holds no replay buffer or rollout (the run was started "
+                "without --save-buffer), so this run collects its experience afresh before it "
+                "learns again and will differ from one left uninterrupted",
                 file=sys.stderr,
             )
         return progress
@@ -329,6 +333,7 @@ class Trainer:
                 "step": progress.step,
                 "episodes": progress.episodes,
                 "agent": agent.state_dict(include_buffer=self.config.save_buffer),
+                "experience": self.config.save_buffer,
                 "selector": selector.state_dict() if selector is not None else None,
                 "rng": capture_rng_state(),
                 "rows": progress.rows,
