@@ -108,9 +108,10 @@ def test_episode_boundary_cuts_the_advantage_recursion() -> None:
 def test_ready_after_num_steps_and_update_clears() -> None:
     agent = PPOAgent(OBS, ACT, small_config(num_steps=3))
     generator = torch.Generator().manual_seed(0)
+    assert not agent.holds_experience()
     for _ in range(2):
         bandit_step(agent, generator)
-        assert not agent.ready_to_update()
+        assert not agent.ready_to_update() and agent.holds_experience()
     with pytest.raises(RuntimeError, match="full rollout"):
         agent.update()
     bandit_step(agent, generator)
@@ -119,6 +120,8 @@ def test_ready_after_num_steps_and_update_clears() -> None:
     assert metrics["train/grad_steps"] == 10 * 4
     assert {"losses/policy_loss", "losses/value_loss", "losses/approx_kl"} <= set(metrics)
     assert not agent.ready_to_update() and agent.rollout.step == 0
+    # Right after an update a checkpoint without the rollout loses nothing.
+    assert not agent.holds_experience()
 
 
 def test_learns_a_bandit() -> None:

@@ -369,8 +369,8 @@ def table_markdown(rows: Sequence[dict[str, Any]], preamble: str = "") -> str:
         "(plan-using methods only); steps to X: the first evaluation at which the mean reaches "
         "X. A method "
         "marked * has seeds made by other training code than this checkout's (listed); one "
-        "marked † has seeds resumed from a checkpoint without their replay buffer (listed)."
-        + (f" {preamble}" if preamble else ""),
+        "marked † has seeds resumed from a checkpoint without their stored experience (replay "
+        "buffer or part-collected rollout; listed)." + (f" {preamble}" if preamble else ""),
     ]
     by_group: dict[Panel, list[dict[str, Any]]] = {}
     for row in rows:

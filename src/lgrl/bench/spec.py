@@ -392,13 +392,13 @@ def train_config(
 ) -> TrainConfig:
     """The run's config: the benchmark's budget and evaluation schedule, a checkpoint at every
     evaluation (an interrupted run loses at most one interval), no video (the figure needs none),
-    and its stored experience checkpointed too (:func:`keeping_experience`)."""
+    and its stored experience checkpointed too."""
     if not method.trained or method.algo not in _ALGOS:
         raise ValueError(f"{method.label} is not trained")
     if method.demos is not None and demos is None:
         raise ValueError(f"{method.label} needs its demonstrations file")
     every = spec.eval_every[task]
-    config = TrainConfig(
+    return TrainConfig(
         task=task,
         method=method.method,
         algo=cast(Literal["td3", "ppo", "sac"], method.algo),
@@ -416,8 +416,8 @@ def train_config(
         utd_ratio=spec.rlpd_utd if method.demos is not None else None,
         demos=str(demos.resolve()) if demos is not None else None,
         task_modules=list(task_modules),
+        save_buffer=True,  # a resume continues as the same run: see keeping_experience
     )
-    return keeping_experience(config)
 
 
 def keeping_experience(config: TrainConfig) -> TrainConfig:

@@ -59,6 +59,11 @@ class Agent(ABC):
         """One round of learning; returns scalar metrics for logging."""
 
     @abstractmethod
+    def holds_experience(self) -> bool:
+        """Whether the agent holds collected experience that a checkpoint without its buffer
+        would lose (a replay buffer's transitions, a part-collected PPO rollout)."""
+
+    @abstractmethod
     def state_dict(self, include_buffer: bool = False) -> dict[str, Any]:
         """Networks, optimisers, counters and RNG streams (and stored experience when asked), as
         plain tensors/str/int/float/bool/list/dict so ``torch.load(weights_only=True)`` reads it."""

@@ -62,6 +62,9 @@ class OffPolicyAgent(Agent):
     num_transitions: int
     _update_credit: float
 
+    def holds_experience(self) -> bool:
+        return len(self.buffer) > 0
+
     def observe(
         self,
         obs: Tensor,

@@ -200,6 +200,10 @@ class PPOAgent(Agent):
         self._cache = None
         self.num_transitions += n
 
+    def holds_experience(self) -> bool:
+        """A rollout is cleared by each update, so right after one nothing would be lost."""
+        return self.rollout is not None and self.rollout.step > 0
+
     def ready_to_update(self) -> bool:
         """True once ``num_steps`` steps per env are stored."""
         return self.rollout is not None and self.rollout.full

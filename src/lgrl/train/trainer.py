@@ -275,8 +275,9 @@ class Trainer:
         self.run_dir.note_resume(progress.step, restored)
         if not restored:
             tqdm.write(
-                "warning: the checkpoint holds no replay buffer or rollout (the run was started "
-                "without --save-buffer), so this run collects its experience afresh before it "
+                "warning: the checkpoint holds no replay buffer or part-collected rollout (the "
+                "run was started without --save-buffer), so this run collects its experience "
+                "afresh before it "
                 "learns again and will differ from one left uninterrupted",
                 file=sys.stderr,
             )
@@ -333,7 +334,8 @@ class Trainer:
                 "step": progress.step,
                 "episodes": progress.episodes,
                 "agent": agent.state_dict(include_buffer=self.config.save_buffer),
-                "experience": self.config.save_buffer,
+                # Whether a resume gets back all the experience collected so far.
+                "experience": self.config.save_buffer or not agent.holds_experience(),
                 "selector": selector.state_dict() if selector is not None else None,
                 "rng": capture_rng_state(),
                 "rows": progress.rows,
