@@ -213,6 +213,13 @@ def test_ensemble_members_are_independent_and_seeded() -> None:
     b0, b1 = ensemble.biases
     expected = (torch.relu(x @ w0[1] + b0[1]) @ w1[1] + b1[1]).squeeze(-1)
     assert torch.allclose(ensemble(obs, act)[1], expected)
+    # A subset runs only its members' weights (LayerNorm affine included), in the order asked.
+    normed = QEnsemble(OBS, ACT, (5, 4), "relu", num_members=4, layer_norm=True)
+    with torch.no_grad():
+        for scale in normed.norm_scales:
+            scale.uniform_(0.5, 2.0)
+    members = torch.tensor([3, 1])
+    assert torch.allclose(normed(obs, act, members=members), normed(obs, act)[members])
 
 
 def test_target_is_the_min_over_a_random_subset() -> None:

@@ -334,15 +334,23 @@ class QEnsemble(nn.Module):
                 self.norm_scales.append(nn.Parameter(torch.ones(num_members, 1, width)))
                 self.norm_shifts.append(nn.Parameter(torch.zeros(num_members, 1, width)))
 
-    def forward(self, obs: Tensor, action: Tensor) -> Tensor:
-        """(B, obs_dim), (B, act_dim) -> (E, B): every member's Q of the same batch."""
+    def forward(self, obs: Tensor, action: Tensor, members: Tensor | None = None) -> Tensor:
+        """(B, obs_dim), (B, act_dim) -> (E, B): every member's Q of the same batch, or only those
+        of ``members`` (K,) indices -> (K, B). The subset runs only its own members' weights:
+        RLPD's target takes 2 of 10 critics, and computing all 10 to keep 2 was a quarter of its
+        update time on one CPU thread (``benchmarks/rlpd_update_time.py``)."""
         x = torch.cat([obs, action], dim=-1)  # (B, in); matmul broadcasts it over the members
+
+        def pick(stacked: Tensor) -> Tensor:
+            return stacked if members is None else stacked[members]
+
         last = len(self.weights) - 1
         for i, (weight, bias) in enumerate(zip(self.weights, self.biases, strict=True)):
-            x = torch.matmul(x, weight) + bias
+            x = torch.matmul(x, pick(weight)) + pick(bias)
             if i < last:
                 if self.layer_norm:
-                    x = F.layer_norm(x, x.shape[-1:]) * self.norm_scales[i] + self.norm_shifts[i]
+                    scale, shift = pick(self.norm_scales[i]), pick(self.norm_shifts[i])
+                    x = F.layer_norm(x, x.shape[-1:]) * scale + shift
                 x = self.activation(x)
         return x.squeeze(-1)
 

@@ -285,8 +285,9 @@ class SACAgent(OffPolicyAgent):
             c.num_critics, generator=self._update_generator, device=self.device
         )
         subset = members[: c.critic_subset]
-        q = self.critic_target(next_obs, next_action)
-        return q[subset].min(0).values, subset
+        every = c.critic_subset == c.num_critics  # the min over all needs no weight gather
+        q = self.critic_target(next_obs, next_action, members=None if every else subset)
+        return q.min(0).values, subset
 
     def _gradient_step(self) -> tuple[Tensor, Tensor | None]:
         """One critic update, and the actor's and alpha's when due: returns [critic loss, mean Q,
