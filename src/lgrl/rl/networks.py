@@ -356,4 +356,6 @@ class QEnsemble(nn.Module):
 
     if TYPE_CHECKING:
 
-        def __call__(self, obs: Tensor, action: Tensor) -> Tensor: ...
+        def __call__(
+            self, obs: Tensor, action: Tensor, members: Tensor | None = None
+        ) -> Tensor: ...
