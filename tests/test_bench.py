@@ -191,6 +191,10 @@ def test_other_settings_on_an_existing_benchmark_are_refused(
     assert "holds no benchmark" in capsys.readouterr().err
     assert main([*argv, "--out", str(tmp_path / "x")]) == 2
     assert "no step budget for PickCube-v1: give --steps N" in capsys.readouterr().err
+    zero = [*argv, "--steps", "100", "--learner-threads", "0", "--out", str(tmp_path / "y")]
+    assert main(zero) == 2
+    assert "--learner-threads must be >= 1, got 0" in capsys.readouterr().err
+    assert not (tmp_path / "y").exists()  # refused before anything was written
 
 
 # ---------------------------------------------------------------- report from synthetic runs
@@ -381,6 +385,8 @@ def test_finished_runs_are_skipped_checkpointed_ones_resumed_and_the_rest_starte
         "1",
         "--out",
         str(bench.root),
+        "--learner-threads",
+        "2",
     ]
     spec = build_spec(
         tasks=[PICK],
@@ -412,6 +418,7 @@ def test_finished_runs_are_skipped_checkpointed_ones_resumed_and_the_rest_starte
 
     def train_run(config: TrainConfig, run_dir: RunDir, resume: bool) -> None:
         assert config.save_buffer  # a run started before buffers were kept keeps it from now on
+        assert config.torch_threads == 2  # how it runs: taken from this invocation, resumes too
         calls.append(
             (
                 run_dir.root.parent.name,

@@ -1,7 +1,9 @@
 #!/usr/bin/env bash
 # The Fig. 3 comparison at the CPU budgets of issue 19 (Pick 30k, Stack 50k, Peg 200k env steps),
 # in five parts, each its own resumable benchmark folder under OUT_DIR: run two parts at a time on
-# a 2-core machine (one per shell, OMP_NUM_THREADS=1), and the same command again to resume.
+# a 2-core machine (one per shell, OMP_NUM_THREADS=1), and the same command again to resume. A part
+# running alone can give its learner both cores: LEARNER_THREADS=2 (114 vs 213 ms per RLPD env
+# step on this machine, benchmarks/rlpd_update_time.py; a resume may change it).
 #
 #   bash benchmarks/specs/fig3_cpu.sh OUT_DIR lgrl|baselines|rlpd|peg|pick-long
 #
@@ -27,7 +29,8 @@ repo="$(cd "$(dirname "${BASH_SOURCE[0]}")/../.." && pwd)"
 export OMP_NUM_THREADS=${OMP_NUM_THREADS:-1}
 lgrl="$repo/.venv/bin/lgrl"
 rows="$repo/benchmarks/results"
-common=(--num-envs 1 --record "$rows/fig3")
+threads=(--learner-threads "${LEARNER_THREADS:-1}")
+common=(--num-envs 1 --record "$rows/fig3" "${threads[@]}")
 figure=(--tasks PickCube-v1 StackCube-v1 --plan-sets gpt4o reference
   --steps-per-task PickCube-v1=30000 StackCube-v1=50000
   --episode-steps PickCube-v1=100 StackCube-v1=120)
@@ -49,7 +52,8 @@ case "$part" in
   pick-long)
     exec "$lgrl" bench sample-efficiency --tasks PickCube-v1 --plan-sets gpt4o reference \
       --methods rlpd-100 --steps 200000 --episode-steps PickCube-v1=100 --eval-every 20000 \
-      --seeds 0 --out "$out/fig3-pick-long" --num-envs 1 --record "$rows/fig3-long" ;;
+      --seeds 0 --out "$out/fig3-pick-long" --num-envs 1 --record "$rows/fig3-long" \
+      "${threads[@]}" ;;
   *)
     echo "fig3_cpu.sh: unknown part '$part'; choose lgrl, baselines, rlpd, peg or pick-long" >&2
     exit 2 ;;

@@ -12,7 +12,7 @@ the same command in a second process runs a second run at once: each run is clai
 from __future__ import annotations
 
 from collections.abc import Callable, Sequence
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from functools import partial
 from pathlib import Path
 
@@ -100,18 +100,23 @@ def train_run(config: TrainConfig, run_dir: RunDir, resume: bool) -> None:
 
 
 def _train_job(config: TrainConfig, path: Path, resume: bool) -> None:
-    """A job's work: start ``config`` in ``path``, or resume it with the config it started with."""
+    """A job's work: start ``config`` in ``path``, or resume it with the config it started with
+    and this invocation's learner threads (how it runs, not what it learns)."""
     from lgrl.train.config import config_from_dict
 
     run_dir = RunDir(path)
     if resume:
         # A run started before benchmarks kept their experience keeps it from this resume on.
-        config = keeping_experience(config_from_dict(run_dir.read_json(run_dir.config)))
+        recorded = keeping_experience(config_from_dict(run_dir.read_json(run_dir.config)))
+        config = replace(recorded, torch_threads=config.torch_threads)
     train_run(config, run_dir, resume)
 
 
-def bench_jobs(spec: BenchSpec, bench: BenchDir, task_modules: Sequence[str] = ()) -> list[Job]:
-    """Every planned run as a :class:`~lgrl.bench.executors.Job` (RLPD's demos made first)."""
+def bench_jobs(
+    spec: BenchSpec, bench: BenchDir, task_modules: Sequence[str] = (), learner_threads: int = 1
+) -> list[Job]:
+    """Every planned run as a :class:`~lgrl.bench.executors.Job` (RLPD's demos made first), its
+    learner on ``learner_threads`` torch threads."""
     demos = ensure_demos(spec, bench)
     jobs = []
     for run in planned_runs(spec, bench):
@@ -119,11 +124,12 @@ def bench_jobs(spec: BenchSpec, bench: BenchDir, task_modules: Sequence[str] = (
         config = train_config(
             spec, run.task, run.method, run.seed, run.plan_set, demo_file, task_modules
         )
+        config = replace(config, torch_threads=learner_threads)
         label = f"{run.task} {_plans(run.plan_set)} {run.method.label} seed {run.seed}"
         # A CPU run occupies its env workers (one per env, the learner in the first one's
-        # core); a GPU run one process and a GPU.
+        # core) or its learner's threads, whichever is more; a GPU run one process and a GPU.
         gpu = spec.backend == "gpu"
-        cpus = 1.0 if gpu else float(max(1, spec.num_envs))
+        cpus = 1.0 if gpu else float(max(1, spec.num_envs, learner_threads))
         jobs.append(Job(label, run.path, partial(_train_job, config, run.path), cpus, float(gpu)))
     return jobs
 
@@ -134,11 +140,13 @@ def run_bench(
     task_modules: Sequence[str] = (),
     after_run: Callable[[], object] | None = None,
     executor: LocalExecutor | RayExecutor | None = None,
+    learner_threads: int = 1,
 ) -> dict[State, int]:
     """Every planned run, skipping finished ones and resuming checkpointed ones, on ``executor``
-    (default: this process); ``after_run`` is called after each run that trained (the CLI
-    refreshes the report there). Returns how many runs were in each state when reached."""
+    (default: this process), each learner on ``learner_threads`` torch threads; ``after_run`` is
+    called after each run that trained (the CLI refreshes the report there). Returns how many runs were in each state when reached."""
     from lgrl import provenance
 
     provenance.process_commit()  # the code this process loaded, for every run it trains
-    return (executor or LocalExecutor()).run(bench_jobs(spec, bench, task_modules), after_run)
+    jobs = bench_jobs(spec, bench, task_modules, learner_threads)
+    return (executor or LocalExecutor()).run(jobs, after_run)

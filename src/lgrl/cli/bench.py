@@ -131,6 +131,14 @@ def register(
     )
     se.add_argument("--num-envs", type=int, metavar="N", help="parallel envs per run (default: 2)")
     se.add_argument(
+        "--learner-threads",
+        type=int,
+        default=1,
+        metavar="T",
+        help="torch threads of each run's learner (default 1: one run per core); how the runs "
+        "are executed, not a setting of the benchmark: a resumed run takes the number given now",
+    )
+    se.add_argument(
         "--report-only",
         action="store_true",
         help="train nothing: regenerate curves.csv, table.md and the figure from DIR's runs",
@@ -166,7 +174,10 @@ def run_sample_efficiency(args: argparse.Namespace) -> int:
         load_recorded,
         record_or_check,
     )
+    from lgrl.errors import InvalidOptionError
 
+    if args.learner_threads < 1:
+        raise InvalidOptionError(f"--learner-threads must be >= 1, got {args.learner_threads}")
     bench = BenchDir(args.out)
     spec: BenchSpec
     if all(getattr(args, name) is None for name in SETTINGS):
@@ -207,6 +218,7 @@ def run_sample_efficiency(args: argparse.Namespace) -> int:
             task_modules,
             after_run=lambda: write_report(spec, bench, rows),
             executor=executor,
+            learner_threads=args.learner_threads,
         )
         print(
             f"{sum(counts.values())} runs: {counts['done']} already finished, "
