@@ -105,3 +105,16 @@ def test_episodes_after_a_seeded_reset_do_not_depend_on_what_came_before() -> No
         again = evaluate(env, None, 3, seed=5)
     assert first.returns == again.returns and first.lengths == again.lengths
     assert len(set(first.returns)) == 3, "three different episodes"
+
+
+def test_an_env_in_the_learners_process_leaves_its_torch_threads() -> None:
+    # A config's torch_threads (`lgrl bench --learner-threads`): a one-env run simulates in
+    # the learner's process, and making its env (or an evaluation env) used to reset them to 1.
+    before = torch.get_num_threads()
+    torch.set_num_threads(2)
+    try:
+        with make_env("PickCube-v1", 1, vectorization="sync") as env:
+            env.reset(seed=0)
+            assert torch.get_num_threads() == 2
+    finally:
+        torch.set_num_threads(before)

@@ -227,12 +227,14 @@ class EnvWrapper(BatchedEnv):
         self.inner.close()
 
 
-def _make_cpu_worker(spec: EnvSpec) -> gym.Env[Any, Any]:
+def _make_cpu_worker(spec: EnvSpec, own_process: bool) -> gym.Env[Any, Any]:
     import mani_skill.envs  # noqa: F401  (registers the ManiSkill tasks in this process)
     from mani_skill.utils.wrappers.gymnasium import CPUGymWrapper
 
-    # One simulator per process on a few cores: intra-op threads would only fight each other.
-    torch.set_num_threads(1)
+    if own_process:
+        # One simulator per process on a few cores: intra-op threads would only fight each
+        # other. An env in the learner's process leaves the learner's threads as they are.
+        torch.set_num_threads(1)
     quiet_maniskill_logs()
     for source in spec.task_modules:
         load_task_module(source)
@@ -249,8 +251,8 @@ class CpuBatchedEnv(BatchedEnv):
 
     def __init__(self, spec: EnvSpec, num_envs: int, vectorization: str = "auto"):
         super().__init__(spec, num_envs, torch.device("cpu"))
-        fns = [functools.partial(_make_cpu_worker, spec) for _ in range(num_envs)]
         use_async = vectorization == "async" or (vectorization == "auto" and num_envs > 1)
+        fns = [functools.partial(_make_cpu_worker, spec, use_async) for _ in range(num_envs)]
         self._vec = (
             gym.vector.AsyncVectorEnv(fns, context="forkserver")
             if use_async
