@@ -144,7 +144,8 @@ def run_bench(
 ) -> dict[State, int]:
     """Every planned run, skipping finished ones and resuming checkpointed ones, on ``executor``
     (default: this process), each learner on ``learner_threads`` torch threads; ``after_run`` is
-    called after each run that trained (the CLI refreshes the report there). Returns how many runs were in each state when reached."""
+    called after each run that trained (the CLI refreshes the report there). Returns how many
+    runs were in each state when reached."""
     from lgrl import provenance
 
     provenance.process_commit()  # the code this process loaded, for every run it trains

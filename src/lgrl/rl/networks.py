@@ -337,8 +337,8 @@ class QEnsemble(nn.Module):
     def forward(self, obs: Tensor, action: Tensor, members: Tensor | None = None) -> Tensor:
         """(B, obs_dim), (B, act_dim) -> (E, B): every member's Q of the same batch, or only those
         of ``members`` (K,) indices -> (K, B). The subset runs only its own members' weights:
-        RLPD's target takes 2 of 10 critics, and computing all 10 to keep 2 was a quarter of its
-        update time on one CPU thread (``benchmarks/rlpd_update_time.py``)."""
+        RLPD's target takes 2 of 10 critics, and computing all 10 to keep 2 cost an eighth of its
+        learner's time per env step on one CPU thread (``benchmarks/rlpd_update_time.py``)."""
         x = torch.cat([obs, action], dim=-1)  # (B, in); matmul broadcasts it over the members
 
         def pick(stacked: Tensor) -> Tensor:

@@ -277,8 +277,7 @@ class Trainer:
             tqdm.write(
                 "warning: the checkpoint holds no replay buffer or part-collected rollout (the "
                 "run was started without --save-buffer), so this run collects its experience "
-                "afresh before it "
-                "learns again and will differ from one left uninterrupted",
+                "afresh before it learns again and will differ from one left uninterrupted",
                 file=sys.stderr,
             )
         return progress
