@@ -122,9 +122,15 @@ def bench_jobs(
     for run in planned_runs(spec, bench):
         demo_file = demos.get((run.task, run.method.demos or 0))
         config = train_config(
-            spec, run.task, run.method, run.seed, run.plan_set, demo_file, task_modules
+            spec,
+            run.task,
+            run.method,
+            run.seed,
+            run.plan_set,
+            demo_file,
+            task_modules,
+            torch_threads=learner_threads,
         )
-        config = replace(config, torch_threads=learner_threads)
         label = f"{run.task} {_plans(run.plan_set)} {run.method.label} seed {run.seed}"
         # A CPU run occupies its env workers (one per env, the learner in the first one's
         # core) or its learner's threads, whichever is more; a GPU run one process and a GPU.

@@ -389,10 +389,11 @@ def train_config(
     plan_set: str = DEFAULT_PLAN_SET,
     demos: Path | None = None,
     task_modules: Sequence[str] = (),
+    torch_threads: int = 1,
 ) -> TrainConfig:
     """The run's config: the benchmark's budget and evaluation schedule, a checkpoint at every
     evaluation (an interrupted run loses at most one interval), no video (the figure needs none),
-    and its stored experience checkpointed too."""
+    and its stored experience checkpointed too; its learner on ``torch_threads`` threads."""
     if not method.trained or method.algo not in _ALGOS:
         raise ValueError(f"{method.label} is not trained")
     if method.demos is not None and demos is None:
@@ -417,6 +418,7 @@ def train_config(
         demos=str(demos.resolve()) if demos is not None else None,
         task_modules=list(task_modules),
         save_buffer=True,  # a resume continues as the same run: see keeping_experience
+        torch_threads=torch_threads,
     )
 
 
