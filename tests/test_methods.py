@@ -235,6 +235,7 @@ def test_a_bad_reward_file_stops_the_run_before_training(
     assert main(argv) == 2
     err = capsys.readouterr().err.strip().splitlines()
     assert len(err) == 1 and "import of 'os'" in err[0]
+    assert not (tmp_path / "run").exists()  # a refused run leaves no half-made folder
 
 
 def test_rlpd_needs_demonstrations_and_trains_with_them(
@@ -244,6 +245,7 @@ def test_rlpd_needs_demonstrations_and_trains_with_them(
 
     assert main(_short_run(tmp_path / "none", "--method", "rlpd")) == 2
     assert "lgrl demos PickCube-v1" in capsys.readouterr().err
+    assert not (tmp_path / "none").exists()
     demos = tmp_path / "demos.npz"
     assert main(["demos", "PickCube-v1", "--n", "1", "--out", str(demos)]) == 0
     out = tmp_path / "rlpd"
@@ -251,6 +253,7 @@ def test_rlpd_needs_demonstrations_and_trains_with_them(
     argv = _short_run(out, "--method", "rlpd", "--demos", str(demos), "--utd", "1")
     assert main(argv) == 2
     assert "fits a 30-step episode" in capsys.readouterr().err
+    assert not out.exists()  # so the corrected command below starts afresh, unasked
     # ... and used in an episode long enough for it.
     assert main([*argv, "--episode-steps", "100"]) == 0
     config = json.loads((out / "config.json").read_text())

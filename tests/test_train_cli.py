@@ -96,6 +96,17 @@ def test_existing_run_without_resume_is_refused(tmp_path: Path) -> None:
     assert len(lines) == 1 and "--resume" in lines[0]
 
 
+def test_a_malformed_plan_file_is_refused_before_anything_is_written(tmp_path: Path) -> None:
+    plan = tmp_path / "plan.json"
+    plan.write_text('{"task": "PickCube-v1", "primitives": [')
+    out = tmp_path / "run"
+    proc = run_lgrl("train", "PickCube-v1", "--plan", str(plan), "--out", str(out), *SHORT)
+    assert proc.returncode == 2
+    lines = error_lines(proc)
+    assert len(lines) == 1 and "is not JSON" in lines[0] and str(plan) in lines[0]
+    assert not out.exists()
+
+
 @pytest.mark.parametrize(
     "damage", ["missing", "no_checkpoint", "corrupt_checkpoint", "corrupt_config"]
 )

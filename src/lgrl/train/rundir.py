@@ -43,10 +43,9 @@ class RunDir:
     videos = property(lambda self: self.root / "videos")
     provenance = property(lambda self: self.root / "provenance.json")
 
-    def start(self, config: dict[str, Any], resume: bool) -> None:
-        """Begin a run here (write ``config``), or go on with the one here when ``resume``;
-        either way append this process's code version to provenance.json. A directory that
-        already holds a run is never overwritten: resuming is asked for, or another one chosen."""
+    def check_start(self, resume: bool) -> None:
+        """Refuse, writing nothing, a start that :meth:`start` would refuse: a resume without a
+        checkpoint, or a new run over one that holds a checkpoint or a result."""
         if resume:
             if not self.checkpoint.exists():
                 raise RunDirError(f"nothing to resume in {self.root}: {self.checkpoint} is missing")
@@ -54,7 +53,13 @@ class RunDir:
             raise RunDirError(
                 f"{self.root} already holds a run; pass --resume or choose another --out"
             )
-        else:
+
+    def start(self, config: dict[str, Any], resume: bool) -> None:
+        """Begin a run here (write ``config``), or go on with the one here when ``resume``;
+        either way append this process's code version to provenance.json. A directory that
+        already holds a run is never overwritten: resuming is asked for, or another one chosen."""
+        self.check_start(resume)
+        if not resume:
             self.root.mkdir(parents=True, exist_ok=True)
             self.write_json(self.config, config)
         self.record_provenance(resume)

@@ -125,13 +125,14 @@ class Trainer:
 
     # ------------------------------------------------------------------ setup
     def run(self) -> TrainResult:
+        """Check every input (run folder, plan, env, demonstrations, reward code) and build the
+        run, then write its folder and train: a run refused for a bad input writes nothing (no
+        half-made folder with a config but no run)."""
         cfg = self.config
-        self.run_dir.start(self.config.to_dict(), self.resume)
+        self.run_dir.check_start(self.resume)
         torch.set_num_threads(cfg.torch_threads)
         seed_everything(cfg.seed)
         plan = load_plan(plan_source(cfg.task, cfg.plan, cfg.plan_set), expected_task=cfg.task)
-        if not self.resume:
-            atomic_write_text(self.run_dir.plan, plan_to_json(plan))
         base = make_env(
             cfg.task,
             cfg.num_envs,
@@ -141,25 +142,30 @@ class Trainer:
             ignore_terminations=self.method.bootstrap_through_success,
         )
         env: BatchedEnv = base
-        selector: AffordanceSelector | None = None
-        context = RunContext(cfg.task, cfg.seed, self.episode_steps, cfg.demos, cfg.reward_file)
-        if self.method.residual:
-            selector = AffordanceSelector(
-                [len(p.alternatives) for p in plan.primitives], cfg.selector, seed=cfg.seed
-            )
-            env = ResidualEnv(base, plan, self.residual, selector=selector, selection="train")
-        else:
-            env = self.method.wrap_env(base, context)
-        agent = build_agent(cfg, env.obs_dim, env.action_dim, env.device)
-        if isinstance(env, ResidualEnv):
-            env.value_fn = agent.value
-        self.method.prepare_agent(agent, base, context)
-        eval_env = self._eval_env(plan, agent, selector)
+        eval_env: BatchedEnv | None = None
         try:
+            selector: AffordanceSelector | None = None
+            context = RunContext(cfg.task, cfg.seed, self.episode_steps, cfg.demos, cfg.reward_file)
+            if self.method.residual:
+                selector = AffordanceSelector(
+                    [len(p.alternatives) for p in plan.primitives], cfg.selector, seed=cfg.seed
+                )
+                env = ResidualEnv(base, plan, self.residual, selector=selector, selection="train")
+            else:
+                env = self.method.wrap_env(base, context)
+            agent = build_agent(cfg, env.obs_dim, env.action_dim, env.device)
+            if isinstance(env, ResidualEnv):
+                env.value_fn = agent.value
+            self.method.prepare_agent(agent, base, context)
+            eval_env = self._eval_env(plan, agent, selector)
+            self.run_dir.start(cfg.to_dict(), self.resume)
+            if not self.resume:
+                atomic_write_text(self.run_dir.plan, plan_to_json(plan))
             return self._loop(env, eval_env, agent, selector, plan)
         finally:
-            env.close()
-            eval_env.close()
+            env.close()  # the task env too, also when a wrapper or the agent failed to build
+            if eval_env is not None:
+                eval_env.close()
 
     def _eval_env(
         self,
