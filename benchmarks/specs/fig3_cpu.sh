@@ -5,7 +5,7 @@
 # running alone can give its learner both cores: LEARNER_THREADS=2 (114 vs 213 ms per RLPD env
 # step on this machine, benchmarks/rlpd_update_time.py; a resume may change it).
 #
-#   bash benchmarks/specs/fig3_cpu.sh OUT_DIR lgrl|baselines|rlpd|peg|pick-long
+#   bash benchmarks/specs/fig3_cpu.sh OUT_DIR lgrl|baselines|rlpd|peg|pick-long|baselines-long
 #
 # - lgrl:      LLM-only and LGRL-TD3, both plan sets, 3 seeds, on PickCube and StackCube.
 # - baselines: the from-scratch baselines, 1 seed, on PickCube and StackCube (they use no plan:
@@ -17,12 +17,14 @@
 # - pick-long: RLPD-100 on PickCube to 200k env steps, its rows under benchmarks/results/fig3-long
 #              (a longer budget than the figure's). (SAC with the dense reward to 500k, the
 #              budget of ManiSkill's own SAC baseline, is benchmarks/sac_dense_pickcube.py.)
+# - baselines-long: the TD3 baselines (dense, Text2Reward, sparse) on PickCube to the same 200k,
+#              rows under benchmarks/results/fig3-long (2-2.5 h each on one core).
 #
 # One episode length per task for every method of a figure, long enough for the motion-planned
 # demonstrations RLPD learns from (PickCube's take 47-84 steps, StackCube's 90-115; the bench keeps
 # only demos that fit). Every finished run is recorded as a row under benchmarks/results/fig3.
 set -euo pipefail
-usage="usage: fig3_cpu.sh OUT_DIR lgrl|baselines|rlpd|peg|pick-long"
+usage="usage: fig3_cpu.sh OUT_DIR lgrl|baselines|rlpd|peg|pick-long|baselines-long"
 out=${1:?$usage}
 part=${2:?$usage}
 repo="$(cd "$(dirname "${BASH_SOURCE[0]}")/../.." && pwd)"
@@ -34,6 +36,9 @@ common=(--num-envs 1 --record "$rows/fig3" "${threads[@]}")
 figure=(--tasks PickCube-v1 StackCube-v1 --plan-sets gpt4o reference
   --steps-per-task PickCube-v1=30000 StackCube-v1=50000
   --episode-steps PickCube-v1=100 StackCube-v1=120)
+long=(--tasks PickCube-v1 --plan-sets gpt4o reference --steps 200000
+  --episode-steps PickCube-v1=100 --eval-every 20000 --seeds 0 --num-envs 1
+  --record "$rows/fig3-long" "${threads[@]}")
 case "$part" in
   lgrl)
     exec "$lgrl" bench sample-efficiency "${figure[@]}" --methods llm-only lgrl-td3 \
@@ -50,11 +55,12 @@ case "$part" in
       --methods llm-only lgrl-td3 --steps 200000 --seeds 0 1 2 \
       --out "$out/fig3-peg" "${common[@]}" ;;
   pick-long)
-    exec "$lgrl" bench sample-efficiency --tasks PickCube-v1 --plan-sets gpt4o reference \
-      --methods rlpd-100 --steps 200000 --episode-steps PickCube-v1=100 --eval-every 20000 \
-      --seeds 0 --out "$out/fig3-pick-long" --num-envs 1 --record "$rows/fig3-long" \
-      "${threads[@]}" ;;
+    exec "$lgrl" bench sample-efficiency "${long[@]}" --methods rlpd-100 \
+      --out "$out/fig3-pick-long" ;;
+  baselines-long)
+    exec "$lgrl" bench sample-efficiency "${long[@]}" \
+      --methods td3-dense text2reward-td3 td3-sparse --out "$out/fig3-baselines-long" ;;
   *)
-    echo "fig3_cpu.sh: unknown part '$part'; choose lgrl, baselines, rlpd, peg or pick-long" >&2
+    echo "fig3_cpu.sh: unknown part '$part'; choose lgrl, baselines, rlpd, peg, pick-long or baselines-long" >&2
     exit 2 ;;
 esac
