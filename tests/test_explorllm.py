@@ -273,7 +273,9 @@ def test_train_resume_and_eval_a_tiny_run(tmp_path) -> None:
     assert proc.returncode == 0, proc.stderr[-2000:]
     resumed = json.loads(proc.stdout.strip().splitlines()[-1])
     assert resumed["steps"] == 12 and resumed["resumed_at"] == 10
-    assert len(json.loads((out / "provenance.json").read_text())) == 2  # the start and the resume
+    starts = json.loads((out / "provenance.json").read_text())
+    assert [s["resume"] for s in starts] == [False, True]  # one record per start, each whole
+    assert starts[1]["resumed_from_step"] == 10 and starts[1]["experience_restored"] is False
     proc = run_lgrl(
         "eval", "PlaceLetterInBowl-v1", "--policy", str(out), "--episodes", "2", "--json",
         "--split", "heldout", timeout=600,
@@ -324,6 +326,21 @@ def test_the_open_loop_code_policy_calls_one_pick_and_one_place_per_move(
     assert cap["mean_steps"] <= 2 * moves
     assert cap["success_rate"] <= closed["success_rate"]
     assert cap["picks"] <= moves * cap["episodes"]
+
+
+@pytest.mark.sim
+def test_a_missing_code_policy_file_is_refused_before_the_run_folder_is_written(tmp_path) -> None:
+    from lgrl.explorllm.code_policy import CodePolicyError
+    from lgrl.explorllm.train import ExplorllmConfig, ExplorllmTrainer
+
+    missing = tmp_path / "missing_low_level.py"
+    cfg = ExplorllmConfig(
+        task="PlaceLetterInBowl-v1", steps=2, eval_episodes=1, candidate_episodes=1,
+        low_level=[str(missing)],
+    )  # fmt: skip
+    with pytest.raises(CodePolicyError, match="missing_low_level.py"):
+        ExplorllmTrainer(cfg, tmp_path / "run")
+    assert not (tmp_path / "run").exists()
 
 
 @pytest.mark.sim

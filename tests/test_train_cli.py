@@ -107,6 +107,26 @@ def test_a_malformed_plan_file_is_refused_before_anything_is_written(tmp_path: P
     assert not out.exists()
 
 
+def test_a_resume_from_a_corrupt_checkpoint_is_refused_and_records_no_start(
+    tmp_path: Path,
+) -> None:
+    """The checkpoint is read before the resume's provenance record is written: a refused
+    resume leaves provenance.json as it was."""
+    out = tmp_path / "run"
+    dry = run_lgrl("train", "PickCube-v1", "--out", str(out), "--dry-run", "--json", *SHORT)
+    assert dry.returncode == 0, dry.stderr
+    (out / "checkpoints").mkdir(parents=True)
+    (out / "config.json").write_text(dry.stdout)
+    starts = json.dumps([{"git_commit": "abc", "resume": False}])
+    (out / "provenance.json").write_text(starts)
+    (out / "checkpoints" / "last.pt").write_bytes(b"not a checkpoint")
+    proc = run_lgrl("train", "PickCube-v1", "--out", str(out), "--resume")
+    assert proc.returncode == 2
+    lines = error_lines(proc)
+    assert len(lines) == 1 and "corrupt" in lines[0], proc.stderr
+    assert (out / "provenance.json").read_text() == starts
+
+
 @pytest.mark.parametrize(
     "damage", ["missing", "no_checkpoint", "corrupt_checkpoint", "corrupt_config"]
 )

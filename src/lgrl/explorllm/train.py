@@ -19,6 +19,7 @@ from __future__ import annotations
 
 import time
 from collections.abc import Callable
+from contextlib import ExitStack
 from dataclasses import asdict, dataclass, field, replace
 from pathlib import Path
 from typing import Any
@@ -44,7 +45,7 @@ from lgrl.fileio import atomic_torch_save
 from lgrl.report.plots import plot_success
 from lgrl.rl.off_policy import earn_credit, spend_credit
 from lgrl.rl.seeding import EVAL_SEED_BASE, SHOWCASE_SEED_BASE
-from lgrl.train.rundir import RunDir
+from lgrl.train.rundir import ResumePoint, RunDir
 from lgrl.train.scalars import log_eval_row
 
 #: An action source: perception -> (discrete (B,), residual (B, 2), code errors (B,) bool).
@@ -234,46 +235,57 @@ class ExplorllmTrainer:
         self.cfg = cfg
         self.run = RunDir(out)
         # The run directory's rules are every method's: a run is never overwritten, and each
-        # start or resume records its code version (provenance.json).
-        self.run.start(asdict(cfg), resume)
+        # start or resume records its code version (provenance.json). Nothing is written before
+        # every input (checkpoint, code policy) has been read and checked.
+        self.run.check_start(resume)
+        # What is built is closed again if a later input is refused.
+        with ExitStack() as built:
+            self.env = make_tabletop(cfg.task, cfg.layout, cfg.split)
+            built.callback(self.env.close)
+            self.builder = ObservationBuilder(
+                self.env.unwrapped, cfg.crop_radius, cfg.crop_pixels, seed=cfg.seed
+            )
+            # Evaluations (and the code policy's scoring) run on an env and detector of their own:
+            # on the training env they would end the episode in flight, and the next stored
+            # transition would join its stale observation to an evaluation episode's end.
+            self.eval_env = make_tabletop(cfg.task, cfg.layout, cfg.split)
+            built.callback(self.eval_env.close)
+            self.eval_builder = ObservationBuilder(
+                self.eval_env.unwrapped, cfg.crop_radius, cfg.crop_pixels, seed=cfg.seed
+            )
+            torch.manual_seed(cfg.seed)
+            # A run never stores more than its steps: no need to hold (GBs of) crops it cannot fill.
+            sac = replace(cfg.sac, buffer_size=min(cfg.sac.buffer_size, cfg.total_steps))
+            self.agent = HybridSACAgent(self.builder.layout, sac, seed=cfg.seed)
+            self.rng = np.random.default_rng(cfg.seed)
+            self.step = 0
+            self.rows: list[dict[str, Any]] = []
+            #: The step this process resumed at (None for a fresh run), kept in result.json: a
+            #: resumed run refilled its replay buffer there, which its curve should be read with.
+            self.resumed_at: int | None = None
+            if resume:
+                state = self.run.load_checkpoint()
+                self.agent.load_state_dict(state["agent"])
+                self.step = int(state["step"])
+                if "rng" in state:  # checkpoints written before it was kept lack it
+                    self.rng.bit_generator.state = state["rng"]
+                self.resumed_at = self.step
+                self.rows = self.run.read_metrics()
+            self.code, self.code_info = choose_code_policy(cfg, self.eval_env, self.eval_builder)
+            built.callback(self.code.close)
+            self.code_result = run_episodes(
+                self.eval_env,
+                self.eval_builder,
+                code_actor(self.code),
+                cfg.eval_episodes,
+                EVAL_SEED_BASE + cfg.seed,
+            )
+            # The checkpoint holds no replay buffer (HybridSACAgent.state_dict's default).
+            self.run.start(
+                asdict(cfg), None if self.resumed_at is None else ResumePoint(self.step, False)
+            )
+            built.pop_all()  # built and started: close() owns them from here
         self.writer = SummaryWriter(str(self.run.tensorboard))
-        self.env = make_tabletop(cfg.task, cfg.layout, cfg.split)
-        self.builder = ObservationBuilder(
-            self.env.unwrapped, cfg.crop_radius, cfg.crop_pixels, seed=cfg.seed
-        )
-        # Evaluations (and the code policy's scoring) run on an env and detector of their own:
-        # on the training env they would end the episode in flight, and the next stored
-        # transition would join its stale observation to an evaluation episode's end.
-        self.eval_env = make_tabletop(cfg.task, cfg.layout, cfg.split)
-        self.eval_builder = ObservationBuilder(
-            self.eval_env.unwrapped, cfg.crop_radius, cfg.crop_pixels, seed=cfg.seed
-        )
-        torch.manual_seed(cfg.seed)
-        # A run never stores more than its steps: no need to hold (GBs of) crops it cannot fill.
-        sac = replace(cfg.sac, buffer_size=min(cfg.sac.buffer_size, cfg.total_steps))
-        self.agent = HybridSACAgent(self.builder.layout, sac, seed=cfg.seed)
-        self.rng = np.random.default_rng(cfg.seed)
-        self.step = 0
-        self.rows: list[dict[str, Any]] = []
-        #: The step this process resumed at (None for a fresh run), kept in result.json: a resumed
-        #: run refilled its replay buffer there, which its curve should be read with.
-        self.resumed_at: int | None = None
-        if resume:
-            state = self.run.load_checkpoint()
-            self.agent.load_state_dict(state["agent"])
-            self.step = int(state["step"])
-            if "rng" in state:  # checkpoints written before it was kept lack it
-                self.rng.bit_generator.state = state["rng"]
-            self.resumed_at = self.step
-            self.rows = self.run.read_metrics()
-        self.code, self.code_info = choose_code_policy(cfg, self.eval_env, self.eval_builder)
-        self.code_result = run_episodes(
-            self.eval_env,
-            self.eval_builder,
-            code_actor(self.code),
-            cfg.eval_episodes,
-            EVAL_SEED_BASE + cfg.seed,
-        )
 
     def evaluate(self) -> EvalResult:
         actor = agent_actor(self.agent, deterministic=True)

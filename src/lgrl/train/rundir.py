@@ -14,6 +14,7 @@ from __future__ import annotations
 import csv
 import json
 import sys
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
@@ -27,6 +28,15 @@ from lgrl.fileio import atomic_write_text
 
 class RunDirError(LgrlError, ValueError):
     """A run directory that is missing, incomplete or corrupt."""
+
+
+@dataclass(frozen=True)
+class ResumePoint:
+    """Where a resumed start goes on from, kept in its provenance record: benchmark rows report
+    resumes, and a resume without the stored experience refilled its buffer there."""
+
+    step: int
+    experience_restored: bool
 
 
 class RunDir:
@@ -54,21 +64,28 @@ class RunDir:
                 f"{self.root} already holds a run; pass --resume or choose another --out"
             )
 
-    def start(self, config: dict[str, Any], resume: bool) -> None:
-        """Begin a run here (write ``config``), or go on with the one here when ``resume``;
-        either way append this process's code version to provenance.json. A directory that
-        already holds a run is never overwritten: resuming is asked for, or another one chosen."""
-        self.check_start(resume)
-        if not resume:
+    def start(self, config: dict[str, Any], resume: ResumePoint | None = None) -> None:
+        """Begin a run here (write ``config``), or go on with the one here from ``resume``;
+        either way append one provenance record of this process's code version (and, on a
+        resume, where it went on from). A directory that already holds a run is never
+        overwritten: resuming is asked for, or another one chosen."""
+        self.check_start(resume is not None)
+        if resume is None:
             self.root.mkdir(parents=True, exist_ok=True)
             self.write_json(self.config, config)
         self.record_provenance(resume)
 
-    def record_provenance(self, resume: bool = False) -> None:
-        """Append this start's code version and whether it resumes; warn when a resume runs other
-        code than the start."""
+    def record_provenance(self, resume: ResumePoint | None = None) -> None:
+        """Append this start's code version and, on a resume, its step and whether the
+        checkpoint gave back the stored experience; warn when a resume runs other code than the
+        start."""
         records = self.read_json(self.provenance) if self.provenance.exists() else []
-        now = provenance.collect() | {"resume": resume}
+        now = provenance.collect() | {"resume": resume is not None}
+        if resume is not None:
+            now |= {
+                "resumed_from_step": resume.step,
+                "experience_restored": resume.experience_restored,
+            }
         if records and records[0].get("git_commit") != now["git_commit"]:
             tqdm.write(
                 f"warning: {self.root} was started with code {records[0].get('git_commit')} and "
@@ -76,13 +93,6 @@ class RunDir:
                 file=sys.stderr,
             )
         self.write_json(self.provenance, [*records, now])
-
-    def note_resume(self, step: int, experience_restored: bool) -> None:
-        """Add to this start's provenance record the step it resumed from and whether the
-        checkpoint gave back the stored experience (benchmark rows report it)."""
-        records = self.read_json(self.provenance)
-        records[-1] |= {"resumed_from_step": step, "experience_restored": experience_restored}
-        self.write_json(self.provenance, records)
 
     def write_json(self, path: Path, data: Any) -> None:
         atomic_write_text(path, json.dumps(data, indent=2, default=str) + "\n")

@@ -46,7 +46,7 @@ from lgrl.selector import AffordanceSelector
 from lgrl.train.config import TrainConfig
 from lgrl.train.evaluate import evaluate, make_eval_env
 from lgrl.train.methods import RunContext, get_method
-from lgrl.train.rundir import RunDir
+from lgrl.train.rundir import ResumePoint, RunDir
 from lgrl.train.scalars import log_eval_row
 
 
@@ -158,10 +158,13 @@ class Trainer:
                 env.value_fn = agent.value
             self.method.prepare_agent(agent, base, context)
             eval_env = self._eval_env(plan, agent, selector)
-            self.run_dir.start(cfg.to_dict(), self.resume)
-            if not self.resume:
+            progress, resumed = (
+                self._restore(agent, selector) if self.resume else (_Progress(), None)
+            )
+            self.run_dir.start(cfg.to_dict(), resumed)
+            if resumed is None:
                 atomic_write_text(self.run_dir.plan, plan_to_json(plan))
-            return self._loop(env, eval_env, agent, selector, plan)
+            return self._loop(env, eval_env, agent, selector, plan, progress)
         finally:
             env.close()  # the task env too, also when a wrapper or the agent failed to build
             if eval_env is not None:
@@ -204,9 +207,9 @@ class Trainer:
         agent: Agent,
         selector: AffordanceSelector | None,
         plan: Plan,
+        progress: _Progress,
     ) -> TrainResult:
         cfg = self.config
-        progress = self._restore(agent, selector) if self.resume else _Progress()
         if progress.llm_only is None:
             progress.llm_only = self._llm_only_success(plan)
         writer = SummaryWriter(str(self.run_dir.tensorboard))
@@ -263,8 +266,11 @@ class Trainer:
         writer.close()
         return self._finish(selector, agent, plan, progress, time.perf_counter() - start_wall)
 
-    def _restore(self, agent: Agent, selector: AffordanceSelector | None) -> _Progress:
-        """Load the learner, the selector and the RNG state of the checkpoint; its counters."""
+    def _restore(
+        self, agent: Agent, selector: AffordanceSelector | None
+    ) -> tuple[_Progress, ResumePoint]:
+        """Load the learner, the selector and the RNG state of the checkpoint: its counters, and
+        where the run goes on from (for its provenance record)."""
         ckpt = self.run_dir.load_checkpoint()
         agent.load_state_dict(ckpt["agent"])
         if selector is not None:
@@ -278,7 +284,6 @@ class Trainer:
         # Checkpoints from before the flag was written held experience exactly when they hold
         # the agent's "buffer" (off-policy) or "rollout" (PPO) entry.
         restored = bool(ckpt.get("experience", {"buffer", "rollout"} & ckpt["agent"].keys()))
-        self.run_dir.note_resume(progress.step, restored)
         if not restored:
             tqdm.write(
                 "warning: the checkpoint holds no replay buffer or part-collected rollout (the "
@@ -286,7 +291,7 @@ class Trainer:
                 "afresh before it learns again and will differ from one left uninterrupted",
                 file=sys.stderr,
             )
-        return progress
+        return progress, ResumePoint(progress.step, restored)
 
     def _llm_only_success(self, plan: Plan) -> float:
         """The base policy's success, the plot's dashed line, on the very episodes every periodic
