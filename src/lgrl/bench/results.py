@@ -138,10 +138,10 @@ def count_resumes(starts: Sequence[dict[str, Any]], config: dict[str, Any]) -> t
     """(resumes, resumes without the stored experience) from a run's provenance records.
 
     A record says whether its start resumed and whether the checkpoint gave the experience back
-    (:meth:`lgrl.train.rundir.RunDir.record_provenance`). Records from before that was written count
-    every start after the first as a resume, without experience when the run is off-policy and
-    its config did not save the buffer (a start over after a kill before the first checkpoint
-    is then counted too)."""
+    (:meth:`lgrl.train.rundir.RunDir.record_provenance`). Records from before that was written
+    count every start after the first as a resume, without experience when the run is off-policy
+    and its config did not save the buffer (a start over after a kill before the first
+    checkpoint is then counted too)."""
     resumes = without = 0
     algo = config.get("algo")
     off_policy = algo in ALGORITHMS and get_algorithm(algo).off_policy
