@@ -109,7 +109,12 @@ def test_malformed_plan_file(tmp_path, capsys, content, words):
 
 def test_unwritable_out_fails_with_one_line(tmp_path, capsys):
     assert main(["plan", "PickCube-v1", "--out", str(tmp_path)]) == 2  # a folder
-    assert "cannot write plan file" in one_line_error(capsys)
+    message = one_line_error(capsys)
+    assert "is a folder; give a file path" in message and str(tmp_path) in message
+    blocked = tmp_path / "a_file"
+    blocked.write_text("")
+    assert main(["plan", "PickCube-v1", "--out", str(blocked / "plan.json")]) == 2  # under a file
+    assert f"{blocked} is a file" in one_line_error(capsys)
 
 
 def test_plan_of_another_task_is_rejected(capsys):

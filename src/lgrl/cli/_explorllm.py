@@ -14,6 +14,7 @@ from typing import TYPE_CHECKING
 if TYPE_CHECKING:
     from lgrl.explorllm.train import ExplorllmConfig
 
+from lgrl.cli._args import non_negative_int, positive_float, positive_int
 from lgrl.explorllm.tasks import TABLETOP_TASKS
 
 #: The tabletop tasks (``lgrl.explorllm.tasks``, which needs no simulator import).
@@ -32,7 +33,10 @@ def add_train_options(p: argparse.ArgumentParser) -> None:
         "0 = plain SAC)",
     )
     g.add_argument(
-        "--warmup-steps", type=int, default=None, help="plain-SAC steps first (default 20000)"
+        "--warmup-steps",
+        type=non_negative_int,
+        default=None,
+        help="plain-SAC steps first (default 20000)",
     )
     g.add_argument("--layout", choices=("NO", "AO"), default=None, help="default NO")
     g.add_argument(
@@ -45,17 +49,20 @@ def add_train_options(p: argparse.ArgumentParser) -> None:
         help="low-level code candidate (repeatable; the best on rollouts is kept)",
     )
     g.add_argument(
-        "--updates-per-step", type=float, default=None, help="SAC updates per RL step (default 1)"
+        "--updates-per-step",
+        type=positive_float,
+        default=None,
+        help="SAC updates per RL step (default 1)",
     )
     g.add_argument(
         "--code-candidates",
-        type=int,
+        type=positive_int,
         default=3,
         help="with --llm openai or local: low-level candidates to ask the LLM for (default 3)",
     )
     g.add_argument(
         "--candidate-episodes",
-        type=int,
+        type=positive_int,
         default=None,
         help="rollouts scoring each low-level candidate (default 10)",
     )
@@ -89,6 +96,17 @@ def train(args: argparse.Namespace) -> int:
     from lgrl.errors import InvalidOptionError
     from lgrl.explorllm.train import ExplorllmConfig, ExplorllmTrainer
 
+    lgrl_only = {
+        "--algo": args.algo, "--plan": args.plan, "--plan-set": args.plan_set,
+        "--demos": args.demos, "--reward-file": args.reward_file, "--utd": args.utd,
+        "--episode-steps": args.episode_steps, "--gamma": args.gamma,
+        "--normalize-obs": args.normalize_obs,
+    }  # fmt: skip
+    given = [flag for flag, value in lgrl_only.items() if value is not None]
+    if given:
+        raise InvalidOptionError(
+            f"{given[0]} goes with the LGRL tasks and their baselines, not --method explorllm"
+        )
     out = Path(args.out or f"runs/{args.task}-explorllm-s{args.seed}")
     cfg = ExplorllmConfig(task=args.task, seed=args.seed, eval_every=args.eval_every)
     if args.resume:
@@ -119,8 +137,15 @@ def train(args: argparse.Namespace) -> int:
         cfg.sac.learning_starts = args.learning_starts
     if not args.resume:
         cfg.eval_episodes = args.final_eval_episodes
-        if args.llm != "replay":
-            _generate_code(args, cfg, out)
+    if args.dry_run:
+        from dataclasses import asdict
+
+        from lgrl.cli.train import print_config
+
+        cfg.check()
+        return print_config(asdict(cfg), args.json)
+    if not args.resume and args.llm != "replay":
+        _generate_code(args, cfg, out)
     trainer = ExplorllmTrainer(cfg, out, resume=args.resume)
     try:
         result = trainer.train()

@@ -7,6 +7,7 @@ import sys
 from pathlib import Path
 
 from lgrl.bench.executor_options import add_executor_options, make_executor
+from lgrl.cli._args import output_dir, output_file, seed
 from lgrl.cli.main import subcommand_task_module_option
 from lgrl.planning.plan_sets import DEFAULT_PLAN_SET, PLAN_SETS
 
@@ -76,7 +77,7 @@ def register(
         help="env steps per run of TASK instead of --steps; repeatable",
     )
     se.add_argument(
-        "--seeds", type=int, nargs="+", metavar="S", help="seeds of every method (default: 0)"
+        "--seeds", type=seed, nargs="+", metavar="S", help="seeds of every method (default: 0)"
     )
     se.add_argument(
         "--plan-sets",
@@ -101,11 +102,14 @@ def register(
     )
     se.add_argument(
         "--record",
+        type=output_dir,
         metavar="ROWS",
         help="also record every finished run as a row under ROWS (e.g. benchmarks/results/fig3), "
         "with the commit that made it; 'lgrl bench report ROWS' rebuilds the table from them",
     )
-    se.add_argument("--out", required=True, metavar="DIR", help="the benchmark folder")
+    se.add_argument(
+        "--out", type=output_dir, required=True, metavar="DIR", help="the benchmark folder"
+    )
     add_executor_options(se)
     se.add_argument(
         "--eval-every",
@@ -157,6 +161,7 @@ def register(
     report.add_argument("--json", action="store_true", help="one JSON list of the table's rows")
     report.add_argument(
         "--plot",
+        type=output_file,
         metavar="FILE",
         help="also draw the figure (a panel per task and plan set, 95%% bands) into FILE (.png)",
     )

@@ -5,6 +5,7 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
+from lgrl.cli._args import output_file, seed
 from lgrl.errors import InvalidOptionError
 
 
@@ -24,9 +25,12 @@ def register(
     )
     p.add_argument("task", help="task id (see 'lgrl tasks')")
     p.add_argument("--n", type=int, required=True, metavar="N", help="demonstrations to keep")
-    p.add_argument("--seed", type=int, default=0, metavar="S", help="first episode seed")
+    p.add_argument("--seed", type=seed, default=0, metavar="S", help="first episode seed")
     p.add_argument(
-        "--out", type=Path, metavar="FILE", help="output .npz (default: demos/TASK-nN-sS.npz)"
+        "--out",
+        type=output_file,
+        metavar="FILE",
+        help="output .npz (default: demos/TASK-nN-sS.npz)",
     )
     p.add_argument(
         "--max-attempts",

@@ -5,6 +5,8 @@ from __future__ import annotations
 import argparse
 import json
 
+from lgrl.cli._args import positive_int
+
 
 def register(
     sub: argparse._SubParsersAction[argparse.ArgumentParser], common: argparse.ArgumentParser
@@ -17,7 +19,9 @@ def register(
         "2 worker processes. Exits non-zero with the fix when no Vulkan device is usable.",
     )
     p.add_argument("--task", default="PickCube-v1", help="task to benchmark (default: %(default)s)")
-    p.add_argument("--steps", type=int, default=1200, help="timed env steps per measurement")
+    p.add_argument(
+        "--steps", type=positive_int, default=1200, help="timed env steps per measurement"
+    )
     p.add_argument("--json", action="store_true", help="print one JSON object")
     p.set_defaults(func=run)
 

@@ -9,6 +9,7 @@ from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
 from lgrl.cli import _explorllm
+from lgrl.cli._args import output_dir, output_file_or_stdout, positive_int, seed
 from lgrl.cli._explorllm import add_eval_options
 from lgrl.cli.plan import add_plan_set_option
 
@@ -48,10 +49,13 @@ def register(
         "same code run open loop, as a Code-as-Policies program: one pick and one place per "
         "commanded move) or a run directory",
     )
-    p.add_argument("--episodes", type=int, default=50)
-    p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--episodes", type=positive_int, default=50)
+    p.add_argument("--seed", type=seed, default=0)
     p.add_argument(
-        "--episode-steps", type=int, default=None, help="default: the run's, else the reference's"
+        "--episode-steps",
+        type=positive_int,
+        default=None,
+        help="default: the run's, else the reference's",
     )
     p.add_argument(
         "--plan",
@@ -69,6 +73,7 @@ def register(
     )
     p.add_argument(
         "--video",
+        type=output_dir,
         default=None,
         metavar="DIR",
         help="also write mp4s into DIR: the first episode, or see --video-episodes/--video-failures",
@@ -89,6 +94,7 @@ def register(
     p.add_argument("--json", action="store_true", help="print one JSON object")
     p.add_argument(
         "--per-episode",
+        type=output_file_or_stdout,
         nargs="?",
         const="-",
         default=None,

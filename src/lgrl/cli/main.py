@@ -16,6 +16,7 @@ import pkgutil
 import sys
 import time
 from pathlib import Path
+from typing import NoReturn
 
 from lgrl.errors import LgrlError, UnknownTaskError
 
@@ -75,8 +76,16 @@ def subcommand_task_module_option(p: argparse.ArgumentParser) -> None:
     )
 
 
+class OneLineErrors(argparse.ArgumentParser):
+    """A parser whose usage errors are one line, like every other error of the CLI: the message
+    and where the usage is, not the whole usage block first (sub-command parsers inherit it)."""
+
+    def error(self, message: str) -> NoReturn:
+        self.exit(2, f"{self.prog}: error: {message} (see {self.prog} --help)\n")
+
+
 def build_parser() -> argparse.ArgumentParser:
-    parser = argparse.ArgumentParser(
+    parser = OneLineErrors(
         prog="lgrl",
         description="LLM-guided reinforcement learning for robot manipulation on ManiSkill3.",
     )
@@ -90,7 +99,10 @@ def build_parser() -> argparse.ArgumentParser:
 def main(argv: list[str] | None = None) -> int:
     started = command_start()
     parser = build_parser()
-    args = parser.parse_args(argv)
+    try:
+        args = parser.parse_args(argv)
+    except SystemExit as stop:  # --help, or a usage error already printed in one line
+        return stop.code if isinstance(stop.code, int) else 2
     args.started = started
     try:
         if args.task_module and not getattr(args, "loads_task_modules", False):

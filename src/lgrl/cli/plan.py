@@ -16,6 +16,7 @@ import time
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
+from lgrl.cli._args import output_file
 from lgrl.errors import InvalidOptionError
 from lgrl.planning.plan_sets import DEFAULT_PLAN_SET, PLAN_SETS
 
@@ -126,7 +127,9 @@ def register(
         "--plan", type=Path, metavar="FILE", help="with --llm replay: read this plan file"
     )
     add_plan_set_option(p)
-    p.add_argument("--out", type=Path, metavar="FILE", help="also write the plan JSON to FILE")
+    p.add_argument(
+        "--out", type=output_file, metavar="FILE", help="also write the plan JSON to FILE"
+    )
     p.add_argument("--json", action="store_true", help="print the plan as JSON")
     p.epilog = f"The API key is read from {' or '.join(API_KEY_ENV_VARS)}."
     p.set_defaults(func=run)

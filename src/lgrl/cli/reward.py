@@ -15,6 +15,7 @@ import sys
 from pathlib import Path
 from typing import TYPE_CHECKING
 
+from lgrl.cli._args import output_file, seed
 from lgrl.cli.main import subcommand_task_module_option
 from lgrl.cli.plan import API_KEY_ENV_VARS, add_llm_options, build_chat
 from lgrl.errors import InvalidOptionError
@@ -59,7 +60,7 @@ def _register_check(
         type=int,
         help="steps per episode (default: the task profile's episode length)",
     )
-    p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--seed", type=seed, default=0)
     p.add_argument("--json", action="store_true", help="print one JSON object")
     p.set_defaults(func=run_check)
     return p
@@ -88,7 +89,9 @@ def _register_generate(
     p.add_argument(
         "--numpy-only", action="store_true", help="tell the model to import math and numpy only"
     )
-    p.add_argument("--out", type=Path, metavar="FILE", help="also write the reward file to FILE")
+    p.add_argument(
+        "--out", type=output_file, metavar="FILE", help="also write the reward file to FILE"
+    )
     p.epilog = f"The API key is read from {' or '.join(API_KEY_ENV_VARS)}."
     p.set_defaults(func=run_generate)
     return p

@@ -5,6 +5,7 @@ from __future__ import annotations
 import argparse
 import json
 
+from lgrl.cli._args import positive_int, seed
 from lgrl.errors import InvalidOptionError
 
 
@@ -19,9 +20,9 @@ def register(
     )
     p.add_argument("task", help="task id (see 'lgrl tasks')")
     p.add_argument("--policy", choices=("zero", "random"), default="random")
-    p.add_argument("--episodes", type=int, default=4)
-    p.add_argument("--num-envs", type=int, default=1)
-    p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--episodes", type=positive_int, default=4)
+    p.add_argument("--num-envs", type=positive_int, default=1)
+    p.add_argument("--seed", type=seed, default=0)
     p.add_argument("--json", action="store_true", help="print one JSON object")
     p.set_defaults(func=run)
 

@@ -6,10 +6,11 @@ from __future__ import annotations
 import argparse
 import json
 from pathlib import Path
-from typing import TYPE_CHECKING, Literal, cast
+from typing import TYPE_CHECKING, Any, Literal, cast
 
 from lgrl.algorithms import ALGORITHMS
 from lgrl.cli import _explorllm
+from lgrl.cli._args import non_negative_int, output_dir, positive_float, positive_int, seed
 from lgrl.cli._explorllm import add_train_options
 from lgrl.cli.plan import add_llm_options, add_plan_set_option
 from lgrl.planning.plan_sets import DEFAULT_PLAN_SET
@@ -50,28 +51,33 @@ def register(
     )
     p.add_argument(
         "--steps",
-        type=int,
+        type=positive_int,
         default=None,
         help="env steps to train (default: 15000; with --resume: the run's own, or a new total); "
         "explorllm too: total RL steps, warm-up included (default 45000: 20000 + 25000)",
     )
-    p.add_argument("--seed", type=int, default=0)
-    p.add_argument("--num-envs", type=int, default=2, help="parallel envs (CPU: worker processes)")
+    p.add_argument("--seed", type=seed, default=0)
+    p.add_argument(
+        "--num-envs", type=positive_int, default=2, help="parallel envs (CPU: worker processes)"
+    )
     p.add_argument("--backend", choices=("cpu", "gpu"), default="cpu")
     p.add_argument(
-        "--episode-steps", type=int, default=None, help="default: the task profile's length"
+        "--episode-steps",
+        type=positive_int,
+        default=None,
+        help="default: the task profile's length",
     )
     p.add_argument(
         "--plan", default=None, help="plan JSON (default: the task's plan in --plan-set)"
     )
     add_plan_set_option(p)
-    p.add_argument("--eval-every", type=int, default=2_500)
-    p.add_argument("--eval-episodes", type=int, default=20)
-    p.add_argument("--final-eval-episodes", type=int, default=50)
-    p.add_argument("--checkpoint-every", type=int, default=2_500)
+    p.add_argument("--eval-every", type=positive_int, default=2_500)
+    p.add_argument("--eval-episodes", type=positive_int, default=20)
+    p.add_argument("--final-eval-episodes", type=positive_int, default=50)
+    p.add_argument("--checkpoint-every", type=positive_int, default=2_500)
     p.add_argument(
         "--learning-starts",
-        type=int,
+        type=non_negative_int,
         default=None,
         help="TD3/SAC: transitions stored before the first update",
     )
@@ -83,7 +89,7 @@ def register(
     )
     p.add_argument(
         "--utd",
-        type=float,
+        type=positive_float,
         default=None,
         help="off-policy critic updates per collected transition (default: 1; rlpd: 4)",
     )
@@ -100,9 +106,10 @@ def register(
         help="normalise observations by running mean/std (default: the learner's own, PPO on)",
     )
     p.add_argument("--save-buffer", action="store_true", help="checkpoint the replay buffer too")
-    p.add_argument("--video-episodes", type=int, default=1)
+    p.add_argument("--video-episodes", type=non_negative_int, default=1)
     p.add_argument(
         "--out",
+        type=output_dir,
         default=None,
         help="run directory (default: runs/TASK-ALGO-sSEED; a baseline's runs/TASK-METHOD-ALGO-sSEED)",
     )
@@ -199,7 +206,11 @@ def _print_resolved(config: TrainConfig, as_json: bool) -> int:
     for source in config.task_modules:
         load_task_module(source)
     validate(config)
-    resolved = config.resolved().to_dict()
+    return print_config(config.resolved().to_dict(), as_json)
+
+
+def print_config(resolved: dict[str, Any], as_json: bool) -> int:
+    """A run's resolved config, as JSON or as ``section.key = value`` lines."""
     if as_json:
         print(json.dumps(resolved, indent=2, default=str))
         return 0

@@ -84,6 +84,8 @@ class Method:
     bootstrap_through_success: bool = False
     #: Needs a demonstration file (``--demos``).
     needs_demos: bool = False
+    #: Reads a reward code file (``--reward-file``; the task's shipped reward without one).
+    reads_reward_file: bool = False
     #: Default update-to-data ratio of its off-policy learner (None: the learner's own, 1).
     default_utd: float | None = None
     #: What it changes in each learner's config, by algorithm (the learners' defaults are the
@@ -98,6 +100,19 @@ class Method:
             raise InvalidOptionError(
                 f"--method {self.name} trains with --algo {' or '.join(self.algos)}, not {algo}"
             )
+
+    def check_inputs(self, demos: str | None, reward_file: str | None) -> None:
+        """Refuse a demonstration or reward file this method would not read: a run that ignores
+        a file its user gave is a silent mistake."""
+        for flag, given, reads in (
+            ("--demos", demos, "needs_demos"),
+            ("--reward-file", reward_file, "reads_reward_file"),
+        ):
+            if given is not None and not getattr(self, reads):
+                readers = " or ".join(m.name for m in METHODS.values() if getattr(m, reads))
+                raise InvalidOptionError(
+                    f"--method {self.name} does not read {flag} (it goes with --method {readers})"
+                )
 
     def tune(self, algo: str, config: AlgoConfig) -> AlgoConfig:
         """``config`` (the settings of learner ``algo``, its UTD ratio already resolved) with this
@@ -251,6 +266,7 @@ for _method in (
         _ALL,
         "Text2Reward-{algo}",
         bootstrap_through_success=True,
+        reads_reward_file=True,
         settings=FROM_SCRATCH,
     ),
     RLPD("rlpd", ("sac",), "RLPD", needs_demos=True, default_utd=RLPD_UTD, settings=RLPD_SAC),

@@ -53,6 +53,7 @@ from lgrl.train.scalars import log_eval_row
 def validate(config: TrainConfig) -> None:
     get_adapter(config.task)
     get_algorithm(config.algo)
+    get_method(config.method).check_inputs(config.demos, config.reward_file)
     for name in ("total_steps", "num_envs", "eval_every", "eval_episodes", "checkpoint_every"):
         if getattr(config, name) < 1:
             raise InvalidOptionError(

@@ -1,0 +1,94 @@
+"""Argument types shared by the commands: each checks its value where argparse reads it, so a bad
+number or path is refused in one line before any work starts (not as a traceback after a run).
+
+argparse's own ``type=int`` takes any integer; these add the range a command needs. The path
+types check only what can be known before writing (a folder where a file goes, a file where a
+folder goes); the write itself stays atomic (:mod:`lgrl.fileio`).
+"""
+
+from __future__ import annotations
+
+import argparse
+from collections.abc import Callable
+from pathlib import Path
+
+#: numpy's and ManiSkill's seeds are unsigned 32-bit integers.
+MAX_SEED = 2**32 - 1
+
+
+def _integer(text: str) -> int:
+    try:
+        return int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"{text!r} is not an integer") from None
+
+
+def seed(text: str) -> int:
+    """A seed in [0, 2**32 - 1]."""
+    value = _integer(text)
+    if not 0 <= value <= MAX_SEED:
+        raise argparse.ArgumentTypeError(f"seed {value} is outside [0, 2**32 - 1]")
+    return value
+
+
+def at_least(minimum: int) -> Callable[[str], int]:
+    """An integer >= ``minimum`` (1 for counts that must be positive, 0 for ones that may be 0)."""
+
+    def check(text: str) -> int:
+        value = _integer(text)
+        if value < minimum:
+            raise argparse.ArgumentTypeError(f"{value} is below {minimum}; give {minimum} or more")
+        return value
+
+    check.__name__ = f"integer >= {minimum}"  # argparse names the type in its messages
+    return check
+
+
+positive_int = at_least(1)
+non_negative_int = at_least(0)
+
+
+def positive_float(text: str) -> float:
+    """A finite number > 0."""
+    try:
+        value = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"{text!r} is not a number") from None
+    if not 0 < value < float("inf"):
+        raise argparse.ArgumentTypeError(f"{text} is not a number above 0")
+    return value
+
+
+def _existing_file_above(path: Path) -> Path | None:
+    """The first folder on the way to ``path`` that is a file, if any."""
+    for parent in path.parents:
+        if parent.exists():
+            return None if parent.is_dir() else parent
+    return None
+
+
+def output_file(text: str) -> Path:
+    """A file to write: not an existing folder, and not under a file."""
+    path = Path(text)
+    if path.is_dir():
+        raise argparse.ArgumentTypeError(f"{path} is a folder; give a file path")
+    blocking = _existing_file_above(path)
+    if blocking is not None:
+        raise argparse.ArgumentTypeError(f"{blocking} is a file, so {path} cannot be written")
+    return path
+
+
+def output_file_or_stdout(text: str) -> str:
+    """A file to write, or ``-`` for standard output."""
+    return text if text == "-" else str(output_file(text))
+
+
+def output_dir(text: str) -> Path:
+    """A folder to write into: not an existing file, and not under a file."""
+    path = Path(text)
+    if path.exists() and not path.is_dir():
+        raise argparse.ArgumentTypeError(f"{path} is a file; give a folder")
+    blocking = _existing_file_above(path)
+    if blocking is not None:
+        raise argparse.ArgumentTypeError(f"{blocking} is a file, so {path} cannot be made")
+    return path

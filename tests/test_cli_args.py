@@ -1,0 +1,108 @@
+"""Bad numbers, paths and option combinations are refused where the CLI reads them: one line
+naming the option, exit 2, nothing trained or written (``lgrl.cli._args``)."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import pytest
+
+from lgrl.cli.main import main
+
+
+def one_line(capsys: pytest.CaptureFixture[str], command: str) -> str:
+    err = capsys.readouterr().err.strip()
+    assert err.startswith(f"lgrl {command}: error:") and "\n" not in err, err
+    return err
+
+
+@pytest.mark.parametrize("value", ["-1", str(2**32), "1.5"])
+@pytest.mark.parametrize(
+    "argv",
+    [
+        ["train", "PickCube-v1", "--dry-run", "--seed"],
+        ["eval", "PickCube-v1", "--policy", "base", "--seed"],
+        ["rollout", "PickCube-v1", "--seed"],
+        ["demos", "PickCube-v1", "--n", "1", "--seed"],
+        ["reward", "check", "PickCube-v1", "--seed"],
+        ["bench", "sample-efficiency", "--out", "unused", "--seeds"],
+    ],
+)
+def test_a_seed_outside_numpys_range_is_refused_by_every_command(
+    argv: list[str], value: str, capsys: pytest.CaptureFixture[str]
+) -> None:
+    assert main([*argv, value]) == 2
+    message = one_line(capsys, " ".join(argv[:2]) if argv[0] in ("reward", "bench") else argv[0])
+    assert "--seed" in message and value in message
+
+
+@pytest.mark.parametrize(
+    ("argv", "flag"),
+    [
+        (["train", "PickCube-v1", "--dry-run", "--episode-steps", "0"], "--episode-steps"),
+        (["eval", "PickCube-v1", "--policy", "base", "--episode-steps", "-5"], "--episode-steps"),
+        (["train", "PickCube-v1", "--dry-run", "--learning-starts", "-5"], "--learning-starts"),
+        (["train", "PickCube-v1", "--dry-run", "--video-episodes", "-1"], "--video-episodes"),
+        (["train", "PickCube-v1", "--dry-run", "--final-eval-episodes", "0"], "--final-eval"),
+        (["doctor", "--steps", "0"], "--steps"),
+    ],
+)
+def test_numbers_out_of_range_are_refused_before_any_work(
+    argv: list[str], flag: str, capsys: pytest.CaptureFixture[str]
+) -> None:
+    assert main(argv) == 2
+    message = one_line(capsys, argv[0])
+    assert flag in message and "give" in message
+
+
+def test_a_usage_error_is_one_line_that_points_to_help(capsys: pytest.CaptureFixture[str]) -> None:
+    assert main(["eval", "PickCube-v1"]) == 2
+    message = one_line(capsys, "eval")
+    assert "--policy" in message and "see lgrl eval --help" in message
+
+
+def test_output_paths_of_the_wrong_kind_are_refused(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    a_file = tmp_path / "a_file.json"
+    a_file.write_text("{}")
+    cases = [
+        (["train", "PickCube-v1", "--dry-run", "--out", str(a_file)], "is a file; give a folder"),
+        (["demos", "PickCube-v1", "--n", "1", "--out", str(tmp_path)], "is a folder"),
+        (["eval", "PickCube-v1", "--policy", "base", "--per-episode", str(tmp_path)], "folder"),
+        (["eval", "PickCube-v1", "--policy", "base", "--video", str(a_file)], "is a file"),
+        (["bench", "report", str(tmp_path), "--plot", str(tmp_path)], "is a folder"),
+        (["bench", "sample-efficiency", "--out", str(a_file / "x")], "is a file"),
+    ]
+    for argv, expected in cases:
+        assert main(argv) == 2, argv
+        command = " ".join(argv[:2]) if argv[0] == "bench" else argv[0]
+        assert expected in one_line(capsys, command), argv
+    assert a_file.read_text() == "{}"
+
+
+def test_a_file_the_method_would_not_read_is_refused(capsys: pytest.CaptureFixture[str]) -> None:
+    assert main(["train", "PickCube-v1", "--dry-run", "--demos", "demos.npz"]) == 2
+    assert "--method lgrl does not read --demos (it goes with --method rlpd)" in one_line(
+        capsys, "train"
+    )
+    argv = ["train", "PickCube-v1", "--dry-run", "--method", "rlpd", "--reward-file", "r.py"]
+    assert main(argv) == 2
+    assert "it goes with --method text2reward" in one_line(capsys, "train")
+
+
+def test_explorllm_dry_run_prints_its_config_and_trains_nothing(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    out = tmp_path / "run"
+    argv = ["train", "PlaceLetterInBowl-v1", "--method", "explorllm", "--out", str(out)]
+    assert main([*argv, "--dry-run", "--json", "--epsilon", "0.5", "--steps", "30000"]) == 0
+    config = json.loads(capsys.readouterr().out)
+    assert config["epsilon"] == 0.5 and config["steps"] + config["warmup_steps"] == 30000
+    assert not out.exists()
+    assert main([*argv, "--dry-run", "--algo", "td3"]) == 2
+    assert "--algo goes with the LGRL tasks" in one_line(capsys, "train")
+    assert main([*argv, "--dry-run", "--candidate-episodes", "0"]) == 2
+    assert "--candidate-episodes" in one_line(capsys, "train")
+    assert not out.exists()
