@@ -106,3 +106,34 @@ def test_explorllm_dry_run_prints_its_config_and_trains_nothing(
     assert main([*argv, "--dry-run", "--candidate-episodes", "0"]) == 2
     assert "--candidate-episodes" in one_line(capsys, "train")
     assert not out.exists()
+
+
+def test_a_resume_refuses_an_option_that_would_change_the_run(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    out = tmp_path / "run"
+    argv = ["train", "PickCube-v1", "--out", str(out)]
+    assert main([*argv, "--dry-run", "--json", "--num-envs", "1", "--seed", "3"]) == 0
+    out.mkdir()
+    (out / "config.json").write_text(capsys.readouterr().out)
+    for change, flag in (
+        (["--plan-set", "gpt4o"], "--plan-set"),
+        (["--method", "sparse"], "--method"),
+        (["--num-envs", "4"], "--num-envs"),
+    ):
+        assert main([*argv, "--resume", *change]) == 2
+        message = one_line(capsys, "train")
+        assert f"trained with {flag}" in message and f"drop {' '.join(change)}" in message
+    # The run's own values, given again or left out, are no change: the resume goes on (and here
+    # stops at the missing checkpoint).
+    assert main([*argv, "--resume", "--num-envs", "1", "--steps", "500"]) == 2
+    assert "nothing to resume" in one_line(capsys, "train")
+
+
+@pytest.mark.parametrize("argv", [["plan"], ["rollout"]])
+def test_a_tabletop_task_outside_train_and_eval_says_where_it_runs(
+    argv: list[str], capsys: pytest.CaptureFixture[str]
+) -> None:
+    assert main([argv[0], "PlaceLetterInBowl-v1", *argv[1:]]) == 2
+    message = one_line(capsys, argv[0])
+    assert "ExploRLLM tabletop task" in message and "--method explorllm" in message

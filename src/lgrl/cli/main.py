@@ -96,6 +96,20 @@ def build_parser() -> argparse.ArgumentParser:
     return parser
 
 
+def unknown_task_message(err: UnknownTaskError, loaded_task_modules: bool) -> str:
+    """What to do about a task this command does not know: the letters-and-bowls tasks are
+    ExploRLLM's, run by ``train``/``eval`` only; a task defined in a file needs its module."""
+    from lgrl.explorllm.tasks import TABLETOP_TASKS
+
+    if err.task_id in TABLETOP_TASKS:
+        return (
+            f"{err.task_id} is an ExploRLLM tabletop task: it runs with `lgrl train "
+            f"{err.task_id} --method explorllm` and `lgrl eval {err.task_id}` only"
+        )
+    hint = "" if loaded_task_modules else " (a task defined in a file needs --task-module FILE)"
+    return f"{err}{hint}"
+
+
 def main(argv: list[str] | None = None) -> int:
     started = command_start()
     parser = build_parser()
@@ -112,10 +126,10 @@ def main(argv: list[str] | None = None) -> int:
                 load_task_module(source)
         return int(args.func(args) or 0)
     except LgrlError as err:
-        hint = ""
-        if isinstance(err, UnknownTaskError) and not args.task_module:
-            hint = " (a task defined in a file needs --task-module FILE)"
-        print(f"lgrl {args.command}: error: {err}{hint}", file=sys.stderr)
+        message = str(err)
+        if isinstance(err, UnknownTaskError):
+            message = unknown_task_message(err, bool(args.task_module))
+        print(f"lgrl {args.command}: error: {message}", file=sys.stderr)
         return err.exit_code
     except KeyboardInterrupt:
         print(f"lgrl {args.command}: interrupted", file=sys.stderr)

@@ -129,7 +129,34 @@ def register(
         "replay: the shipped code policy (default); openai: ask an OpenAI-compatible server for "
         "it once, into RUN/code/",
     )
-    p.set_defaults(func=run)
+    p.set_defaults(func=run, run_defaults={dest: p.get_default(dest) for dest in RUN_SETTINGS})
+
+
+#: The options that make a run what it is, by the ``TrainConfig`` field each sets. A resume goes
+#: on with the run's own (its config.json): one given with another value is refused, not dropped.
+RUN_SETTINGS = {
+    "method": "method", "algo": "algo", "seed": "seed", "num_envs": "num_envs",
+    "backend": "backend", "episode_steps": "episode_steps", "plan": "plan",
+    "plan_set": "plan_set", "eval_every": "eval_every", "eval_episodes": "eval_episodes",
+    "final_eval_episodes": "final_eval_episodes", "checkpoint_every": "checkpoint_every",
+    "save_buffer": "save_buffer", "video_episodes": "video_episodes", "gamma": "discount",
+    "utd": "utd_ratio", "demos": "demos", "reward_file": "reward_file",
+    "normalize_obs": "normalize_obs",
+}  # fmt: skip
+
+
+def check_resume_options(args: argparse.Namespace, config: TrainConfig, out: Path) -> None:
+    """Refuse an option given to ``--resume`` that would change the run (see RUN_SETTINGS)."""
+    from lgrl.errors import InvalidOptionError
+
+    for dest, field in RUN_SETTINGS.items():
+        given, own = getattr(args, dest), getattr(config, field)
+        if given != args.run_defaults[dest] and given != own:
+            flag = "--" + dest.replace("_", "-")
+            raise InvalidOptionError(
+                f"{out} was trained with {flag} {own}; --resume goes on with the run's own "
+                f"settings: drop {flag} {given}, or train a new run into another --out"
+            )
 
 
 def run(args: argparse.Namespace) -> int:
@@ -151,6 +178,7 @@ def run(args: argparse.Namespace) -> int:
         config = config_from_dict(run_dir.read_json(run_dir.config))
         if config.task != args.task:
             raise InvalidOptionError(f"{out} is a {config.task} run, not {args.task}")
+        check_resume_options(args, config, out)
         if args.steps is not None:
             config.total_steps = args.steps
     else:
