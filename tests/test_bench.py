@@ -19,6 +19,7 @@ from lgrl.bench.spec import (
     NO_PLAN,
     BenchSpec,
     build_spec,
+    check_recorded,
     parse_method,
     record_or_check,
     train_config,
@@ -167,6 +168,16 @@ def test_every_run_checkpoints_its_experience_so_a_resume_continues_with_its_dat
     spec = build_spec(tasks=[PICK], methods=labels, steps=500)
     # A checkpoint falls mid-rollout for PPO too (every eval_every steps, not per rollout).
     assert all(train_config(spec, PICK, parse_method(m), seed=0).save_buffer for m in labels)
+
+
+def test_a_refusal_names_only_the_learner_settings_that_differ(tmp_path: Path) -> None:
+    bench = BenchDir(tmp_path / "b")
+    record_or_check(bench, build_spec(tasks=[PICK], methods=["rlpd-10"], steps=100, rlpd_utd=4))
+    with pytest.raises(InvalidOptionError) as refused:
+        check_recorded(bench, build_spec(tasks=[PICK], methods=["rlpd-10"], steps=100, rlpd_utd=8))
+    message = str(refused.value)
+    assert "method_settings.rlpd-10.utd_ratio 4.0 there, 8.0 now" in message
+    assert "rlpd_utd 4.0 there, 8.0 now" in message and "batch_size" not in message
 
 
 def test_other_settings_on_an_existing_benchmark_are_refused(

@@ -137,3 +137,19 @@ def test_a_tabletop_task_outside_train_and_eval_says_where_it_runs(
     assert main([argv[0], "PlaceLetterInBowl-v1", *argv[1:]]) == 2
     message = one_line(capsys, argv[0])
     assert "ExploRLLM tabletop task" in message and "--method explorllm" in message
+
+
+@pytest.mark.parametrize(
+    ("argv", "expected"),
+    [
+        (["--tasks", "TakeUmbrellaOutOfUmbrellaStand-v1", "--plan-sets", "gpt4o"], "no plan for"),
+        (["--tasks", "OpenDrawer-v1", "--methods", "rlpd-10"], "no ManiSkill motion-planning"),
+    ],
+)
+def test_a_benchmark_whose_runs_cannot_start_is_refused_before_it_is_recorded(
+    tmp_path: Path, argv: list[str], expected: str, capsys: pytest.CaptureFixture[str]
+) -> None:
+    out = tmp_path / "bench"
+    assert main(["bench", "sample-efficiency", "--out", str(out), "--steps", "5", *argv]) == 2
+    assert expected in one_line(capsys, "bench")
+    assert not out.exists()

@@ -299,6 +299,7 @@ def build_spec(
             "--steps-per-task TASK=N for each (give only --out to continue a benchmark)"
         )
     per_task = {task: per_task.get(task, steps or 0) for task in task_list}
+    _check_runs_can_start(task_list, plan_set_list, specs)
     horizons = parse_steps_per_task(episode_steps, task_list, "--episode-steps")
     utd = float(RLPD_UTD if rlpd_utd is None else rlpd_utd)
     settings = {m.label: resolved_settings(m, utd) for m in specs if m.trained}
@@ -319,6 +320,24 @@ def build_spec(
         method_settings=settings,
         backend=backend,
     )
+
+
+def _check_runs_can_start(
+    tasks: Sequence[str], plan_sets: Sequence[str], methods: Sequence[MethodSpec]
+) -> None:
+    """Refuse, before ``bench.json`` is written, a benchmark whose runs would fail at their
+    start: a task that a plan set has no plan for (every run measures its LLM-only line), or
+    RLPD on a task without a motion-planning solution to make its demonstrations with."""
+    from lgrl.planning.store import plan_source
+
+    for task in tasks:
+        for plan_set in plan_sets:
+            plan_source(task, None, plan_set)
+    if any(m.demos is not None for m in methods):
+        from lgrl.demos.generate import solver_for
+
+        for task in tasks:
+            solver_for(task)
 
 
 def resolved_settings(method: MethodSpec, rlpd_utd: float) -> dict[str, Any]:
@@ -350,8 +369,22 @@ def load_recorded(bench: BenchDir) -> BenchSpec:
 
 
 def _differences(recorded: BenchSpec, spec: BenchSpec) -> list[str]:
-    there, here = recorded.to_dict(), spec.to_dict()
-    return [f"{key} {there[key]} there, {here[key]} now" for key in here if there[key] != here[key]]
+    """Each setting that differs; of a nested one (a method's learner settings), only the
+    entries that do, so the message stays a line a user can read."""
+    return _dict_differences(recorded.to_dict(), spec.to_dict(), "")
+
+
+def _dict_differences(there: dict[str, Any], here: dict[str, Any], prefix: str) -> list[str]:
+    found = []
+    for key in dict.fromkeys([*there, *here]):
+        old, new = there.get(key), here.get(key)
+        if old == new:
+            continue
+        if isinstance(old, dict) and isinstance(new, dict):
+            found += _dict_differences(old, new, f"{prefix}{key}.")
+        else:
+            found.append(f"{prefix}{key} {old} there, {new} now")
+    return found
 
 
 def check_recorded(bench: BenchDir, spec: BenchSpec) -> None:
