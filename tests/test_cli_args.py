@@ -153,3 +153,31 @@ def test_a_benchmark_whose_runs_cannot_start_is_refused_before_it_is_recorded(
     assert main(["bench", "sample-efficiency", "--out", str(out), "--steps", "5", *argv]) == 2
     assert expected in one_line(capsys, "bench")
     assert not out.exists()
+
+
+def test_a_dry_run_reads_the_files_the_run_would_train_from(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    """A dry run that printed a config for a run that then fails at its first file would say
+    the run is fine when it is not."""
+    bad_plan = tmp_path / "plan.json"
+    bad_plan.write_text("{")
+    dry = ["train", "PickCube-v1", "--dry-run"]
+    cases = [
+        (["--plan", str(bad_plan)], "is not JSON"),
+        (["--method", "rlpd"], "needs --demos FILE"),
+        (["--method", "rlpd", "--demos", str(tmp_path / "none.npz")], "no demo file at"),
+        (["--method", "text2reward", "--reward-file", str(tmp_path / "r.py")], "does not exist"),
+    ]
+    for extra, expected in cases:
+        assert main([*dry, *extra]) == 2, extra
+        assert expected in one_line(capsys, "train"), extra
+    assert main([*dry, "--method", "text2reward", "--json"]) == 0  # the shipped reward
+
+
+def test_a_report_on_a_training_run_points_to_eval(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    (tmp_path / "config.json").write_text("{}")
+    assert main(["bench", "report", str(tmp_path)]) == 2
+    assert "is a training run" in one_line(capsys, "bench")

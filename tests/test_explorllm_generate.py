@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import pytest
 
-from lgrl.explorllm.code_policy import CodePolicy, provenance, read_source
+from lgrl.explorllm.code_policy import CodePolicy, CodePolicyError, provenance, read_source
 from lgrl.explorllm.generate import CodeGenerationError, CodeGenerator, trial_scene
 from lgrl.explorllm.interpret import (
     InterpretError,
@@ -120,3 +120,8 @@ def test_train_option_llm_openai_writes_the_code_the_run_then_uses(tmp_path, mon
     assert "state.targets" in server.requests[0].messages[-1]["content"]
     for path in (cfg.high_level, *cfg.low_level):
         assert provenance(read_source(path)).startswith("MODEL OUTPUT")
+
+
+def test_a_code_policy_path_that_is_a_folder_says_so(tmp_path) -> None:
+    with pytest.raises(CodePolicyError, match="is a folder; give a .py file"):
+        read_source(str(tmp_path))

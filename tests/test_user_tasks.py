@@ -203,8 +203,9 @@ def test_a_task_module_name_is_imported_and_passed_on_to_workers(
             TASK_FILE.replace(TASK_ID, BROKEN_ID) + "\nraise RuntimeError('broken at the end')\n",
             "RuntimeError: broken at the end",
         ),
+        ("import sys\nsys.exit(0)\n", "failed to import: SystemExit: 0"),
     ],
-    ids=["missing", "import-error", "fails-after-registering"],
+    ids=["missing", "import-error", "fails-after-registering", "exits"],
 )
 def test_a_bad_task_file_fails_with_one_line_and_registers_nothing(
     tmp_path: Path,

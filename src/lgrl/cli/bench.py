@@ -241,8 +241,15 @@ def run_report(args: argparse.Namespace) -> int:
 
     from lgrl.bench.report import load_records, report_rows
     from lgrl.bench.results import groups, table_markdown
+    from lgrl.errors import InvalidOptionError
 
-    records = load_records(Path(args.dir))
+    folder = Path(args.dir)
+    if (folder / "config.json").is_file() and not (folder / "bench.json").exists():
+        raise InvalidOptionError(
+            f"{folder} is a training run, not a benchmark or a folder of rows: its curve is in "
+            f"{folder / 'plots'}, and `lgrl eval TASK --policy {folder}` evaluates it"
+        )
+    records = load_records(folder)
     if not records and not args.json:
         # Not an error: a benchmark that has just started has no finished run yet.
         print(

@@ -229,11 +229,12 @@ def run(args: argparse.Namespace) -> int:
 def _print_resolved(config: TrainConfig, as_json: bool) -> int:
     """``--dry-run``: the config the trainer would save as ``config.json``, nothing trained."""
     from lgrl.envs.registry import load_task_module
-    from lgrl.train.trainer import validate
+    from lgrl.train.trainer import check_run_files, validate
 
     for source in config.task_modules:
         load_task_module(source)
     validate(config)
+    check_run_files(config)
     return print_config(config.resolved().to_dict(), as_json)
 
 

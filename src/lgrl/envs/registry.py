@@ -123,7 +123,7 @@ def load_task_module(source: str) -> None:
             raise TaskModuleError(
                 f"task module {source!r} cannot be imported: {err}{hint}"
             ) from err
-        except Exception as err:
+        except (Exception, SystemExit) as err:  # a module calling sys.exit() is a failure too
             raise TaskModuleError(
                 f"task module {source!r} failed to import: {type(err).__name__}: {err}"
             ) from err
@@ -148,7 +148,7 @@ def _load_task_file(source: str, path: Path) -> None:
     with _registrations_undone_on_error():
         try:
             spec.loader.exec_module(module)
-        except Exception as err:
+        except (Exception, SystemExit) as err:  # a module calling sys.exit() is a failure too
             del sys.modules[name]
             raise TaskModuleError(
                 f"task module {source} failed to import: {type(err).__name__}: {err}"

@@ -50,6 +50,8 @@ def read_source(path_or_name: str) -> str:
     path = Path(path_or_name)
     if path.is_file():
         return path.read_text(encoding="utf-8")
+    if path.is_dir():
+        raise CodePolicyError(f"code policy file {path_or_name!r} is a folder; give a .py file")
     try:
         return shipped_source(path_or_name)
     except FileNotFoundError:

@@ -127,6 +127,10 @@ class Method:
     def prepare_agent(self, agent: Agent, base: BatchedEnv, run: RunContext) -> None:
         """Give the agent what it needs before the first step (demonstrations, ...)."""
 
+    def check_files(self, run: RunContext) -> None:
+        """Read and check the files this method trains from, without an env (``lgrl train
+        --dry-run``; a real run reads them in :meth:`wrap_env` and :meth:`prepare_agent`)."""
+
 
 #: From-scratch learners as their references run them. The discount, exploration noise, buffer,
 #: batch and learning starts stay the LGRL reference's TD3 settings, as the paper trains its
@@ -198,6 +202,11 @@ class Text2Reward(Method):
         reward.start()  # a reward that cannot start fails here, before any training
         return RewardedEnv(base, reward, on_close=reward.close)
 
+    def check_files(self, run: RunContext) -> None:
+        from lgrl.text2reward import load_reward
+
+        load_reward(run.task, run.reward_file)
+
 
 @dataclass(frozen=True)
 class RLPD(Method):
@@ -215,20 +224,29 @@ class RLPD(Method):
         actor_cadence: dict[str, Any] = {"policy_delay": max(1, round(config.utd_ratio))}
         return dataclasses.replace(config, **actor_cadence)
 
+    def _demo_file(self, run: RunContext) -> str:
+        if run.demos is None:
+            raise InvalidOptionError(
+                f"--method {self.name} needs --demos FILE; make one with "
+                f"`lgrl demos {run.task} --n 10 --out FILE`"
+            )
+        return run.demos
+
+    def check_files(self, run: RunContext) -> None:
+        from lgrl.demos.storage import load_demos
+
+        load_demos(self._demo_file(run), task=run.task)
+
     def prepare_agent(self, agent: Agent, base: BatchedEnv, run: RunContext) -> None:
         """The offline half: the demonstrations that fit the episode, checked against this env."""
         from lgrl.demos.buffer import demo_replay_buffer
         from lgrl.demos.storage import load_demos, within_horizon
         from lgrl.rl.sac import SACAgent
 
-        if run.demos is None:
-            raise InvalidOptionError(
-                f"--method {self.name} needs --demos FILE; make one with "
-                f"`lgrl demos {run.task} --n 10 --out FILE`"
-            )
         assert isinstance(agent, SACAgent)  # check_algo allows sac only
-        demos = load_demos(run.demos, task=run.task, obs_dim=base.obs_dim, action_dim=agent.act_dim)
-        demos = within_horizon(demos, run.episode_steps, run.demos)
+        path = self._demo_file(run)
+        demos = load_demos(path, task=run.task, obs_dim=base.obs_dim, action_dim=agent.act_dim)
+        demos = within_horizon(demos, run.episode_steps, path)
         agent.set_offline_buffer(demo_replay_buffer(demos, "sparse", agent.device, run.seed))
 
 

@@ -61,6 +61,15 @@ def validate(config: TrainConfig) -> None:
             )
 
 
+def check_run_files(config: TrainConfig) -> None:
+    """Read and check a run's files without building its envs (``lgrl train --dry-run``): the
+    plan, and the files its method trains from."""
+    load_plan(plan_source(config.task, config.plan, config.plan_set), expected_task=config.task)
+    episode_steps = config.episode_steps or get_adapter(config.task).profile().episode_steps
+    context = RunContext(config.task, config.seed, episode_steps, config.demos, config.reward_file)
+    get_method(config.method).check_files(context)
+
+
 def build_agent(config: TrainConfig, obs_dim: int, act_dim: int, device: torch.device) -> Agent:
     """The configured learner, seeded by the run's seed."""
     seeded = dataclasses.replace(config.algo_config(), seed=config.seed)
