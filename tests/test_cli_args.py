@@ -181,3 +181,17 @@ def test_a_report_on_a_training_run_points_to_eval(
     (tmp_path / "config.json").write_text("{}")
     assert main(["bench", "report", str(tmp_path)]) == 2
     assert "is a training run" in one_line(capsys, "bench")
+
+
+def test_eval_names_a_run_of_another_kind(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    tabletop, pick = tmp_path / "explorllm", tmp_path / "pick"
+    for run, config in ((tabletop, {"task": "PlaceLetterInBowl-v1", "method": "explorllm"}),
+                        (pick, {"task": "PickCube-v1", "method": "rlpd", "algo": "sac"})):  # fmt: skip
+        run.mkdir()
+        (run / "config.json").write_text(json.dumps(config))
+    assert main(["eval", "PickCube-v1", "--policy", str(tabletop)]) == 2
+    assert "is an ExploRLLM run of PlaceLetterInBowl-v1" in one_line(capsys, "eval")
+    assert main(["eval", "PlaceLetterInBowl-v1", "--policy", str(pick)]) == 2
+    assert "is a PickCube-v1 run, not PlaceLetterInBowl-v1" in one_line(capsys, "eval")

@@ -180,7 +180,7 @@ def test_bad_cluster_input_is_one_line_and_writes_nothing(
 
 def test_ray_options_without_the_ray_executor_are_refused(tmp_path: Path) -> None:
     proc = run_lgrl(*tiny(tmp_path / "bench", "--address", "127.0.0.1:6379"))
-    assert proc.returncode == 2 and "--address need --executor ray" in error_lines(proc)[0]
+    assert proc.returncode == 2 and "--address needs --executor ray" in error_lines(proc)[0]
 
 
 def test_the_local_path_imports_no_ray() -> None:

@@ -13,6 +13,7 @@ import pytest
 import torch
 
 from cli_helpers import LGRL, error_lines, run_lgrl
+from lgrl.planning.store import shipped_plan_path
 
 pytestmark = pytest.mark.sim
 
@@ -125,6 +126,23 @@ def test_a_resume_from_a_corrupt_checkpoint_is_refused_and_records_no_start(
     lines = error_lines(proc)
     assert len(lines) == 1 and "corrupt" in lines[0], proc.stderr
     assert (out / "provenance.json").read_text() == starts
+
+
+def test_eval_of_a_checkpoint_that_does_not_fit_its_config_fails_with_one_line(
+    tmp_path: Path,
+) -> None:
+    out = tmp_path / "run"
+    dry = run_lgrl("train", "PickCube-v1", "--out", str(out), "--dry-run", "--json")
+    assert dry.returncode == 0, dry.stderr
+    (out / "checkpoints").mkdir(parents=True)
+    (out / "config.json").write_text(dry.stdout)  # a TD3 run
+    (out / "plan.json").write_text(shipped_plan_path("PickCube-v1").read_text())
+    agent = {"algo": "sac", "obs_dim": 42, "act_dim": 7}
+    torch.save({"agent": agent, "selector": None}, out / "checkpoints" / "last.pt")
+    proc = run_lgrl("eval", "PickCube-v1", "--policy", str(out), "--episodes", "1")
+    assert proc.returncode == 2, proc.stderr
+    lines = error_lines(proc)
+    assert len(lines) == 1 and "does not fit the run its config.json describes" in lines[0]
 
 
 @pytest.mark.parametrize(

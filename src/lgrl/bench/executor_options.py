@@ -54,7 +54,9 @@ def make_executor(args: argparse.Namespace, gpus_needed: bool) -> LocalExecutor 
     if args.executor == "local":
         given = [f"--{n}" for n in ("address", "storage") if getattr(args, n) is not None]
         if given:
-            raise InvalidOptionError(f"{' and '.join(given)} need --executor ray")
+            raise InvalidOptionError(
+                f"{' and '.join(given)} {'need' if len(given) > 1 else 'needs'} --executor ray"
+            )
         return LocalExecutor()
     if args.max_failures < 0:
         raise InvalidOptionError(f"--max-failures must be >= 0, got {args.max_failures}")

@@ -155,7 +155,9 @@ def run(args: argparse.Namespace) -> int:
         selector = AffordanceSelector(
             [len(p.alternatives) for p in plan.primitives], config.selector
         )
-        selector.load_state_dict(selector_state)
+        load_checkpoint_part(
+            Path(args.policy), "selector", lambda: selector.load_state_dict(selector_state)
+        )
     with make_eval_env(args.task, plan, steps, residual, None, seed=args.seed) as env:
         if factory is not None:
             agent = factory(env.obs_dim)
@@ -340,6 +342,21 @@ def parse_alternatives(specs: list[str], num_alternatives: list[int]) -> dict[in
     return fixed
 
 
+def load_checkpoint_part(root: Path, part: str, load: Callable[[], None]) -> None:
+    """Run ``load`` (a checkpoint's learner or selector going into the objects its config.json
+    builds); a checkpoint that does not fit them is a one-line error, not a traceback."""
+    from lgrl.train.rundir import RunDir, RunDirError
+
+    try:
+        load()
+    except (ValueError, KeyError, TypeError, RuntimeError) as err:
+        detail = (str(err).splitlines() or [""])[0]
+        raise RunDirError(
+            f"{RunDir(root).checkpoint}: its {part} does not fit the run its config.json "
+            f"describes ({type(err).__name__}: {detail}); re-train the run"
+        ) from None
+
+
 def _load_run(root: Path, task: str) -> tuple[AgentFactory, TrainConfig, str, dict[str, Any]]:
     """(agent factory taking obs_dim, config, plan path, selector state) of a run directory;
     one-line errors."""
@@ -356,8 +373,14 @@ def _load_run(root: Path, task: str) -> tuple[AgentFactory, TrainConfig, str, di
         raise RunDirError(
             f"--policy {root}: no such run directory (use 'base' or a directory from 'lgrl train')"
         )
+    data = run_dir.read_json(run_dir.config)
+    if isinstance(data, dict) and data.get("method") == "explorllm":
+        raise InvalidOptionError(
+            f"{root} is an ExploRLLM run of {data.get('task')}, not an LGRL or baseline run of "
+            f"{task}"
+        )
     try:
-        config = config_from_dict(run_dir.read_json(run_dir.config))
+        config = config_from_dict(data)
     except RunDirError:
         raise
     except Exception as err:
@@ -377,7 +400,7 @@ def _load_run(root: Path, task: str) -> tuple[AgentFactory, TrainConfig, str, di
     def factory(obs_dim: int) -> Agent:
         action_dim = get_adapter(config.task).robot.action_dim
         agent = build_agent(config, obs_dim, action_dim, torch.device("cpu"))
-        agent.load_state_dict(checkpoint["agent"])
+        load_checkpoint_part(root, "learner", lambda: agent.load_state_dict(checkpoint["agent"]))
         return agent
 
     return factory, config, str(run_dir.plan), checkpoint["selector"]

@@ -16,7 +16,7 @@ import time
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
-from lgrl.cli._args import output_file
+from lgrl.cli._args import output_dir, output_file
 from lgrl.errors import InvalidOptionError
 from lgrl.planning.plan_sets import DEFAULT_PLAN_SET, PLAN_SETS
 
@@ -71,7 +71,7 @@ def add_llm_options(p: argparse._ActionsContainer, llm_help: str) -> None:
     p.add_argument("--refresh", action="store_true", help="same as --cache refresh")
     p.add_argument(
         "--cache-dir",
-        type=Path,
+        type=output_dir,
         help="cache folder (default: $LGRL_CACHE_DIR or ~/.cache/lgrl/llm)",
     )
     p.add_argument(

@@ -430,8 +430,12 @@ def config_from_dict(data: dict[str, Any]) -> ExplorllmConfig:
 def config_from_run(out: str | Path, task: str) -> ExplorllmConfig:
     """The config of the run in ``out``, which must be a ``task`` ExploRLLM run."""
     run = RunDir(out)
+    data = run.read_json(run.config)
+    trained_on = data.get("task") if isinstance(data, dict) else None
+    if trained_on is not None and trained_on != task:
+        raise InvalidOptionError(f"{out} is a {trained_on} run, not {task}")
     try:
-        cfg = config_from_dict(run.read_json(run.config))
+        cfg = config_from_dict(data)
     except TypeError as err:
         raise InvalidOptionError(f"{run.config} is not an ExploRLLM config ({err})") from None
     if cfg.task != task:
