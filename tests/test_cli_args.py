@@ -195,3 +195,21 @@ def test_eval_names_a_run_of_another_kind(
     assert "is an ExploRLLM run of PlaceLetterInBowl-v1" in one_line(capsys, "eval")
     assert main(["eval", "PlaceLetterInBowl-v1", "--policy", str(pick)]) == 2
     assert "is a PickCube-v1 run, not PlaceLetterInBowl-v1" in one_line(capsys, "eval")
+
+
+@pytest.mark.parametrize("option", [["--deadline", "5"], ["--schema", "off"], ["--refresh"]])
+def test_llm_options_without_an_llm_are_refused(
+    option: list[str], capsys: pytest.CaptureFixture[str]
+) -> None:
+    assert main(["plan", "PickCube-v1", *option]) == 2
+    assert "goes with --llm openai or local" in one_line(capsys, "plan")
+
+
+def test_an_output_named_for_another_format_is_refused(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    assert main(["demos", "PickCube-v1", "--n", "1", "--out", str(tmp_path / "d.json")]) == 2
+    assert "does not end in .npz" in one_line(capsys, "demos")
+    assert main(["bench", "report", str(tmp_path), "--plot", str(tmp_path / "fig.txt")]) == 2
+    assert "does not end in .png" in one_line(capsys, "bench report")
+    assert not any(tmp_path.iterdir())

@@ -78,6 +78,22 @@ def output_file(text: str) -> Path:
     return path
 
 
+def output_file_ending(*suffixes: str) -> Callable[[str], Path]:
+    """An :func:`output_file` whose name ends in one of ``suffixes`` (the format it is written
+    in: a .npz is never written under a .json name)."""
+
+    def check(text: str) -> Path:
+        path = output_file(text)
+        if path.suffix.lower() not in suffixes:
+            raise argparse.ArgumentTypeError(
+                f"{path} does not end in {' or '.join(suffixes)}, the format it is written in"
+            )
+        return path
+
+    check.__name__ = f"{'/'.join(suffixes)} file"
+    return check
+
+
 def output_file_or_stdout(text: str) -> str:
     """A file to write, or ``-`` for standard output."""
     return text if text == "-" else str(output_file(text))

@@ -7,7 +7,7 @@ import sys
 from pathlib import Path
 
 from lgrl.bench.executor_options import add_executor_options, make_executor
-from lgrl.cli._args import output_dir, output_file, seed
+from lgrl.cli._args import output_dir, output_file_ending, seed
 from lgrl.cli.main import subcommand_task_module_option
 from lgrl.planning.plan_sets import DEFAULT_PLAN_SET, PLAN_SETS
 
@@ -161,7 +161,7 @@ def register(
     report.add_argument("--json", action="store_true", help="one JSON list of the table's rows")
     report.add_argument(
         "--plot",
-        type=output_file,
+        type=output_file_ending(".png"),
         metavar="FILE",
         help="also draw the figure (a panel per task and plan set, 95%% bands) into FILE (.png)",
     )

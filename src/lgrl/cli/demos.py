@@ -5,7 +5,7 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
-from lgrl.cli._args import output_file, seed
+from lgrl.cli._args import output_file_ending, seed
 from lgrl.errors import InvalidOptionError
 
 
@@ -28,7 +28,7 @@ def register(
     p.add_argument("--seed", type=seed, default=0, metavar="S", help="first episode seed")
     p.add_argument(
         "--out",
-        type=output_file,
+        type=output_file_ending(".npz"),
         metavar="FILE",
         help="output .npz (default: demos/TASK-nN-sS.npz)",
     )

@@ -141,6 +141,21 @@ def run(args: argparse.Namespace) -> int:
 
     if bool(args.task) == bool(args.all):
         raise InvalidOptionError("give a task id or --all (not both)")
+    if args.llm == "replay":
+        unused = [
+            flag
+            for flag, given in (
+                ("--deadline", args.deadline is not None),
+                ("--schema off", args.schema == "off"),
+                ("--refresh", args.refresh),
+            )
+            if given
+        ]
+        if unused:
+            raise InvalidOptionError(
+                f"{unused[0]} goes with --llm openai or local; --llm replay reads a stored plan "
+                "and asks no LLM"
+            )
     if args.all and (args.plan or args.out or args.instruction):
         raise InvalidOptionError("--all goes without --plan, --out and --instruction")
     tasks = task_ids() if args.all else [args.task]
