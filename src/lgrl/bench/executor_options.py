@@ -51,6 +51,8 @@ def make_executor(args: argparse.Namespace, gpus_needed: bool) -> LocalExecutor 
     from lgrl.bench.executors import LocalExecutor, RayExecutor
     from lgrl.errors import InvalidOptionError
 
+    if args.max_failures < 0:
+        raise InvalidOptionError(f"--max-failures must be >= 0, got {args.max_failures}")
     if args.executor == "local":
         given = [f"--{n}" for n in ("address", "storage") if getattr(args, n) is not None]
         if given:
@@ -58,8 +60,6 @@ def make_executor(args: argparse.Namespace, gpus_needed: bool) -> LocalExecutor 
                 f"{' and '.join(given)} {'need' if len(given) > 1 else 'needs'} --executor ray"
             )
         return LocalExecutor()
-    if args.max_failures < 0:
-        raise InvalidOptionError(f"--max-failures must be >= 0, got {args.max_failures}")
     executor = RayExecutor(args.address, args.storage, args.max_failures)
     executor.check(gpus_needed)
     return executor

@@ -59,6 +59,13 @@ def positive_float(text: str) -> float:
     return value
 
 
+def non_empty(text: str) -> str:
+    """A text that is not blank (an empty instruction or model name would be sent as is)."""
+    if not text.strip():
+        raise argparse.ArgumentTypeError("is empty; give a text or leave the option out")
+    return text
+
+
 def _existing_file_above(path: Path) -> Path | None:
     """The first folder on the way to ``path`` that is a file, if any."""
     for parent in path.parents:

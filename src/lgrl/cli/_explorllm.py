@@ -140,7 +140,7 @@ def train(args: argparse.Namespace) -> int:
     if args.dry_run:
         from dataclasses import asdict
 
-        from lgrl.cli.train import print_config
+        from lgrl.cli._dry_run import print_config
 
         cfg.check()
         return print_config(asdict(cfg), args.json)

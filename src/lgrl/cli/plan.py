@@ -16,7 +16,7 @@ import time
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
-from lgrl.cli._args import output_dir, output_file
+from lgrl.cli._args import non_empty, output_dir, output_file
 from lgrl.errors import InvalidOptionError
 from lgrl.planning.plan_sets import DEFAULT_PLAN_SET, PLAN_SETS
 
@@ -59,6 +59,7 @@ def add_llm_options(p: argparse._ActionsContainer, llm_help: str) -> None:
     )
     p.add_argument(
         "--model",
+        type=non_empty,
         help=f"--llm openai: the model's name (default: $LGRL_LLM_MODEL, else {DEFAULT_MODEL}); "
         "--llm local: a GGUF model file (default: the embedded SmolLM2-135M-Instruct)",
     )
@@ -103,7 +104,11 @@ def register(
         help="print the LGRL paper's Table I instead of the plans: per task and primitive, how "
         "many alternatives the plan offers and their descriptions",
     )
-    p.add_argument("--instruction", help="instruction for the planners (default: the task's own)")
+    p.add_argument(
+        "--instruction",
+        type=non_empty,
+        help="instruction for the planners (default: the task's own)",
+    )
     add_llm_options(
         p,
         "replay: the stored plan, no LLM call (default); openai: plan with an "

@@ -15,7 +15,7 @@ import sys
 from pathlib import Path
 from typing import TYPE_CHECKING
 
-from lgrl.cli._args import output_file, seed
+from lgrl.cli._args import non_empty, output_file, seed
 from lgrl.cli.main import subcommand_task_module_option
 from lgrl.cli.plan import API_KEY_ENV_VARS, add_llm_options, build_chat
 from lgrl.errors import InvalidOptionError
@@ -85,7 +85,9 @@ def _register_generate(
         "replay: the shipped reward, no LLM call (default); openai: ask an OpenAI-compatible "
         "server",
     )
-    p.add_argument("--instruction", help="instruction for the prompt (default: the task's own)")
+    p.add_argument(
+        "--instruction", type=non_empty, help="instruction for the prompt (default: the task's own)"
+    )
     p.add_argument(
         "--numpy-only", action="store_true", help="tell the model to import math and numpy only"
     )

@@ -6,11 +6,12 @@ from __future__ import annotations
 import argparse
 import json
 from pathlib import Path
-from typing import TYPE_CHECKING, Any, Literal, cast
+from typing import TYPE_CHECKING, Literal, cast
 
 from lgrl.algorithms import ALGORITHMS
 from lgrl.cli import _explorllm
 from lgrl.cli._args import non_negative_int, output_dir, positive_float, positive_int, seed
+from lgrl.cli._dry_run import print_config
 from lgrl.cli._explorllm import add_train_options
 from lgrl.cli.plan import add_llm_options, add_plan_set_option
 from lgrl.planning.plan_sets import DEFAULT_PLAN_SET
@@ -236,17 +237,3 @@ def _print_resolved(config: TrainConfig, as_json: bool) -> int:
     validate(config)
     check_run_files(config)
     return print_config(config.resolved().to_dict(), as_json)
-
-
-def print_config(resolved: dict[str, Any], as_json: bool) -> int:
-    """A run's resolved config, as JSON or as ``section.key = value`` lines."""
-    if as_json:
-        print(json.dumps(resolved, indent=2, default=str))
-        return 0
-    for section, value in resolved.items():
-        if isinstance(value, dict):
-            for key, item in value.items():
-                print(f"{section}.{key} = {item!r}")
-        else:
-            print(f"{section} = {value!r}")
-    return 0
