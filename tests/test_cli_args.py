@@ -213,3 +213,11 @@ def test_an_output_named_for_another_format_is_refused(
     assert main(["bench", "report", str(tmp_path), "--plot", str(tmp_path / "fig.txt")]) == 2
     assert "does not end in .png" in one_line(capsys, "bench report")
     assert not any(tmp_path.iterdir())
+
+
+def test_a_bench_json_that_cannot_be_read_is_one_line(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    (tmp_path / "bench.json").mkdir()
+    assert main(["bench", "report", str(tmp_path)]) == 2
+    assert "bench.json is corrupt (IsADirectoryError)" in one_line(capsys, "bench")

@@ -362,7 +362,7 @@ def load_recorded(bench: BenchDir) -> BenchSpec:
     try:
         data = json.loads(bench.settings.read_text(encoding="utf-8"))
         return BenchSpec.from_dict(data["settings"])
-    except (json.JSONDecodeError, KeyError, TypeError) as err:
+    except (OSError, UnicodeDecodeError, json.JSONDecodeError, KeyError, TypeError) as err:
         raise InvalidOptionError(
             f"{bench.settings} is corrupt ({type(err).__name__}); delete it to start over"
         ) from None
