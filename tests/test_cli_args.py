@@ -92,6 +92,15 @@ def test_a_file_the_method_would_not_read_is_refused(capsys: pytest.CaptureFixtu
     assert "it goes with --method text2reward" in one_line(capsys, "train")
 
 
+@pytest.mark.parametrize("option", [["--utd", "2"], ["--learning-starts", "100"]])
+def test_an_off_policy_option_is_refused_for_ppo(
+    option: list[str], capsys: pytest.CaptureFixture[str]
+) -> None:
+    assert main(["train", "PickCube-v1", "--algo", "ppo", "--dry-run", *option]) == 2
+    message = one_line(capsys, "train")
+    assert option[0] in message and "choose --algo td3 or sac" in message
+
+
 def test_explorllm_dry_run_prints_its_config_and_trains_nothing(
     tmp_path: Path, capsys: pytest.CaptureFixture[str]
 ) -> None:
@@ -120,6 +129,7 @@ def test_a_resume_refuses_an_option_that_would_change_the_run(
         (["--plan-set", "gpt4o"], "--plan-set"),
         (["--method", "sparse"], "--method"),
         (["--num-envs", "4"], "--num-envs"),
+        (["--learning-starts", "7"], "--learning-starts"),
     ):
         assert main([*argv, "--resume", *change]) == 2
         message = one_line(capsys, "train")

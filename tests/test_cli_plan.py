@@ -117,6 +117,25 @@ def test_unwritable_out_fails_with_one_line(tmp_path, capsys):
     assert f"{blocked} is a file" in one_line_error(capsys)
 
 
+def test_a_cache_root_that_is_a_file_is_one_line_before_any_call(env, monkeypatch, capsys):
+    """One root holds every cache (lgrl.caches): the LLM answers under ``llm``, the task
+    listing under ``tasks``; a root that cannot be a folder is named before the LLM is asked."""
+    from lgrl.envs.catalog import task_entries
+    from lgrl.llm import default_cache_dir
+
+    root = env / "cache"
+    assert default_cache_dir() == root / "llm"
+    task_entries([])
+    assert any((root / "tasks").glob("*.json"))
+    a_file = env / "not_a_folder"
+    a_file.write_text("")
+    monkeypatch.setenv("LGRL_CACHE_DIR", str(a_file))
+    argv = ["plan", "PickCube-v1", "--llm", "openai", "--base-url", "http://127.0.0.1:9/v1"]
+    assert main(argv) == 2
+    message = one_line_error(capsys)  # the whole of stderr: no request was tried
+    assert f"{a_file} is a file; set LGRL_CACHE_DIR (or --cache-dir) to a folder" in message
+
+
 def test_plan_of_another_task_is_rejected(capsys):
     path = str(shipped_plan_path("PickCube-v1"))
     assert main(["plan", "StackCube-v1", "--plan", path]) == 2

@@ -12,6 +12,8 @@ import argparse
 from collections.abc import Callable
 from pathlib import Path
 
+from lgrl.caches import file_in_the_way
+
 #: numpy's and ManiSkill's seeds are unsigned 32-bit integers.
 MAX_SEED = 2**32 - 1
 
@@ -66,20 +68,12 @@ def non_empty(text: str) -> str:
     return text
 
 
-def _existing_file_above(path: Path) -> Path | None:
-    """The first folder on the way to ``path`` that is a file, if any."""
-    for parent in path.parents:
-        if parent.exists():
-            return None if parent.is_dir() else parent
-    return None
-
-
 def output_file(text: str) -> Path:
     """A file to write: not an existing folder, and not under a file."""
     path = Path(text)
     if path.is_dir():
         raise argparse.ArgumentTypeError(f"{path} is a folder; give a file path")
-    blocking = _existing_file_above(path)
+    blocking = file_in_the_way(path.parent)
     if blocking is not None:
         raise argparse.ArgumentTypeError(f"{blocking} is a file, so {path} cannot be written")
     return path
@@ -111,7 +105,7 @@ def output_dir(text: str) -> Path:
     path = Path(text)
     if path.exists() and not path.is_dir():
         raise argparse.ArgumentTypeError(f"{path} is a file; give a folder")
-    blocking = _existing_file_above(path)
+    blocking = file_in_the_way(path.parent)
     if blocking is not None:
         raise argparse.ArgumentTypeError(f"{blocking} is a file, so {path} cannot be made")
     return path

@@ -73,7 +73,7 @@ def add_llm_options(p: argparse._ActionsContainer, llm_help: str) -> None:
     p.add_argument(
         "--cache-dir",
         type=output_dir,
-        help="cache folder (default: $LGRL_CACHE_DIR or ~/.cache/lgrl/llm)",
+        help="cache folder (default: llm under $LGRL_CACHE_DIR, else ~/.cache/lgrl/llm)",
     )
     p.add_argument(
         "--timeout", type=float, default=120.0, help="seconds per LLM request (default 120)"
@@ -234,6 +234,7 @@ def _print_wait(title: str, waited_s: float) -> None:
 def build_chat(args: argparse.Namespace) -> tuple[CachedChat, str]:
     """Cache in front of the server (or the local model), and the model's name in requests; no
     server, key or loaded model is needed in cache replay mode."""
+    from lgrl.caches import check_cache_folder
     from lgrl.llm import (
         CachedChat,
         CacheMode,
@@ -248,7 +249,8 @@ def build_chat(args: argparse.Namespace) -> tuple[CachedChat, str]:
     if args.timeout <= 0 or args.max_retries < 0:
         raise InvalidOptionError("--timeout must be > 0 and --max-retries >= 0")
     mode = CacheMode.REFRESH if args.refresh else CacheMode(args.cache)
-    cache = None if mode is CacheMode.OFF else DiskCache(args.cache_dir or default_cache_dir())
+    folder = args.cache_dir or default_cache_dir()
+    cache = None if mode is CacheMode.OFF else DiskCache(check_cache_folder(folder))
     backend: ChatBackend | None = None
     if args.llm == "local":
         from lgrl.llm.local import LocalLlamaBackend, model_file, model_id

@@ -150,9 +150,12 @@ def check_resume_options(args: argparse.Namespace, config: TrainConfig, out: Pat
     """Refuse an option given to ``--resume`` that would change the run (see RUN_SETTINGS)."""
     from lgrl.errors import InvalidOptionError
 
-    for dest, field in RUN_SETTINGS.items():
-        given, own = getattr(args, dest), getattr(config, field)
-        if given != args.run_defaults[dest] and given != own:
+    settings = {dest: getattr(config, field) for dest, field in RUN_SETTINGS.items()}
+    if args.learning_starts is not None:  # the learner's own section holds it
+        settings["learning_starts"] = getattr(config.algo_config(), "learning_starts", None)
+    for dest, own in settings.items():
+        given = getattr(args, dest)
+        if given != args.run_defaults.get(dest) and given != own:
             flag = "--" + dest.replace("_", "-")
             raise InvalidOptionError(
                 f"{out} was trained with {flag} {own}; --resume goes on with the run's own "
@@ -210,6 +213,11 @@ def run(args: argparse.Namespace) -> int:
             ],
         )
         if args.learning_starts is not None:
+            if not ALGORITHMS[algo].off_policy:
+                raise InvalidOptionError(
+                    f"--learning-starts delays an off-policy learner's first update; {algo} "
+                    "has none: drop it or choose --algo td3 or sac"
+                )
             config.td3.learning_starts = args.learning_starts
             config.sac.learning_starts = args.learning_starts
     if args.dry_run:

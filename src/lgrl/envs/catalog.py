@@ -3,7 +3,7 @@ torch, ManiSkill or any task module when nothing they are defined in has changed
 
 Listing a task needs its adapter, and a task module defines its ManiSkill env class next to it, so
 a cold listing imports the simulator (seconds). The listing is stored as JSON under
-``$LGRL_CACHE_DIR/tasks`` (default ``~/.cache/lgrl/tasks``), keyed by a fingerprint of everything
+``tasks`` under lgrl's cache root (:mod:`lgrl.caches`; default ``~/.cache/lgrl/tasks``), keyed by a fingerprint of everything
 it depends on: the Python interpreter, every source and data file of the lgrl package (size and
 modification time), the ``lgrl.tasks`` entry points with their modules' files, and the
 ``--task-module`` sources. A change to any of them misses the cache and rebuilds it.
@@ -21,15 +21,11 @@ from importlib.metadata import entry_points
 from pathlib import Path
 from typing import Any
 
+from lgrl.caches import cache_dir
 from lgrl.fileio import atomic_write_text
 
 _PACKAGE_DIR = Path(__file__).resolve().parent.parent
 CATALOG_FORMAT = 1
-
-
-def cache_dir() -> Path:
-    root = os.environ.get("LGRL_CACHE_DIR") or Path.home() / ".cache" / "lgrl"
-    return Path(root) / "tasks"
 
 
 def _file_stamp(path: str | os.PathLike[str] | None) -> str:
@@ -94,7 +90,7 @@ def _source_file(module: str) -> str | None:
 def task_entries(task_modules: list[str], refresh: bool = False) -> list[dict[str, Any]]:
     """The listing, from the cache when it is current; otherwise built (after loading
     ``task_modules``) and stored."""
-    path = cache_dir() / f"{fingerprint(task_modules)}.json"
+    path = cache_dir("tasks") / f"{fingerprint(task_modules)}.json"
     if not refresh:
         try:
             cached = json.loads(path.read_text(encoding="utf-8"))

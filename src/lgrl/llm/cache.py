@@ -11,12 +11,12 @@ from __future__ import annotations
 import hashlib
 import json
 import logging
-import os
 from dataclasses import dataclass, field
 from datetime import UTC, datetime
 from enum import Enum
 from pathlib import Path
 
+from lgrl.caches import cache_dir
 from lgrl.fileio import atomic_write_text
 from lgrl.llm.client import ChatBackend, ChatRequest, Usage
 from lgrl.llm.errors import LLMCacheMissError, LLMConfigError
@@ -36,11 +36,9 @@ class CacheMode(str, Enum):
 
 
 def default_cache_dir() -> Path:
-    """``$LGRL_CACHE_DIR``, else ``$XDG_CACHE_HOME/lgrl/llm``, else ``~/.cache/lgrl/llm``."""
-    if env := os.environ.get("LGRL_CACHE_DIR"):
-        return Path(env)
-    base = os.environ.get("XDG_CACHE_HOME") or Path.home() / ".cache"
-    return Path(base) / "lgrl" / "llm"
+    """``llm`` under lgrl's cache root (:func:`lgrl.caches.cache_root`: ``$LGRL_CACHE_DIR``,
+    else ``~/.cache/lgrl``)."""
+    return cache_dir("llm")
 
 
 def request_key(request: ChatRequest) -> str:

@@ -103,6 +103,11 @@ class TrainConfig:
             raise InvalidOptionError(f"discount must be in (0, 1), got {discount}")
         if self.utd_ratio is not None and self.utd_ratio <= 0:
             raise InvalidOptionError(f"--utd must be > 0, got {self.utd_ratio}")
+        if self.utd_ratio is not None and not algorithm.off_policy:
+            raise InvalidOptionError(
+                f"--utd sets an off-policy learner's updates per transition; {self.algo} has "
+                "none: drop --utd or choose --algo td3 or sac"
+            )
         utd = self.utd_ratio if self.utd_ratio is not None else method.default_utd
 
         def tuned(algo: str, config: AlgoConfig) -> AlgoConfig:

@@ -51,6 +51,8 @@ from lgrl.train.scalars import log_eval_row
 
 
 def validate(config: TrainConfig) -> None:
+    """Refuse a config no run could train, for callers of the library: the CLI refuses the same
+    counts earlier, where argparse reads them (:mod:`lgrl.cli._args`), naming the option."""
     get_adapter(config.task)
     get_algorithm(config.algo)
     get_method(config.method).check_inputs(config.demos, config.reward_file)
