@@ -82,6 +82,24 @@ def test_output_paths_of_the_wrong_kind_are_refused(
     assert a_file.read_text() == "{}"
 
 
+def test_an_existing_output_is_replaced_only_with_overwrite(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    made = {name: tmp_path / name for name in ("demos.npz", "reward.py", "plan.json")}
+    for path in made.values():
+        path.write_text("made earlier")
+    for argv in (
+        ["demos", "PickCube-v1", "--n", "1", "--out", str(made["demos.npz"])],
+        ["reward", "generate", "PickCube-v1", "--out", str(made["reward.py"])],
+        ["plan", "PickCube-v1", "--out", str(made["plan.json"])],
+    ):
+        assert main(argv) == 2, argv
+        assert "exists; give another --out, or --overwrite" in one_line(capsys, argv[0])
+    assert all(path.read_text() == "made earlier" for path in made.values())
+    assert main(["plan", "PickCube-v1", "--out", str(made["plan.json"]), "--overwrite"]) == 0
+    assert json.loads(made["plan.json"].read_text())["task"] == "PickCube-v1"
+
+
 def test_a_file_the_method_would_not_read_is_refused(capsys: pytest.CaptureFixture[str]) -> None:
     assert main(["train", "PickCube-v1", "--dry-run", "--demos", "demos.npz"]) == 2
     assert "--method lgrl does not read --demos (it goes with --method rlpd)" in one_line(

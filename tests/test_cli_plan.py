@@ -93,14 +93,13 @@ def test_unknown_task(capsys):
     [
         ("{oops", "is not JSON"),
         ('{"task": "PickCube-v1"}', "is not a valid plan"),
-        (None, "no keypoint"),
+        (('"Goal.centroid"', '"Goal.top"'), "no keypoint"),
+        (('"offset": 0.0', '"offset": NaN'), "offset: Input should be a finite number"),
     ],
 )
 def test_malformed_plan_file(tmp_path, capsys, content, words):
-    if content is None:
-        content = (
-            shipped_plan_path("PickCube-v1").read_text().replace('"Goal.centroid"', '"Goal.top"')
-        )
+    if isinstance(content, tuple):  # the shipped plan with one field changed
+        content = shipped_plan_path("PickCube-v1").read_text().replace(*content)
     path = tmp_path / "bad.json"
     path.write_text(content)
     assert main(["plan", "PickCube-v1", "--plan", str(path)]) == 2

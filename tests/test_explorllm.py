@@ -252,6 +252,7 @@ def test_train_resume_and_eval_a_tiny_run(tmp_path) -> None:
     result = json.loads(proc.stdout.strip().splitlines()[-1])
     assert result["steps"] == 10 and 0.0 <= result["success_rate"] <= 1.0
     assert result["resumed_at"] is None
+    assert "sapien_cuda" not in proc.stderr  # ManiSkill's log as every lgrl env shows it
     assert result["code_candidates"]["chosen"] in SHIPPED_LOW_LEVEL
     assert "heldout" in result and result["code_policy"]["episodes"] == 2
     assert (out / "plots" / "success.png").exists() and (out / "checkpoints" / "last.pt").exists()

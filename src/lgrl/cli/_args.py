@@ -13,6 +13,7 @@ from collections.abc import Callable
 from pathlib import Path
 
 from lgrl.caches import file_in_the_way
+from lgrl.errors import InvalidOptionError
 
 #: numpy's and ManiSkill's seeds are unsigned 32-bit integers.
 MAX_SEED = 2**32 - 1
@@ -109,3 +110,16 @@ def output_dir(text: str) -> Path:
     if blocking is not None:
         raise argparse.ArgumentTypeError(f"{blocking} is a file, so {path} cannot be made")
     return path
+
+
+def add_overwrite_option(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument(
+        "--overwrite", action="store_true", help="replace the --out file if it exists"
+    )
+
+
+def check_overwrite(path: Path, overwrite: bool) -> None:
+    """Refuse, before any work, to replace a file that cost work to make (demonstrations, an
+    LLM's answer) unless ``--overwrite`` says so."""
+    if path.exists() and not overwrite:
+        raise InvalidOptionError(f"{path} exists; give another --out, or --overwrite to replace it")

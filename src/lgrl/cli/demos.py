@@ -5,7 +5,7 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
-from lgrl.cli._args import output_file_ending, seed
+from lgrl.cli._args import add_overwrite_option, check_overwrite, output_file_ending, seed
 from lgrl.errors import InvalidOptionError
 
 
@@ -32,6 +32,7 @@ def register(
         metavar="FILE",
         help="output .npz (default: demos/TASK-nN-sS.npz)",
     )
+    add_overwrite_option(p)
     p.add_argument(
         "--max-attempts",
         type=int,
@@ -64,6 +65,7 @@ def run(args: argparse.Namespace) -> int:
 
     solver_for(args.task)  # a one-line error before any env is built
     out = args.out or Path("demos") / f"{args.task}-n{args.n}-s{args.seed}.npz"
+    check_overwrite(out, args.overwrite)
     with tqdm(total=args.n, desc=f"{args.task} demos", unit="demo") as bar:
         attempted = 0
 

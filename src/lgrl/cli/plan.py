@@ -16,7 +16,13 @@ import time
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
-from lgrl.cli._args import non_empty, output_dir, output_file
+from lgrl.cli._args import (
+    add_overwrite_option,
+    check_overwrite,
+    non_empty,
+    output_dir,
+    output_file,
+)
 from lgrl.errors import InvalidOptionError
 from lgrl.planning.plan_sets import DEFAULT_PLAN_SET, PLAN_SETS
 
@@ -135,6 +141,7 @@ def register(
     p.add_argument(
         "--out", type=output_file, metavar="FILE", help="also write the plan JSON to FILE"
     )
+    add_overwrite_option(p)
     p.add_argument("--json", action="store_true", help="print the plan as JSON")
     p.epilog = f"The API key is read from {' or '.join(API_KEY_ENV_VARS)}."
     p.set_defaults(func=run)
@@ -163,6 +170,8 @@ def run(args: argparse.Namespace) -> int:
             )
     if args.all and (args.plan or args.out or args.instruction):
         raise InvalidOptionError("--all goes without --plan, --out and --instruction")
+    if args.out:
+        check_overwrite(args.out, args.overwrite)
     tasks = task_ids() if args.all else [args.task]
     if args.all and args.plan_set not in (None, DEFAULT_PLAN_SET):
         from lgrl.planning.store import shipped_plans_dir

@@ -15,7 +15,7 @@ import sys
 from pathlib import Path
 from typing import TYPE_CHECKING
 
-from lgrl.cli._args import non_empty, output_file, seed
+from lgrl.cli._args import add_overwrite_option, check_overwrite, non_empty, output_file, seed
 from lgrl.cli.main import subcommand_task_module_option
 from lgrl.cli.plan import API_KEY_ENV_VARS, add_llm_options, build_chat
 from lgrl.errors import InvalidOptionError
@@ -94,6 +94,7 @@ def _register_generate(
     p.add_argument(
         "--out", type=output_file, metavar="FILE", help="also write the reward file to FILE"
     )
+    add_overwrite_option(p)
     p.epilog = f"The API key is read from {' or '.join(API_KEY_ENV_VARS)}."
     p.set_defaults(func=run_generate)
     return p
@@ -179,6 +180,8 @@ def run_generate(args: argparse.Namespace) -> int:
     from lgrl.text2reward.store import save_reward
 
     adapter = get_adapter(args.task)
+    if args.out:
+        check_overwrite(args.out, args.overwrite)
     if args.llm == "replay":
         if args.instruction or args.numpy_only:
             raise InvalidOptionError(

@@ -30,6 +30,7 @@ import torch
 from torch.utils.tensorboard import SummaryWriter
 from tqdm import tqdm
 
+from lgrl.envs.batched import quiet_maniskill_logs
 from lgrl.errors import InvalidOptionError
 from lgrl.explorllm.agent import HybridSACAgent, HybridSACConfig
 from lgrl.explorllm.code_policy import (
@@ -105,6 +106,7 @@ class ExplorllmConfig:
 def make_tabletop(task: str, layout: str, split: str) -> Any:
     import lgrl.explorllm.tabletop  # noqa: F401  (registers the tasks)
 
+    quiet_maniskill_logs()  # as every lgrl env shows ManiSkill's log (lgrl.envs.batched)
     return gym.make(task, num_envs=1, layout=layout, split=split, reward_mode="dense")
 
 

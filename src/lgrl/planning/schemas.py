@@ -31,9 +31,10 @@ Description = Annotated[str, StringConstraints(strip_whitespace=True, min_length
 
 
 class Strict(BaseModel):
-    """Unknown keys are errors: a misspelt field must be re-asked, not silently dropped."""
+    """Unknown keys are errors: a misspelt field must be re-asked, not silently dropped. A NaN
+    or infinite number is refused as such (JSON from Python writes them), not as out of range."""
 
-    model_config = ConfigDict(extra="forbid")
+    model_config = ConfigDict(extra="forbid", allow_inf_nan=False)
 
 
 class PrimitiveCall(Strict):
