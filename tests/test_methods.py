@@ -207,6 +207,9 @@ def test_a_dense_reward_baseline_trains_and_reports_beside_llm_only(tmp_path: Pa
     )
     assert (out / "plots" / "success.png").exists()
     assert not (out / "plots" / "affordances.png").exists()  # no selector without a plan base
+    # The baseline acts from its policy alone: its evaluation reads no plan, so none is needed.
+    (out / "plan.json").unlink()
+    assert main(["eval", "PickCube-v1", "--policy", str(out), "--episodes", "1", "--json"]) == 0
 
 
 def _short_run(out: Path, *extra: str) -> list[str]:

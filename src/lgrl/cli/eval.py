@@ -365,6 +365,7 @@ def _load_run(root: Path, task: str) -> tuple[AgentFactory, TrainConfig, str, di
     from lgrl.envs.registry import get_adapter, load_task_module
     from lgrl.errors import InvalidOptionError
     from lgrl.train.config import config_from_dict
+    from lgrl.train.methods import get_method
     from lgrl.train.rundir import RunDir, RunDirError
     from lgrl.train.trainer import build_agent
 
@@ -394,7 +395,7 @@ def _load_run(root: Path, task: str) -> tuple[AgentFactory, TrainConfig, str, di
     for source in config.task_modules:
         load_task_module(source)
     checkpoint = run_dir.load_checkpoint()
-    if not run_dir.plan.exists():
+    if get_method(config.method).residual and not run_dir.plan.exists():  # a baseline reads none
         raise RunDirError(f"{root} is not a run directory: plan.json is missing")
 
     def factory(obs_dim: int) -> Agent:
