@@ -88,6 +88,52 @@ def test_kill_9_then_resume_continues_from_the_checkpoint(
     assert summary["episodes"] == 2 and 0.0 <= summary["success_rate"] <= 1.0
 
 
+@pytest.mark.parametrize(
+    ("signum", "num_envs", "to_group"),
+    [(signal.SIGTERM, 1, False), (signal.SIGINT, 2, True)],  # a scheduler's notice; Ctrl-C
+)
+def test_a_stop_signal_checkpoints_at_the_step_reached_and_the_resume_goes_on_from_it(
+    tmp_path: Path, signum: signal.Signals, num_envs: int, to_group: bool
+) -> None:
+    """No periodic checkpoint falls in the run, so every step kept is the stop's checkpoint.
+    Ctrl-C reaches the simulator workers too (the process group): they leave it to the learner."""
+    run = tmp_path / "run"
+    args = ["train", "PickCube-v1", "--steps", "100000", "--checkpoint-every", "100000"]
+    args += [*SHORT, "--eval-every", "100000", "--num-envs", str(num_envs), "--out", str(run)]
+    proc = subprocess.Popen(
+        [str(LGRL), *args],
+        stdout=subprocess.DEVNULL,
+        stderr=subprocess.PIPE,
+        text=True,
+        start_new_session=True,
+    )
+    try:
+        deadline = time.monotonic() + 240
+        while not (run / "metrics.csv").exists():  # the step-0 evaluation is done
+            assert proc.poll() is None and time.monotonic() < deadline, "training never started"
+            time.sleep(0.5)
+        time.sleep(8)  # some training steps
+        os.killpg(proc.pid, signum) if to_group else proc.send_signal(signum)
+        _, err = proc.communicate(timeout=120)
+    finally:
+        if proc.poll() is None:
+            os.killpg(proc.pid, signal.SIGKILL)
+            proc.wait()
+    assert proc.returncode == 128 + signum, err[-2000:]
+    last = err.strip().splitlines()[-1]
+    stopped_at = _checkpoint_step(run)
+    assert stopped_at > 0 and last.startswith("lgrl train: error: stopped by ")
+    assert f"{signum.name} at env step {stopped_at}, its checkpoint written" in last
+    assert not (run / "result.json").exists()
+    resumed = run_lgrl(
+        "train", "PickCube-v1", "--out", str(run), "--resume", "--steps", str(stopped_at + 40),
+        "--json",
+    )  # fmt: skip
+    assert resumed.returncode == 0, resumed.stderr
+    assert f"from its checkpoint at step {stopped_at}" in resumed.stderr
+    assert json.loads(resumed.stdout.strip().splitlines()[-1])["steps"] >= stopped_at + 40
+
+
 def test_existing_run_without_resume_is_refused(tmp_path: Path) -> None:
     (tmp_path / "checkpoints").mkdir()
     (tmp_path / "checkpoints" / "last.pt").write_bytes(b"x")

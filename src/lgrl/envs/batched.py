@@ -21,6 +21,7 @@ from __future__ import annotations
 
 import functools
 import logging
+import signal
 from abc import ABC, abstractmethod
 from dataclasses import dataclass, field
 from typing import Any, Literal, Self, SupportsFloat, cast
@@ -235,6 +236,9 @@ def _make_cpu_worker(spec: EnvSpec, own_process: bool) -> gym.Env[Any, Any]:
         # One simulator per process on a few cores: intra-op threads would only fight each
         # other. An env in the learner's process leaves the learner's threads as they are.
         torch.set_num_threads(1)
+        # Ctrl-C reaches the whole process group: it is the learner's to handle (it checkpoints,
+        # then closes its workers; lgrl.train.stopping), not a reason for a worker to die first.
+        signal.signal(signal.SIGINT, signal.SIG_IGN)
     quiet_maniskill_logs()
     for source in spec.task_modules:
         load_task_module(source)

@@ -48,6 +48,7 @@ from lgrl.rl.off_policy import earn_credit, spend_credit
 from lgrl.rl.seeding import EVAL_SEED_BASE, SHOWCASE_SEED_BASE
 from lgrl.train.rundir import ResumePoint, RunDir
 from lgrl.train.scalars import log_eval_row
+from lgrl.train.stopping import RunStopped, stop_requests
 
 #: An action source: perception -> (discrete (B,), residual (B, 2), code errors (B,) bool).
 Actor = Callable[[Perceived], tuple[torch.Tensor, torch.Tensor, torch.Tensor]]
@@ -320,55 +321,62 @@ class ExplorllmTrainer:
         bar = tqdm(total=cfg.total_steps, initial=self.step, desc=f"{cfg.task} ExploRLLM")
         if self.step == 0:
             self._log_eval()
-        while self.step < cfg.total_steps:
-            explore = self.step >= cfg.warmup_steps and self.rng.random() < cfg.epsilon
-            discrete, residual = self.agent.act(perceived.flat)
-            if explore:
-                step = self.code.act(perceived)
-                ok = ~step.errors
-                discrete = torch.where(ok, step.discrete, discrete)
-                residual = torch.where(ok[:, None], step.residual, residual)
-                code_steps += 1
-                code_errors += int(step.errors.sum())
-            action = self.builder.to_env_action(perceived, discrete, residual)
-            obs, reward, terminated, truncated, info = self.env.step(action)
-            next_perceived = self.builder.perceive(obs)
-            self.agent.observe(
-                perceived.flat, discrete, residual, reward.float().cpu(),
-                next_perceived.flat, terminated.bool().cpu(),
-            )  # fmt: skip
-            episode_return += float(reward.sum())
-            if bool(terminated.any() | truncated.any()):
-                finished.append((episode_return, bool(info["success"].any())))
-                obs, _ = self.env.reset()
+        with stop_requests() as stop:
+            while self.step < cfg.total_steps:
+                if stop.signum is not None:  # Ctrl-C or SIGTERM: keep the steps reached
+                    bar.close()
+                    self._checkpoint()
+                    raise RunStopped(stop.signum, self.step, self.run.root)
+                explore = self.step >= cfg.warmup_steps and self.rng.random() < cfg.epsilon
+                discrete, residual = self.agent.act(perceived.flat)
+                if explore:
+                    step = self.code.act(perceived)
+                    ok = ~step.errors
+                    discrete = torch.where(ok, step.discrete, discrete)
+                    residual = torch.where(ok[:, None], step.residual, residual)
+                    code_steps += 1
+                    code_errors += int(step.errors.sum())
+                action = self.builder.to_env_action(perceived, discrete, residual)
+                obs, reward, terminated, truncated, info = self.env.step(action)
                 next_perceived = self.builder.perceive(obs)
-                episode_return = 0.0
-            perceived = next_perceived
-            self.step += 1
-            bar.update(1)
-            metrics: dict[str, float] = {}
-            # The update-to-data accounting of every off-policy learner (lgrl.rl.off_policy).
-            credit = earn_credit(credit, 1, cfg.updates_per_step, self.agent.ready_to_update())
-            due, credit = spend_credit(credit)
-            for _ in range(due):
-                metrics = self.agent.update()
-            if self.step % cfg.eval_every == 0 or self.step == cfg.total_steps:
-                extra = {
-                    # The paper's Table II reports the training return (exploration included).
-                    "train_return": float(np.mean([r for r, _ in finished])) if finished else 0.0,
-                    "train_success": float(np.mean([ok for _, ok in finished]))
-                    if finished
-                    else 0.0,
-                    "train_episodes": len(finished),
-                    "code_steps": code_steps,
-                    "code_errors": code_errors,
-                    "steps_per_s": (self.step - first_step)
-                    / max(time.perf_counter() - started, 1e-9),
-                    **metrics,
-                }
-                finished = []
-                result = self._log_eval(extra)
-                bar.set_postfix(eval=f"{result.success_rate:.2f}")
+                self.agent.observe(
+                    perceived.flat, discrete, residual, reward.float().cpu(),
+                    next_perceived.flat, terminated.bool().cpu(),
+                )  # fmt: skip
+                episode_return += float(reward.sum())
+                if bool(terminated.any() | truncated.any()):
+                    finished.append((episode_return, bool(info["success"].any())))
+                    obs, _ = self.env.reset()
+                    next_perceived = self.builder.perceive(obs)
+                    episode_return = 0.0
+                perceived = next_perceived
+                self.step += 1
+                bar.update(1)
+                metrics: dict[str, float] = {}
+                # The update-to-data accounting of every off-policy learner (lgrl.rl.off_policy).
+                credit = earn_credit(credit, 1, cfg.updates_per_step, self.agent.ready_to_update())
+                due, credit = spend_credit(credit)
+                for _ in range(due):
+                    metrics = self.agent.update()
+                if self.step % cfg.eval_every == 0 or self.step == cfg.total_steps:
+                    extra = {
+                        # The paper's Table II reports the training return (exploration included).
+                        "train_return": float(np.mean([r for r, _ in finished]))
+                        if finished
+                        else 0.0,
+                        "train_success": float(np.mean([ok for _, ok in finished]))
+                        if finished
+                        else 0.0,
+                        "train_episodes": len(finished),
+                        "code_steps": code_steps,
+                        "code_errors": code_errors,
+                        "steps_per_s": (self.step - first_step)
+                        / max(time.perf_counter() - started, 1e-9),
+                        **metrics,
+                    }
+                    finished = []
+                    result = self._log_eval(extra)
+                    bar.set_postfix(eval=f"{result.success_rate:.2f}")
         bar.close()
         return self._finish()
 

@@ -6,7 +6,8 @@ env, inside which the affordance selector runs whenever a primitive starts; a ba
 on the task env directly, with its method's reward. Every
 ``eval_every`` env steps the policy is evaluated deterministically; every ``checkpoint_every`` the
 whole learner state is written atomically, so a killed run resumes from its last checkpoint with
-``--resume`` (episodes in flight at the kill are restarted).
+``--resume`` (episodes in flight at the kill are restarted). A run stopped by Ctrl-C or SIGTERM
+checkpoints at the step it reached before it stops (:mod:`lgrl.train.stopping`).
 """
 
 from __future__ import annotations
@@ -48,6 +49,7 @@ from lgrl.train.evaluate import evaluate, make_eval_env
 from lgrl.train.methods import RunContext, get_method
 from lgrl.train.rundir import ResumePoint, RunDir
 from lgrl.train.scalars import log_eval_row
+from lgrl.train.stopping import RunStopped, StopRequest, stop_requests
 
 
 def validate(config: TrainConfig) -> None:
@@ -176,7 +178,8 @@ class Trainer:
             self.run_dir.start(cfg.to_dict(), resumed)
             if resumed is None:
                 atomic_write_text(self.run_dir.plan, plan_to_json(plan))
-            return self._loop(env, eval_env, agent, selector, plan, progress)
+            with stop_requests() as stop:
+                return self._loop(env, eval_env, agent, selector, plan, progress, stop)
         finally:
             env.close()  # the task env too, also when a wrapper or the agent failed to build
             if eval_env is not None:
@@ -220,6 +223,7 @@ class Trainer:
         selector: AffordanceSelector | None,
         plan: Plan,
         progress: _Progress,
+        stop: StopRequest,
     ) -> TrainResult:
         cfg = self.config
         if progress.llm_only is None:
@@ -257,6 +261,11 @@ class Trainer:
                 next_eval = progress.step + cfg.eval_every
                 if final:
                     break
+            if stop.signum is not None:
+                bar.close()
+                self._checkpoint(agent, selector, progress)
+                writer.close()
+                raise RunStopped(stop.signum, progress.step, self.run_dir.root)
             if progress.step >= next_ckpt:
                 self._checkpoint(agent, selector, progress)
                 next_ckpt = progress.step + cfg.checkpoint_every

@@ -1,0 +1,69 @@
+"""A run asked to stop checkpoints where it is, so that its resume loses nothing.
+
+Ctrl-C sends SIGINT; cluster schedulers (SLURM, Kubernetes, Ray) send SIGTERM some seconds before
+they kill a job. Without this the work since the last periodic checkpoint, up to
+``checkpoint_every`` env steps, would be lost. The handler only sets a flag that the training loop
+reads between env steps; the loop then writes its checkpoint and raises :class:`RunStopped`.
+A second signal gets the handler that was there before (Ctrl-C twice stops at once).
+"""
+
+from __future__ import annotations
+
+import signal
+import threading
+from collections.abc import Iterator
+from contextlib import contextmanager
+from dataclasses import dataclass
+from pathlib import Path
+from types import FrameType
+
+from lgrl.errors import LgrlError
+
+STOP_SIGNALS = (signal.SIGINT, signal.SIGTERM)
+
+
+@dataclass
+class StopRequest:
+    """Set by the first stop signal: its number, else None."""
+
+    signum: int | None = None
+
+
+class RunStopped(LgrlError):
+    """The run stopped on a signal after writing its checkpoint; the exit status is the shell's
+    128 + the signal number (130 for Ctrl-C, 143 for SIGTERM)."""
+
+    def __init__(self, signum: int, step: int, run_dir: Path):
+        name = signal.Signals(signum).name
+        super().__init__(
+            f"stopped by {name} at env step {step}, its checkpoint written in {run_dir}: "
+            "go on with the same command and --resume (a benchmark: the same command again)"
+        )
+        self.exit_code = 128 + signum
+
+
+@contextmanager
+def stop_requests() -> Iterator[StopRequest]:
+    """A :class:`StopRequest` the stop signals set while the body runs. Python takes signals in
+    the main thread only: elsewhere (a Ray trial's thread) the request is never set and the
+    signal does what it did before."""
+    request = StopRequest()
+    if threading.current_thread() is not threading.main_thread():
+        yield request
+        return
+    previous = {signum: signal.getsignal(signum) for signum in STOP_SIGNALS}
+
+    def restore() -> None:
+        for signum, handler in previous.items():
+            signal.signal(signum, handler)
+
+    def on_signal(signum: int, _frame: FrameType | None) -> None:
+        request.signum = signum
+        restore()
+
+    for signum in STOP_SIGNALS:
+        signal.signal(signum, on_signal)
+    try:
+        yield request
+    finally:
+        restore()
