@@ -204,7 +204,7 @@ def test_other_settings_on_an_existing_benchmark_are_refused(
     assert "no step budget for PickCube-v1: give --steps N" in capsys.readouterr().err
     zero = [*argv, "--steps", "100", "--learner-threads", "0", "--out", str(tmp_path / "y")]
     assert main(zero) == 2
-    assert "--learner-threads must be >= 1, got 0" in capsys.readouterr().err
+    assert "--learner-threads: 0 is below 1; give 1 or more" in capsys.readouterr().err
     assert not (tmp_path / "y").exists()  # refused before anything was written
 
 

@@ -173,8 +173,6 @@ def _generate_code(args: argparse.Namespace, cfg: ExplorllmConfig, out: Path) ->
     from lgrl.errors import InvalidOptionError
     from lgrl.explorllm.generate import CodeGenerator
 
-    if args.code_candidates < 1:
-        raise InvalidOptionError(f"--code-candidates must be >= 1, got {args.code_candidates}")
     if args.high_level is not None or args.low_level is not None:
         raise InvalidOptionError("--high-level/--low-level are files; an LLM writes its own")
     chat, model = build_chat(args)

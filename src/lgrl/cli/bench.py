@@ -7,7 +7,7 @@ import sys
 from pathlib import Path
 
 from lgrl.bench.executor_options import add_executor_options, make_executor
-from lgrl.cli._args import output_dir, output_file_ending, seed
+from lgrl.cli._args import output_dir, output_file_ending, positive_int, seed
 from lgrl.cli.main import subcommand_task_module_option
 from lgrl.planning.plan_sets import DEFAULT_PLAN_SET, PLAN_SETS
 
@@ -136,7 +136,7 @@ def register(
     se.add_argument("--num-envs", type=int, metavar="N", help="parallel envs per run (default: 2)")
     se.add_argument(
         "--learner-threads",
-        type=int,
+        type=positive_int,
         default=1,
         metavar="T",
         help="torch threads of each run's learner (default 1: one run per core); how the runs "
@@ -179,10 +179,7 @@ def run_sample_efficiency(args: argparse.Namespace) -> int:
         load_recorded,
         record_or_check,
     )
-    from lgrl.errors import InvalidOptionError
 
-    if args.learner_threads < 1:
-        raise InvalidOptionError(f"--learner-threads must be >= 1, got {args.learner_threads}")
     bench = BenchDir(args.out)
     spec: BenchSpec
     if all(getattr(args, name) is None for name in SETTINGS):

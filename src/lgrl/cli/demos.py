@@ -5,7 +5,13 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
-from lgrl.cli._args import add_overwrite_option, check_overwrite, output_file_ending, seed
+from lgrl.cli._args import (
+    add_overwrite_option,
+    check_overwrite,
+    output_file_ending,
+    positive_int,
+    seed,
+)
 from lgrl.errors import InvalidOptionError
 
 
@@ -24,7 +30,9 @@ def register(
         "Tasks with a solution: PickCube-v1, StackCube-v1, PegInsertionSide-v1.",
     )
     p.add_argument("task", help="task id (see 'lgrl tasks')")
-    p.add_argument("--n", type=int, required=True, metavar="N", help="demonstrations to keep")
+    p.add_argument(
+        "--n", type=positive_int, required=True, metavar="N", help="demonstrations to keep"
+    )
     p.add_argument("--seed", type=seed, default=0, metavar="S", help="first episode seed")
     p.add_argument(
         "--out",
@@ -35,13 +43,13 @@ def register(
     add_overwrite_option(p)
     p.add_argument(
         "--max-attempts",
-        type=int,
+        type=positive_int,
         metavar="M",
         help="seeds to try at most before giving up (default: 4 N + 10)",
     )
     p.add_argument(
         "--max-steps",
-        type=int,
+        type=positive_int,
         metavar="T",
         help="keep only demos of at most T control steps: the episode length of the runs they "
         "are for (default: any length)",
@@ -50,14 +58,10 @@ def register(
 
 
 def run(args: argparse.Namespace) -> int:
-    if args.n < 1:
-        raise InvalidOptionError(f"--n must be >= 1, got {args.n}")
     if args.max_attempts is not None and args.max_attempts < args.n:
         raise InvalidOptionError(
             f"--max-attempts ({args.max_attempts}) must be at least --n ({args.n})"
         )
-    if args.max_steps is not None and args.max_steps < 1:
-        raise InvalidOptionError(f"--max-steps must be >= 1, got {args.max_steps}")
     from tqdm import tqdm
 
     from lgrl.demos.generate import Attempt, DemoGenerationError, generate_demos, solver_for

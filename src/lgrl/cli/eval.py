@@ -80,7 +80,7 @@ def register(
     )
     p.add_argument(
         "--video-episodes",
-        type=int,
+        type=positive_int,
         default=1,
         metavar="N",
         help="with --video: this many episodes, one mp4 each (default 1)",
@@ -117,8 +117,6 @@ def run(args: argparse.Namespace) -> int:
     from lgrl.train.evaluate import attach_agent, evaluate, make_eval_env
     from lgrl.train.methods import get_method
 
-    if args.episodes < 1:
-        raise InvalidOptionError(f"--episodes must be >= 1, got {args.episodes}")
     if not args.video and (args.video_failures or args.video_episodes != 1):
         raise InvalidOptionError("--video-episodes and --video-failures go with --video DIR")
     if args.task in _explorllm.EXPLORLLM_TASKS:
@@ -234,11 +232,8 @@ def _report(
 def write_videos(args: argparse.Namespace, rendered: Callable[[int], RolloutResult]) -> list[str]:
     """The mp4s ``--video`` asks for: the first ``--video-episodes`` episodes, or the first of
     them that failed (``--video-failures``, among all ``--episodes``)."""
-    from lgrl.errors import InvalidOptionError
     from lgrl.report.video import write_mp4
 
-    if args.video_episodes < 1:
-        raise InvalidOptionError(f"--video-episodes must be >= 1, got {args.video_episodes}")
     count = min(args.video_episodes, args.episodes)
     result = rendered(args.episodes if args.video_failures else count)
     clips = [

@@ -20,8 +20,10 @@ from lgrl.cli._args import (
     add_overwrite_option,
     check_overwrite,
     non_empty,
+    non_negative_int,
     output_dir,
     output_file,
+    positive_float,
 )
 from lgrl.errors import InvalidOptionError
 from lgrl.planning.plan_sets import DEFAULT_PLAN_SET, PLAN_SETS
@@ -82,10 +84,16 @@ def add_llm_options(p: argparse._ActionsContainer, llm_help: str) -> None:
         help="cache folder (default: llm under $LGRL_CACHE_DIR, else ~/.cache/lgrl/llm)",
     )
     p.add_argument(
-        "--timeout", type=float, default=120.0, help="seconds per LLM request (default 120)"
+        "--timeout",
+        type=positive_float,
+        default=120.0,
+        help="seconds per LLM request (default 120)",
     )
     p.add_argument(
-        "--max-retries", type=int, default=3, help="retries of a failed request (default 3)"
+        "--max-retries",
+        type=non_negative_int,
+        default=3,
+        help="retries of a failed request (default 3)",
     )
 
 
@@ -129,7 +137,7 @@ def register(
     )
     p.add_argument(
         "--deadline",
-        type=float,
+        type=positive_float,
         metavar="S",
         help="with --llm openai or local: seconds the planning of a task may take in all (every call, "
         "re-ask and retry); while a call is in flight a line says which planner waits",
@@ -222,8 +230,6 @@ def make_plan(
         return load_plan(source, scene=scene, expected_task=task), CallStats(), None
     if args.plan or args.plan_set:
         raise InvalidOptionError("--plan and --plan-set need --llm replay")
-    if args.deadline is not None and args.deadline <= 0:
-        raise InvalidOptionError(f"--deadline must be > 0 seconds, got {args.deadline:g}")
     chat, model = build_chat(args)
     planner = LLMPlanner(
         chat,
@@ -255,8 +261,6 @@ def build_chat(args: argparse.Namespace) -> tuple[CachedChat, str]:
         default_cache_dir,
     )
 
-    if args.timeout <= 0 or args.max_retries < 0:
-        raise InvalidOptionError("--timeout must be > 0 and --max-retries >= 0")
     mode = CacheMode.REFRESH if args.refresh else CacheMode(args.cache)
     folder = args.cache_dir or default_cache_dir()
     cache = None if mode is CacheMode.OFF else DiskCache(check_cache_folder(folder))

@@ -15,7 +15,14 @@ import sys
 from pathlib import Path
 from typing import TYPE_CHECKING
 
-from lgrl.cli._args import add_overwrite_option, check_overwrite, non_empty, output_file, seed
+from lgrl.cli._args import (
+    add_overwrite_option,
+    check_overwrite,
+    non_empty,
+    output_file,
+    positive_int,
+    seed,
+)
 from lgrl.cli.main import subcommand_task_module_option
 from lgrl.cli.plan import API_KEY_ENV_VARS, add_llm_options, build_chat
 from lgrl.errors import InvalidOptionError
@@ -53,11 +60,11 @@ def _register_check(
     )
     p.add_argument("task", help="task id (see `lgrl tasks`)")
     p.add_argument("file", nargs="?", type=Path, help="reward file (default: the shipped one)")
-    p.add_argument("--episodes", type=int, default=2, help="episodes to run (default 2)")
+    p.add_argument("--episodes", type=positive_int, default=2, help="episodes to run (default 2)")
     p.add_argument("--policy", choices=("random", "zero"), default="random")
     p.add_argument(
         "--max-steps",
-        type=int,
+        type=positive_int,
         help="steps per episode (default: the task profile's episode length)",
     )
     p.add_argument("--seed", type=seed, default=0)
@@ -124,10 +131,6 @@ def run_check(args: argparse.Namespace) -> int:
     from lgrl.text2reward import EnvAbstraction, RewardFunction, check_reward, load_reward
 
     adapter = get_adapter(args.task)
-    if args.episodes < 1:
-        raise InvalidOptionError(f"--episodes must be >= 1, got {args.episodes}")
-    if args.max_steps is not None and args.max_steps < 1:
-        raise InvalidOptionError(f"--max-steps must be >= 1, got {args.max_steps}")
     code = load_reward(args.task, args.file)
     steps = args.max_steps or adapter.profile().episode_steps
     robot = adapter.robot

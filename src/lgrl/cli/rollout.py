@@ -6,7 +6,6 @@ import argparse
 import json
 
 from lgrl.cli._args import positive_int, seed
-from lgrl.errors import InvalidOptionError
 
 
 def register(
@@ -35,8 +34,6 @@ def run(args: argparse.Namespace) -> int:
     from lgrl.rollout import random_policy, run_episodes, zero_policy
 
     robot = get_adapter(args.task).robot
-    if args.episodes < 1:
-        raise InvalidOptionError(f"--episodes must be >= 1, got {args.episodes}")
     policy = zero_policy(robot) if args.policy == "zero" else random_policy(robot, args.seed)
     with (
         make_env(args.task, args.num_envs) as env,
