@@ -566,9 +566,24 @@ def test_recorded_rows_rebuild_the_table_and_mark_older_code(
         ["git", "rev-list", "--max-parents=0", "HEAD"], capture_output=True, text=True, check=True
     ).stdout.split()[0]
     row = rows / "PickCube-v1/none/td3-sparse/s0.json"
-    row.write_text(json.dumps({**json.loads(row.read_text()), "commit": first}))
+    recorded = json.loads(row.read_text())
+    row.write_text(json.dumps({**recorded, "commit": first}))
     assert main(["bench", "report", str(rows)]) == 0
     assert "| td3-sparse * (seeds 0) |" in capsys.readouterr().out
+    # So is a run started by this code and resumed under other code.
+    row.write_text(json.dumps({**recorded, "resume_commits": [first]}))
+    assert main(["bench", "report", str(rows), "--json"]) == 0
+    sparse = next(r for r in json.loads(capsys.readouterr().out) if r["method"] == "td3-sparse")
+    assert sparse["older_code"] == [0] and first in sparse["commits"]
+    assert len(sparse["commits"]) == 2
+
+
+def test_a_row_names_every_commit_its_run_was_resumed_under() -> None:
+    from lgrl.bench.results import resume_commits
+
+    starts = [{"git_commit": "a"}, {"git_commit": "a"}, {"git_commit": "b"}, {"git_commit": "b"}]
+    assert resume_commits(starts) == ["b"]
+    assert resume_commits([{"git_commit": "a"}, {"git_commit": None}]) == []
 
 
 def test_a_run_resumed_without_its_replay_buffer_is_recorded_and_marked(tmp_path: Path) -> None:

@@ -69,6 +69,14 @@ class RunRecord:
     #: Of those, the resumes whose checkpoint held no replay buffer (or PPO rollout): the run
     #: then collected its experience afresh, so its curve is not quite that of the run left alone.
     resumes_without_buffer: int | None = None
+    #: The other commits it was resumed under, in order (a run trained by more than one version
+    #: of the code says so; None: a row from before it was recorded).
+    resume_commits: list[str] | None = None
+
+    @property
+    def all_commits(self) -> list[str]:
+        """Every commit that trained part of the run, the starting one first."""
+        return [c for c in (self.commit, *(self.resume_commits or [])) if c]
 
     @property
     def panel(self) -> Panel:
@@ -131,7 +139,18 @@ def read_run(task: str, plan_set: str, method: str, seed: int, run_dir: RunDir) 
         episode_steps=config.get("episode_steps"),
         resumes=resumes,
         resumes_without_buffer=without_buffer,
+        resume_commits=resume_commits(starts) if starts else None,
     )
+
+
+def resume_commits(starts: Sequence[dict[str, Any]]) -> list[str]:
+    """The commits of a run's resumes other than the one that started it, each once, in order."""
+    found: list[str] = []
+    for start in starts[1:]:
+        commit = start.get("git_commit")
+        if commit and commit != starts[0].get("git_commit") and commit not in found:
+            found.append(commit)
+    return found
 
 
 def count_resumes(starts: Sequence[dict[str, Any]], config: dict[str, Any]) -> tuple[int, int]:
@@ -311,7 +330,9 @@ def summary(
             refilled = [r.seed for r in mine if r.resumes_without_buffer]
             older = None
             if current_code is not None:
-                older = [r.seed for r in mine if r.commit and code_tree(r.commit) != current_code]
+                older = [
+                    r.seed for r in mine if any(code_tree(c) != current_code for c in r.all_commits)
+                ]
             rows.append(
                 {
                     "task": task,
@@ -328,7 +349,10 @@ def summary(
                     if (gain := gain_over_llm_only(mine, budget, slack)) is None
                     else dict(zip(("mean", "low", "high"), gain, strict=True)),
                     "sps": statistics.fmean(s) if (s := [r.sps for r in mine if r.sps]) else None,
-                    "commits": sorted({r.commit or "unknown" for r in mine}),
+                    "commits": sorted(
+                        {c for r in mine for c in r.all_commits}
+                        | {"unknown" for r in mine if not r.commit}
+                    ),
                     "older_code": older,
                     "resumed_without_buffer": sorted(refilled),
                 }
