@@ -3,13 +3,14 @@
 from __future__ import annotations
 
 import json
+import signal
 from collections.abc import Callable
 
 import numpy as np
 import pytest
 import torch
 
-from cli_helpers import error_lines, run_lgrl
+from cli_helpers import error_lines, run_lgrl, signal_once_training
 from lgrl.explorllm.agent import HybridSACAgent, HybridSACConfig
 from lgrl.explorllm.code_policy import (
     SHIPPED_HIGH_LEVEL,
@@ -284,6 +285,26 @@ def test_train_resume_and_eval_a_tiny_run(tmp_path) -> None:
     assert proc.returncode == 0, proc.stderr[-2000:]
     summary = json.loads(proc.stdout.strip().splitlines()[-1])
     assert summary["split"] == "heldout" and summary["episodes"] == 2
+
+
+@pytest.mark.sim
+def test_sigterm_checkpoints_at_the_step_reached_and_the_resume_goes_on(tmp_path) -> None:
+    out = tmp_path / "run"
+    common = ["--method", "explorllm", "--candidate-episodes", "1", "--final-eval-episodes", "1"]
+    args = ["train", "PlaceLetterInBowl-v1", *common, "--steps", "100000", "--warmup-steps", "0"]
+    args += ["--eval-every", "100000", "--learning-starts", "4", "--out", str(out)]
+    code, err = signal_once_training(args, out / "metrics.csv", signal.SIGTERM, after_s=5)
+    assert code == 128 + signal.SIGTERM, err[-2000:]
+    stopped_at = int(torch.load(out / "checkpoints" / "last.pt", weights_only=False)["step"])
+    assert stopped_at > 0
+    assert f"stopped by SIGTERM at env step {stopped_at}" in err.strip().splitlines()[-1]
+    proc = run_lgrl(
+        "train", "PlaceLetterInBowl-v1", "--method", "explorllm", "--resume", "--steps",
+        str(stopped_at + 2), "--out", str(out), "--json", timeout=600,
+    )  # fmt: skip
+    assert proc.returncode == 0, proc.stderr[-2000:]
+    resumed = json.loads(proc.stdout.strip().splitlines()[-1])
+    assert resumed["resumed_at"] == stopped_at and resumed["steps"] == stopped_at + 2
 
 
 @pytest.mark.sim

@@ -12,7 +12,7 @@ from pathlib import Path
 import pytest
 import torch
 
-from cli_helpers import LGRL, error_lines, run_lgrl
+from cli_helpers import LGRL, error_lines, run_lgrl, signal_once_training
 from lgrl.planning.store import shipped_plan_path
 
 pytestmark = pytest.mark.sim
@@ -100,26 +100,8 @@ def test_a_stop_signal_checkpoints_at_the_step_reached_and_the_resume_goes_on_fr
     run = tmp_path / "run"
     args = ["train", "PickCube-v1", "--steps", "100000", "--checkpoint-every", "100000"]
     args += [*SHORT, "--eval-every", "100000", "--num-envs", str(num_envs), "--out", str(run)]
-    proc = subprocess.Popen(
-        [str(LGRL), *args],
-        stdout=subprocess.DEVNULL,
-        stderr=subprocess.PIPE,
-        text=True,
-        start_new_session=True,
-    )
-    try:
-        deadline = time.monotonic() + 240
-        while not (run / "metrics.csv").exists():  # the step-0 evaluation is done
-            assert proc.poll() is None and time.monotonic() < deadline, "training never started"
-            time.sleep(0.5)
-        time.sleep(8)  # some training steps
-        os.killpg(proc.pid, signum) if to_group else proc.send_signal(signum)
-        _, err = proc.communicate(timeout=120)
-    finally:
-        if proc.poll() is None:
-            os.killpg(proc.pid, signal.SIGKILL)
-            proc.wait()
-    assert proc.returncode == 128 + signum, err[-2000:]
+    code, err = signal_once_training(args, run / "metrics.csv", signum, to_group)
+    assert code == 128 + signum, err[-2000:]
     last = err.strip().splitlines()[-1]
     stopped_at = _checkpoint_step(run)
     assert stopped_at > 0 and last.startswith("lgrl train: error: stopped by ")
