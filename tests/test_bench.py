@@ -180,6 +180,45 @@ def test_a_refusal_names_only_the_learner_settings_that_differ(tmp_path: Path) -
     assert "rlpd_utd 4.0 there, 8.0 now" in message and "batch_size" not in message
 
 
+def test_a_driver_waits_for_another_drivers_bench_json_instead_of_refusing_its_folder(
+    tmp_path: Path,
+) -> None:
+    """Two drivers started together on one new folder: the second sees the first's half-written
+    bench.json (a temporary file) under its lock, waits, and goes on with the settings."""
+    import threading
+
+    from lgrl.bench.claim import claim
+    from lgrl.bench.spec import EXPERIMENT
+
+    bench = BenchDir(tmp_path / "b")
+    spec = build_spec(tasks=[PICK], methods=["lgrl-td3"], steps=100)
+    errors: list[BaseException] = []
+
+    def second_driver() -> None:
+        try:
+            record_or_check(bench, spec)
+        except BaseException as err:  # noqa: BLE001  (the test reports it)
+            errors.append(err)
+
+    with claim(bench.settings):  # the first driver, part-way through writing bench.json
+        (bench.root / ".bench.json.tmp").write_text("{")
+        waiting = threading.Thread(target=second_driver)
+        waiting.start()
+        waiting.join(timeout=1.0)
+        assert waiting.is_alive()  # waiting for the lock, not refusing the folder
+        (bench.root / ".bench.json.tmp").unlink()
+        record = {"experiment": EXPERIMENT, "settings": spec.to_dict()}
+        bench.settings.write_text(json.dumps(record))
+    waiting.join(timeout=30)
+    assert not waiting.is_alive() and errors == []
+    stranger = tmp_path / "mine"
+    stranger.mkdir()
+    (stranger / "notes.txt").write_text("mine")
+    with pytest.raises(InvalidOptionError, match="is not a benchmark folder"):
+        record_or_check(BenchDir(stranger), spec)
+    assert sorted(p.name for p in stranger.iterdir()) == ["notes.txt"]  # no lock file left in it
+
+
 def test_other_settings_on_an_existing_benchmark_are_refused(
     tmp_path: Path, capsys: pytest.CaptureFixture[str]
 ) -> None:

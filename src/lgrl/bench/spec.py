@@ -399,19 +399,34 @@ def check_recorded(bench: BenchDir, spec: BenchSpec) -> None:
 
 def record_or_check(bench: BenchDir, spec: BenchSpec) -> None:
     """Write ``bench.json`` for a new benchmark; for an existing one, refuse other settings and
-    an existing folder that is not a benchmark (its files would be mixed into the report)."""
-    if bench.settings.exists():
-        check_recorded(bench, spec)
-        return
-    if bench.root.exists() and any(bench.root.iterdir()):
+    an existing folder that is not a benchmark (its files would be mixed into the report).
+
+    The write holds ``bench.json``'s lock: two drivers started together on one new folder (on a
+    cluster, say) must not take each other's half-written ``bench.json`` for a stranger's files.
+    A stranger's folder is refused before any lock file is put into it."""
+    from lgrl.bench.claim import claim
+
+    if not bench.settings.exists():
+        _refuse_a_strangers_folder(bench)
+    with claim(bench.settings, wait=True):
+        if bench.settings.exists():
+            check_recorded(bench, spec)
+            return
+        from lgrl import provenance
+
+        started = provenance.collect()
+        record = {"experiment": EXPERIMENT, "settings": spec.to_dict(), "started": started}
+        atomic_write_text(bench.settings, json.dumps(record, indent=2, default=str) + "\n")
+
+
+def _refuse_a_strangers_folder(bench: BenchDir) -> None:
+    """A folder with files but neither ``bench.json`` nor its lock (a benchmark being started)."""
+    lock = bench.settings.with_name(bench.settings.name + ".lock")
+    if bench.root.exists() and not lock.exists() and any(bench.root.iterdir()):
         raise InvalidOptionError(
             f"--out {bench.root} exists and is not a benchmark folder (no bench.json); "
             "choose a new or empty folder"
         )
-    from lgrl import provenance
-
-    record = {"experiment": EXPERIMENT, "settings": spec.to_dict(), "started": provenance.collect()}
-    atomic_write_text(bench.settings, json.dumps(record, indent=2, default=str) + "\n")
 
 
 def train_config(
