@@ -11,6 +11,7 @@ import os
 from pathlib import Path
 
 from lgrl.errors import InvalidOptionError
+from lgrl.fileio import file_in_the_way
 
 
 def cache_root() -> Path:
@@ -22,15 +23,6 @@ def cache_root() -> Path:
 def cache_dir(kind: str) -> Path:
     """The folder of one cache (``llm``, ``tasks``) under :func:`cache_root`."""
     return cache_root() / kind
-
-
-def file_in_the_way(folder: Path) -> Path | None:
-    """The file that stops ``folder`` from being a folder: itself, or the first existing path
-    above it, when that is a file; None when the folder exists or can be made."""
-    for path in (folder, *folder.parents):
-        if path.exists():
-            return None if path.is_dir() else path
-    return None
 
 
 def check_cache_folder(folder: Path) -> Path:

@@ -1,6 +1,7 @@
 """Atomic file writes: readers (and a crash mid-write) see the old file or the new one, never half.
 
 Run directories hold checkpoints, metrics and results that a killed run must not corrupt.
+Also where a write cannot happen at all (:func:`file_in_the_way`), checked before any work.
 """
 
 from __future__ import annotations
@@ -27,6 +28,15 @@ def atomic_write_bytes(path: str | os.PathLike[str], data: bytes) -> Path:
         Path(tmp).unlink(missing_ok=True)
         raise
     return target
+
+
+def file_in_the_way(folder: Path) -> Path | None:
+    """The file that stops ``folder`` from being a folder: itself, or the first existing path
+    above it, when that is a file; None when the folder exists or can be made."""
+    for path in (folder, *folder.parents):
+        if path.exists():
+            return None if path.is_dir() else path
+    return None
 
 
 def atomic_write_text(path: str | os.PathLike[str], text: str) -> Path:

@@ -12,8 +12,8 @@ import argparse
 from collections.abc import Callable
 from pathlib import Path
 
-from lgrl.caches import file_in_the_way
 from lgrl.errors import InvalidOptionError
+from lgrl.fileio import file_in_the_way
 
 #: numpy's and ManiSkill's seeds are unsigned 32-bit integers.
 MAX_SEED = 2**32 - 1
