@@ -2,11 +2,11 @@
 torch, ManiSkill or any task module when nothing they are defined in has changed.
 
 Listing a task needs its adapter, and a task module defines its ManiSkill env class next to it, so
-a cold listing imports the simulator (seconds). The listing is stored as JSON under
-``tasks`` under lgrl's cache root (:mod:`lgrl.caches`; default ``~/.cache/lgrl/tasks``), keyed by a fingerprint of everything
-it depends on: the Python interpreter, every source and data file of the lgrl package (size and
-modification time), the ``lgrl.tasks`` entry points with their modules' files, and the
-``--task-module`` sources. A change to any of them misses the cache and rebuilds it.
+a cold listing imports the simulator (seconds). The listing is stored as JSON in ``tasks`` under
+lgrl's cache root (:mod:`lgrl.caches`; default ``~/.cache/lgrl/tasks``), keyed by a fingerprint
+of everything it depends on: the Python interpreter, every source and data file of the lgrl
+package (size and modification time), the ``lgrl.tasks`` entry points with their modules' files,
+and the ``--task-module`` sources. A change to any of them misses the cache and rebuilds it.
 """
 
 from __future__ import annotations
