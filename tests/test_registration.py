@@ -56,6 +56,19 @@ def test_a_user_file_reusing_a_builtin_name_is_refused_in_one_line(
     assert "mine.py" in lines[0] and "replace=True" in lines[0]
 
 
+def test_a_file_that_registers_only_a_primitive_is_a_task_module_too(tmp_path: Path) -> None:
+    path = tmp_path / "grab.py"
+    path.write_text(PRIMITIVE_FILE.replace('name = "pick"', 'name = "lgrl_test_grab"'))
+    proc = subprocess.run(
+        [sys.executable, "-m", "lgrl.cli.main", "tasks", "--task-module", str(path)],
+        capture_output=True,
+        text=True,
+        timeout=300,
+    )
+    assert proc.returncode == 0, proc.stderr
+    assert "PickCube-v1" in proc.stdout
+
+
 def test_the_same_class_again_is_no_replacement_and_replace_true_is_on_purpose() -> None:
     assert register_adapter(PickCubeAdapter) is PickCubeAdapter  # a worker importing it again
     assert register_primitive(Pick) is Pick

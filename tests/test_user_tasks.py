@@ -192,6 +192,11 @@ def test_a_task_module_name_is_imported_and_passed_on_to_workers(
     assert main(["tasks", "--task-module", "lgrl_test_no_such_module"]) == 2
     line = one_error_line(capsys)
     assert "task module 'lgrl_test_no_such_module' cannot be imported: No module named" in line
+    (tmp_path / "lgrl_test_empty_module.py").write_text("VALUE = 1\n")
+    assert main(["tasks", "--task-module", "lgrl_test_empty_module"]) == 2
+    line = one_error_line(capsys)
+    assert "task module 'lgrl_test_empty_module' registers no task and no primitive" in line
+    assert "lgrl_test_empty_module" not in registry.task_module_sources()
 
 
 @pytest.mark.parametrize(
@@ -204,8 +209,13 @@ def test_a_task_module_name_is_imported_and_passed_on_to_workers(
             "RuntimeError: broken at the end",
         ),
         ("import sys\nsys.exit(0)\n", "failed to import: SystemExit: 0"),
+        (
+            TASK_FILE.replace(TASK_ID, BROKEN_ID).replace("@register_adapter\n", ""),
+            "registers no task and no primitive: decorate its TaskAdapter subclass with "
+            "@register_adapter",
+        ),
     ],
-    ids=["missing", "import-error", "fails-after-registering", "exits"],
+    ids=["missing", "import-error", "fails-after-registering", "exits", "registers-nothing"],
 )
 def test_a_bad_task_file_fails_with_one_line_and_registers_nothing(
     tmp_path: Path,

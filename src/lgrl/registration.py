@@ -3,13 +3,22 @@
 A name registered again by the same class (a task module imported once more, as every CPU worker
 does) is a no-op; by another class it is refused with one line naming both places, unless the
 caller says ``replace=True`` on purpose.
+
+Registrations made while a task module is imported are recorded (:func:`recording_registrations`),
+so a module that registers nothing (a typo in a decorator, the wrong file) is refused instead of
+being loaded without effect.
 """
 
 from __future__ import annotations
 
 import inspect
+from collections.abc import Iterator
+from contextlib import contextmanager
 
 from lgrl.errors import LgrlError
+
+#: One list per open :func:`recording_registrations`, innermost last.
+_RECORDERS: list[list[str]] = []
 
 
 class DuplicateRegistrationError(LgrlError, ValueError):
@@ -43,3 +52,21 @@ def check_new(kind: str, name: str, existing: type | None, new: type, replace: b
         f"{kind} {name!r} is already registered by {where(existing)}; {where(new)} registers it "
         f"again: rename one (or pass replace=True to replace it on purpose)"
     )
+
+
+def record(kind: str, name: str) -> None:
+    """Note a registration for every open :func:`recording_registrations` (a registry calls it
+    for each user registration; built-ins loaded on first use are not the user's and skip it)."""
+    for names in _RECORDERS:
+        names.append(f"{kind} {name}")
+
+
+@contextmanager
+def recording_registrations() -> Iterator[list[str]]:
+    """The registrations (``"task PickCube-v1"``, ``"primitive pick"``) made inside the block."""
+    names: list[str] = []
+    _RECORDERS.append(names)
+    try:
+        yield names
+    finally:
+        _RECORDERS.remove(names)

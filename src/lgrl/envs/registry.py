@@ -26,7 +26,7 @@ from pathlib import Path
 from typing import TYPE_CHECKING
 
 from lgrl.errors import LgrlError, UnknownTaskError
-from lgrl.registration import check_new
+from lgrl.registration import check_new, record, recording_registrations
 
 if TYPE_CHECKING:
     from lgrl.envs.adapters.base import TaskAdapter
@@ -58,6 +58,7 @@ def register_adapter(cls: type[TaskAdapter], *, replace: bool = False) -> type[T
     if cls.task_id not in _ADAPTERS:
         _TASK_IDS.append(cls.task_id)
     _ADAPTERS[cls.task_id] = cls
+    record("task", cls.task_id)
     return cls
 
 
@@ -106,7 +107,10 @@ def load_task_module(source: str) -> None:
 
     A file is imported under a name derived from its absolute path, so loading it twice (the CLI,
     then a worker) runs it once per process. A module that fails to import registers nothing:
-    the tasks it registered before failing are removed again.
+    the tasks it registered before failing are removed again. A module that imports cleanly but
+    registers no task and no primitive is refused too: it would be loaded for nothing (a missing
+    decorator, the wrong file), and the user would only learn of it from an unknown-task error.
+    A module name imported before (by an entry point, say) made its registrations then.
     """
     _discover()
     path = Path(source)
@@ -115,7 +119,8 @@ def load_task_module(source: str) -> None:
         return
     if source in _TASK_SOURCES:
         return
-    with _registrations_undone_on_error():
+    imported_before = source in sys.modules
+    with _registrations_undone_on_error(), recording_registrations() as made:
         try:
             importlib.import_module(source)
         except ImportError as err:
@@ -127,6 +132,8 @@ def load_task_module(source: str) -> None:
             raise TaskModuleError(
                 f"task module {source!r} failed to import: {type(err).__name__}: {err}"
             ) from err
+    if not made and not imported_before:
+        raise _registers_nothing(repr(source))
     _TASK_SOURCES.append(source)
 
 
@@ -145,7 +152,7 @@ def _load_task_file(source: str, path: Path) -> None:
         raise TaskModuleError(f"task module {source} cannot be imported as Python")
     module = importlib.util.module_from_spec(spec)
     sys.modules[name] = module
-    with _registrations_undone_on_error():
+    with _registrations_undone_on_error(), recording_registrations() as made:
         try:
             spec.loader.exec_module(module)
         except (Exception, SystemExit) as err:  # a module calling sys.exit() is a failure too
@@ -153,7 +160,18 @@ def _load_task_file(source: str, path: Path) -> None:
             raise TaskModuleError(
                 f"task module {source} failed to import: {type(err).__name__}: {err}"
             ) from err
+    if not made:
+        del sys.modules[name]
+        raise _registers_nothing(source)
     _TASK_SOURCES.append(resolved)
+
+
+def _registers_nothing(source: str) -> TaskModuleError:
+    return TaskModuleError(
+        f"task module {source} registers no task and no primitive: decorate its TaskAdapter "
+        "subclass with @register_adapter (lgrl.envs.registry) or its Primitive subclass with "
+        "@register_primitive (lgrl.primitives.registry); see docs/adding-a-task.md"
+    )
 
 
 @contextmanager

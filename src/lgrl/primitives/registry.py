@@ -17,7 +17,7 @@ from pydantic import Field, TypeAdapter
 from lgrl.errors import LgrlError
 from lgrl.planning.schemas import PlanStep, PrimitiveCall
 from lgrl.primitives.base import Primitive
-from lgrl.registration import check_new
+from lgrl.registration import check_new, record
 
 _PRIMITIVES: dict[str, Primitive[Any, Any, Any]] = {}
 _BUILTINS_LOADED = False
@@ -35,8 +35,9 @@ def _load_builtins() -> None:
         from lgrl.primitives.pick import Pick
         from lgrl.primitives.transport import Transport
 
-        for builtin in (Pick, Transport):
-            register_primitive(builtin)
+        for builtin in (Pick, Transport):  # the first entries: no name to clash with, not recorded
+            _PRIMITIVES[builtin.name] = builtin()
+        _adapters.cache_clear()
 
 
 def register_primitive(
@@ -50,6 +51,7 @@ def register_primitive(
     check_new("primitive", cls.name, type(existing) if existing else None, cls, replace)
     _PRIMITIVES[cls.name] = cls()
     _adapters.cache_clear()
+    record("primitive", cls.name)
     return cls
 
 
