@@ -230,6 +230,35 @@ def plot_run(
     )
 
 
+@dataclass
+class _Progress:
+    """What the training loop carries from one step to the next."""
+
+    perceived: Perceived
+    credit: float = 0.0
+    code_steps: int = 0
+    code_errors: int = 0
+    episode_return: float = 0.0
+    #: Training episodes finished since the last evaluation: (return, success).
+    finished: list[tuple[float, bool]] = field(default_factory=list)
+
+    def since_last_eval(self) -> dict[str, float]:
+        """The training episodes' figures for an evaluation row (then forgotten), and the code
+        policy's counts so far. The paper's Table II reports the training return (exploration
+        included)."""
+        returns = [r for r, _ in self.finished]
+        successes = [ok for _, ok in self.finished]
+        row = {
+            "train_return": float(np.mean(returns)) if returns else 0.0,
+            "train_success": float(np.mean(successes)) if successes else 0.0,
+            "train_episodes": len(self.finished),
+            "code_steps": self.code_steps,
+            "code_errors": self.code_errors,
+        }
+        self.finished = []
+        return row
+
+
 class ExplorllmTrainer:
     """One run; see the module docstring."""
 
@@ -313,10 +342,7 @@ class ExplorllmTrainer:
     def train(self) -> dict[str, Any]:
         cfg = self.cfg
         obs, _ = self.env.reset(seed=cfg.seed)
-        perceived = self.builder.perceive(obs)
-        credit, code_steps, code_errors, episode_return = 0.0, 0, 0, 0.0
-        #: Training episodes finished since the last evaluation: (return, success).
-        finished: list[tuple[float, bool]] = []
+        progress = _Progress(self.builder.perceive(obs))
         started, first_step = time.perf_counter(), self.step
         bar = tqdm(total=cfg.total_steps, initial=self.step, desc=f"{cfg.task} ExploRLLM")
         if self.step == 0:
@@ -327,58 +353,51 @@ class ExplorllmTrainer:
                     bar.close()
                     self._checkpoint()
                     raise RunStopped(stop.signum, self.step, self.run.root)
-                explore = self.step >= cfg.warmup_steps and self.rng.random() < cfg.epsilon
-                discrete, residual = self.agent.act(perceived.flat)
-                if explore:
-                    step = self.code.act(perceived)
-                    ok = ~step.errors
-                    discrete = torch.where(ok, step.discrete, discrete)
-                    residual = torch.where(ok[:, None], step.residual, residual)
-                    code_steps += 1
-                    code_errors += int(step.errors.sum())
-                action = self.builder.to_env_action(perceived, discrete, residual)
-                obs, reward, terminated, truncated, info = self.env.step(action)
-                next_perceived = self.builder.perceive(obs)
-                self.agent.observe(
-                    perceived.flat, discrete, residual, reward.float().cpu(),
-                    next_perceived.flat, terminated.bool().cpu(),
-                )  # fmt: skip
-                episode_return += float(reward.sum())
-                if bool(terminated.any() | truncated.any()):
-                    finished.append((episode_return, bool(info["success"].any())))
-                    obs, _ = self.env.reset()
-                    next_perceived = self.builder.perceive(obs)
-                    episode_return = 0.0
-                perceived = next_perceived
-                self.step += 1
+                metrics = self._step(progress)
                 bar.update(1)
-                metrics: dict[str, float] = {}
-                # The update-to-data accounting of every off-policy learner (lgrl.rl.off_policy).
-                credit = earn_credit(credit, 1, cfg.updates_per_step, self.agent.ready_to_update())
-                due, credit = spend_credit(credit)
-                for _ in range(due):
-                    metrics = self.agent.update()
                 if self.step % cfg.eval_every == 0 or self.step == cfg.total_steps:
-                    extra = {
-                        # The paper's Table II reports the training return (exploration included).
-                        "train_return": float(np.mean([r for r, _ in finished]))
-                        if finished
-                        else 0.0,
-                        "train_success": float(np.mean([ok for _, ok in finished]))
-                        if finished
-                        else 0.0,
-                        "train_episodes": len(finished),
-                        "code_steps": code_steps,
-                        "code_errors": code_errors,
-                        "steps_per_s": (self.step - first_step)
-                        / max(time.perf_counter() - started, 1e-9),
-                        **metrics,
-                    }
-                    finished = []
+                    rate = (self.step - first_step) / max(time.perf_counter() - started, 1e-9)
+                    extra = {**progress.since_last_eval(), "steps_per_s": rate, **metrics}
                     result = self._log_eval(extra)
                     bar.set_postfix(eval=f"{result.success_rate:.2f}")
         bar.close()
         return self._finish()
+
+    def _step(self, progress: _Progress) -> dict[str, float]:
+        """One primitive (the code policy's with probability epsilon after the warm-up), stored,
+        then the updates it earns; returns the last update's losses (empty if none ran)."""
+        cfg, perceived = self.cfg, progress.perceived
+        explore = self.step >= cfg.warmup_steps and self.rng.random() < cfg.epsilon
+        discrete, residual = self.agent.act(perceived.flat)
+        if explore:
+            step = self.code.act(perceived)
+            ok = ~step.errors
+            discrete = torch.where(ok, step.discrete, discrete)
+            residual = torch.where(ok[:, None], step.residual, residual)
+            progress.code_steps += 1
+            progress.code_errors += int(step.errors.sum())
+        action = self.builder.to_env_action(perceived, discrete, residual)
+        obs, reward, terminated, truncated, info = self.env.step(action)
+        next_perceived = self.builder.perceive(obs)
+        self.agent.observe(
+            perceived.flat, discrete, residual, reward.float().cpu(),
+            next_perceived.flat, terminated.bool().cpu(),
+        )  # fmt: skip
+        progress.episode_return += float(reward.sum())
+        if bool(terminated.any() | truncated.any()):
+            progress.finished.append((progress.episode_return, bool(info["success"].any())))
+            obs, _ = self.env.reset()
+            next_perceived = self.builder.perceive(obs)
+            progress.episode_return = 0.0
+        progress.perceived = next_perceived
+        self.step += 1
+        metrics: dict[str, float] = {}
+        # The update-to-data accounting of every off-policy learner (lgrl.rl.off_policy).
+        credit = earn_credit(progress.credit, 1, cfg.updates_per_step, self.agent.ready_to_update())
+        due, progress.credit = spend_credit(credit)
+        for _ in range(due):
+            metrics = self.agent.update()
+        return metrics
 
     def _log_eval(self, extra: dict[str, float] | None = None) -> EvalResult:
         result = self.evaluate()
