@@ -3,12 +3,17 @@ naming the option, exit 2, nothing trained or written (``lgrl.cli._args``)."""
 
 from __future__ import annotations
 
+import dataclasses
 import json
 from pathlib import Path
 
 import pytest
 
 from lgrl.cli.main import main
+from lgrl.errors import InvalidOptionError
+from lgrl.train.bounds import LEAST_COUNTS
+from lgrl.train.config import TrainConfig
+from lgrl.train.trainer import validate
 
 
 def one_line(capsys: pytest.CaptureFixture[str], command: str) -> str:
@@ -54,6 +59,21 @@ def test_numbers_out_of_range_are_refused_before_any_work(
     assert main(argv) == 2
     message = one_line(capsys, argv[0])
     assert flag in message and "give" in message
+
+
+@pytest.mark.parametrize("field", sorted(LEAST_COUNTS))
+def test_the_cli_and_the_library_refuse_the_same_counts(
+    field: str, capsys: pytest.CaptureFixture[str]
+) -> None:
+    least = LEAST_COUNTS[field]
+    option = "--steps" if field == "total_steps" else "--" + field.replace("_", "-")
+    assert main(["train", "PickCube-v1", "--dry-run", option, str(least - 1)]) == 2
+    assert f"{option}: {least - 1} is below {least}" in one_line(capsys, "train")
+    assert main(["train", "PickCube-v1", "--dry-run", option, str(least)]) == 0
+    capsys.readouterr()
+    validate(dataclasses.replace(TrainConfig(), **{field: least}))
+    with pytest.raises(InvalidOptionError, match=f"must be >= {least}, got {least - 1}"):
+        validate(dataclasses.replace(TrainConfig(), **{field: least - 1}))
 
 
 def test_a_usage_error_is_one_line_that_points_to_help(capsys: pytest.CaptureFixture[str]) -> None:

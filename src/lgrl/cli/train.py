@@ -5,20 +5,28 @@ from __future__ import annotations
 
 import argparse
 import json
+from collections.abc import Callable
 from pathlib import Path
 from typing import TYPE_CHECKING, Literal, cast
 
 from lgrl.algorithms import ALGORITHMS
 from lgrl.cli import _explorllm
-from lgrl.cli._args import non_negative_int, output_dir, positive_float, positive_int, seed
+from lgrl.cli._args import at_least, non_negative_int, output_dir, positive_float, seed
 from lgrl.cli._dry_run import print_config
 from lgrl.cli._explorllm import add_train_options
 from lgrl.cli.plan import add_llm_options, add_plan_set_option
 from lgrl.planning.plan_sets import DEFAULT_PLAN_SET
+from lgrl.train.bounds import LEAST_COUNTS
 from lgrl.train.methods import METHODS
 
 if TYPE_CHECKING:
     from lgrl.train.config import TrainConfig
+
+
+def count(field: str) -> Callable[[str], int]:
+    """The argparse type of the option that sets ``TrainConfig.<field>``: its least value is the
+    library's (:data:`LEAST_COUNTS`)."""
+    return at_least(LEAST_COUNTS[field])
 
 
 def register(
@@ -52,19 +60,22 @@ def register(
     )
     p.add_argument(
         "--steps",
-        type=positive_int,
+        type=count("total_steps"),
         default=None,
         help="env steps to train (default: 15000; with --resume: the run's own, or a new total); "
         "explorllm too: total RL steps, warm-up included (default 45000: 20000 + 25000)",
     )
     p.add_argument("--seed", type=seed, default=0)
     p.add_argument(
-        "--num-envs", type=positive_int, default=2, help="parallel envs (CPU: worker processes)"
+        "--num-envs",
+        type=count("num_envs"),
+        default=2,
+        help="parallel envs (CPU: worker processes)",
     )
     p.add_argument("--backend", choices=("cpu", "gpu"), default="cpu")
     p.add_argument(
         "--episode-steps",
-        type=positive_int,
+        type=count("episode_steps"),
         default=None,
         help="default: the task profile's length",
     )
@@ -72,10 +83,10 @@ def register(
         "--plan", default=None, help="plan JSON (default: the task's plan in --plan-set)"
     )
     add_plan_set_option(p)
-    p.add_argument("--eval-every", type=positive_int, default=2_500)
-    p.add_argument("--eval-episodes", type=positive_int, default=20)
-    p.add_argument("--final-eval-episodes", type=positive_int, default=50)
-    p.add_argument("--checkpoint-every", type=positive_int, default=2_500)
+    p.add_argument("--eval-every", type=count("eval_every"), default=2_500)
+    p.add_argument("--eval-episodes", type=count("eval_episodes"), default=20)
+    p.add_argument("--final-eval-episodes", type=count("final_eval_episodes"), default=50)
+    p.add_argument("--checkpoint-every", type=count("checkpoint_every"), default=2_500)
     p.add_argument(
         "--learning-starts",
         type=non_negative_int,
@@ -107,7 +118,7 @@ def register(
         help="normalise observations by running mean/std (default: the learner's own, PPO on)",
     )
     p.add_argument("--save-buffer", action="store_true", help="checkpoint the replay buffer too")
-    p.add_argument("--video-episodes", type=non_negative_int, default=1)
+    p.add_argument("--video-episodes", type=count("video_episodes"), default=1)
     p.add_argument(
         "--out",
         type=output_dir,

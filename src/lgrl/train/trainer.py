@@ -44,6 +44,7 @@ from lgrl.rl.seeding import (
     seed_everything,
 )
 from lgrl.selector import AffordanceSelector
+from lgrl.train.bounds import LEAST_COUNTS
 from lgrl.train.config import TrainConfig
 from lgrl.train.evaluate import evaluate, make_eval_env
 from lgrl.train.methods import RunContext, get_method
@@ -54,15 +55,15 @@ from lgrl.train.stopping import RunStopped, StopRequest, stop_requests
 
 def validate(config: TrainConfig) -> None:
     """Refuse a config no run could train, for callers of the library: the CLI refuses the same
-    counts earlier, where argparse reads them (:mod:`lgrl.cli._args`), naming the option."""
+    counts earlier, where argparse reads them, naming the option (both read
+    :data:`lgrl.train.bounds.LEAST_COUNTS`)."""
     get_adapter(config.task)
     get_algorithm(config.algo)
     get_method(config.method).check_inputs(config.demos, config.reward_file)
-    for name in ("total_steps", "num_envs", "eval_every", "eval_episodes", "checkpoint_every"):
-        if getattr(config, name) < 1:
-            raise InvalidOptionError(
-                f"{name.replace('_', '-')} must be >= 1, got {getattr(config, name)}"
-            )
+    for name, least in LEAST_COUNTS.items():
+        value = getattr(config, name)
+        if value is not None and value < least:  # None: the default (episode_steps)
+            raise InvalidOptionError(f"{name.replace('_', '-')} must be >= {least}, got {value}")
 
 
 def check_run_files(config: TrainConfig) -> None:
