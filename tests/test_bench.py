@@ -6,6 +6,7 @@ from __future__ import annotations
 import csv
 import dataclasses
 import json
+import signal
 from pathlib import Path
 
 import pytest
@@ -30,6 +31,7 @@ from lgrl.errors import InvalidOptionError
 from lgrl.train.config import TrainConfig
 from lgrl.train.methods import RLPD_UTD
 from lgrl.train.rundir import RunDir
+from lgrl.train.stopping import RunStopped
 
 PICK, STACK = "PickCube-v1", "StackCube-v1"
 
@@ -541,6 +543,24 @@ def test_a_run_claimed_by_another_process_is_left_to_it(
     # Released (its process ended without finishing it): the next run of the command takes it.
     assert main(argv) == 0
     assert trained == ["td3-sparse", "lgrl-td3"]
+
+
+def test_a_run_stopped_by_a_signal_says_to_run_the_bench_again(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch, capsys: pytest.CaptureFixture[str]
+) -> None:
+    """Not ``--resume``: a benchmark resumes its unfinished runs itself."""
+    bench = BenchDir(tmp_path / "bench")
+    argv = ["bench", "sample-efficiency", "--tasks", PICK, "--methods", "lgrl-td3"]
+    argv += ["--steps", "100", "--out", str(bench.root)]
+
+    def train_run(config: TrainConfig, run_dir: RunDir, resume: bool) -> None:
+        raise RunStopped(signal.SIGTERM, 42, run_dir.root)
+
+    monkeypatch.setattr(runner, "train_run", train_run)
+    assert main(argv) == 128 + signal.SIGTERM
+    last = capsys.readouterr().err.strip().splitlines()[-1]
+    assert last.startswith("lgrl bench: error: stopped by SIGTERM at env step 42")
+    assert last.endswith("run the same lgrl bench command again; it resumes this run from there")
 
 
 # ---------------------------------------------------------------- one real tiny bench

@@ -106,6 +106,7 @@ def test_a_stop_signal_checkpoints_at_the_step_reached_and_the_resume_goes_on_fr
     stopped_at = _checkpoint_step(run)
     assert stopped_at > 0 and last.startswith("lgrl train: error: stopped by ")
     assert f"{signum.name} at env step {stopped_at}, its checkpoint written" in last
+    assert last.endswith("go on with the same command and --resume")
     assert not (run / "result.json").exists()
     resumed = run_lgrl(
         "train", "PickCube-v1", "--out", str(run), "--resume", "--steps", str(stopped_at + 40),

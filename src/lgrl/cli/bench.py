@@ -179,6 +179,7 @@ def run_sample_efficiency(args: argparse.Namespace) -> int:
         load_recorded,
         record_or_check,
     )
+    from lgrl.train.stopping import RunStopped
 
     bench = BenchDir(args.out)
     spec: BenchSpec
@@ -214,14 +215,19 @@ def run_sample_efficiency(args: argparse.Namespace) -> int:
             str(Path(m).resolve()) if m.endswith(".py") else m for m in args.task_module
         ]
         rows = Path(args.record) if args.record else None
-        counts = run_bench(
-            spec,
-            bench,
-            task_modules,
-            after_run=lambda: write_report(spec, bench, rows),
-            executor=executor,
-            learner_threads=args.learner_threads,
-        )
+        try:
+            counts = run_bench(
+                spec,
+                bench,
+                task_modules,
+                after_run=lambda: write_report(spec, bench, rows),
+                executor=executor,
+                learner_threads=args.learner_threads,
+            )
+        except RunStopped as stopped:  # a benchmark resumes its unfinished runs itself
+            raise stopped.going_on_with(
+                "run the same lgrl bench command again; it resumes this run from there"
+            ) from None
         print(
             f"{sum(counts.values())} runs: {counts['done']} already finished, "
             f"{counts['resume']} resumed, {counts['start']} started"

@@ -20,6 +20,7 @@ from types import FrameType
 from lgrl.errors import LgrlError
 
 STOP_SIGNALS = (signal.SIGINT, signal.SIGTERM)
+RESUME_WITH_TRAIN = "go on with the same command and --resume"
 
 
 @dataclass
@@ -31,15 +32,22 @@ class StopRequest:
 
 class RunStopped(LgrlError):
     """The run stopped on a signal after writing its checkpoint; the exit status is the shell's
-    128 + the signal number (130 for Ctrl-C, 143 for SIGTERM)."""
+    128 + the signal number (130 for Ctrl-C, 143 for SIGTERM). ``go_on`` says how to continue:
+    ``lgrl train``'s way by default; a command that resumes its runs itself (``lgrl bench``)
+    says its own with :meth:`going_on_with`."""
 
-    def __init__(self, signum: int, step: int, run_dir: Path):
-        name = signal.Signals(signum).name
+    def __init__(
+        self, signum: int, step: int, run_dir: Path, go_on: str = RESUME_WITH_TRAIN
+    ) -> None:
+        self.signum, self.step, self.run_dir = signum, step, run_dir
         super().__init__(
-            f"stopped by {name} at env step {step}, its checkpoint written in {run_dir}: "
-            "go on with the same command and --resume (a benchmark: the same command again)"
+            f"stopped by {signal.Signals(signum).name} at env step {step}, its checkpoint "
+            f"written in {run_dir}: {go_on}"
         )
         self.exit_code = 128 + signum
+
+    def going_on_with(self, go_on: str) -> RunStopped:
+        return RunStopped(self.signum, self.step, self.run_dir, go_on)
 
 
 @contextmanager
