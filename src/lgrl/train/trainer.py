@@ -49,7 +49,7 @@ from lgrl.train.config import TrainConfig
 from lgrl.train.evaluate import evaluate, make_eval_env
 from lgrl.train.methods import RunContext, get_method
 from lgrl.train.rundir import ResumePoint, RunDir
-from lgrl.train.scalars import log_eval_row
+from lgrl.train.scalars import log_eval_row, log_train_metrics
 from lgrl.train.stopping import RunStopped, StopRequest, stop_requests
 
 
@@ -280,8 +280,7 @@ class Trainer:
             progress.step += env.num_envs
             bar.update(env.num_envs)
             if progress.step % 500 < env.num_envs:
-                for key, value in train_metrics.items():
-                    writer.add_scalar(f"train/{key}", value, progress.step)
+                log_train_metrics(writer, train_metrics, progress.step)
                 writer.add_scalar("train/success", _mean(recent), progress.step)
         bar.close()
         self._checkpoint(agent, selector, progress)
