@@ -76,6 +76,33 @@ def test_the_cli_and_the_library_refuse_the_same_counts(
         validate(dataclasses.replace(TrainConfig(), **{field: least - 1}))
 
 
+@pytest.mark.parametrize(
+    ("instruction", "words"),
+    [("a" * 301, "is 301 characters long; a plan's instruction holds at most 300"),
+     ("pick\nlgrl plan: ok", "contains the control character '\\n'")],
+)  # fmt: skip
+def test_an_instruction_no_plan_could_hold_is_refused_before_any_llm_call(
+    instruction: str, words: str, capsys: pytest.CaptureFixture[str]
+) -> None:
+    argv = ["plan", "PickCube-v1", "--llm", "openai", "--base-url", "http://127.0.0.1:9/v1"]
+    assert main([*argv, "--instruction", instruction]) == 2
+    assert words in one_line(capsys, "plan")
+
+
+def test_reward_and_plan_files_are_read_no_further_than_their_limit(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    """A device such as /dev/zero never ends; a file that long is refused at its limit."""
+    huge = tmp_path / "huge.py"
+    huge.write_text("#" * 100_001)
+    assert main(["reward", "check", "PickCube-v1", str(huge)]) == 2
+    assert "is longer than 100000 characters, the limit for reward code" in one_line(
+        capsys, "reward"
+    )
+    assert main(["plan", "PickCube-v1", "--plan", "/dev/zero"]) == 2
+    assert "plan file /dev/zero is longer than 1000000 characters" in one_line(capsys, "plan")
+
+
 def test_a_usage_error_is_one_line_that_points_to_help(capsys: pytest.CaptureFixture[str]) -> None:
     assert main(["eval", "PickCube-v1"]) == 2
     message = one_line(capsys, "eval")

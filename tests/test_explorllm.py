@@ -185,6 +185,9 @@ def test_shipped_code_policy_picks_the_commanded_letter_on_its_material() -> Non
     [
         ("def choose_action(state):\n    return 0, 7\n", "out of range"),
         ("def choose_action(state):\n    return 'pick'\n", "not (primitive, index)"),
+        ("def choose_action(state):\n    return 0, float('inf')\n", "give two whole numbers"),
+        ("def choose_action(state):\n    return 0.5, 0.5\n", "give two whole numbers"),
+        ("def choose_action(state):\n    return True, '0'\n", "give two whole numbers"),
         ("def choose_action(state):\n    while True:\n        pass\n", "CPU"),
     ],
 )
@@ -195,6 +198,34 @@ def test_bad_code_answers_are_errors_not_actions(high: str, fragment: str) -> No
         step = policy.act(_perceived())
         assert bool(step.errors.all())
         assert fragment in policy.failures[-1]
+
+
+@pytest.mark.parametrize(
+    "heat, fragment",
+    [
+        ("np.full(crop.shape[1:], np.nan)", "NaN or infinite values"),
+        ("-np.ones(crop.shape[1:])", "negative values"),
+        ("np.ones((3, 3))", "returned shape (3, 3), not ("),
+        ("np.zeros(crop.shape[1:])", "all-zero"),
+        ("'hot'", "not numbers"),
+    ],
+)
+def test_bad_heat_maps_are_errors_not_actions(heat: str, fragment: str) -> None:
+    low = f"import numpy as np\n\ndef affordance(crop, primitive):\n    return {heat}\n"
+    with CodePolicy(shipped_source(SHIPPED_HIGH_LEVEL), low, 3, 0.06) as policy:
+        step = policy.act(_perceived())
+        assert bool(step.errors.all())
+        assert fragment in policy.failures[-1]
+
+
+def test_a_heat_map_of_huge_finite_values_is_a_distribution_like_any_other() -> None:
+    """Their sum overflows to inf; scaled to a maximum of 1 first, they are uniform weights."""
+    low = "import numpy as np\n\ndef affordance(crop, primitive):\n"
+    low += "    return np.full(crop.shape[1:], 1e308)\n"
+    with CodePolicy(shipped_source(SHIPPED_HIGH_LEVEL), low, 3, 0.06) as policy:
+        step = policy.act(_perceived())
+        assert not bool(step.errors.any()), policy.failures
+        assert bool(step.residual.abs().le(1.0).all())
 
 
 def test_refused_code_fails_with_one_line_and_scores_minus_infinity() -> None:

@@ -2,7 +2,10 @@
 
 from __future__ import annotations
 
+import json
 import logging
+import socket
+import threading
 import time
 
 import pytest
@@ -18,7 +21,7 @@ from lgrl.llm import (
     api_key_from_env,
 )
 from lgrl.llm.server import free_port
-from llm_server import FakeLLMServer, Reply
+from llm_server import FakeLLMServer, Reply, completion
 
 KEY = "sk-test-secret-0123456789"
 FAST = RetryPolicy(max_retries=2, backoff_s=0.01, max_backoff_s=0.05)
@@ -69,6 +72,53 @@ def test_timeouts_until_retries_run_out():
         ):
             client.complete(REQUEST)
     assert server.count == 2
+
+
+def test_a_reply_that_trickles_in_is_cut_off_at_the_timeout():
+    """A byte a second never trips httpx's per-read timeout; the whole request is bounded."""
+    body = json.dumps(completion("late" + " " * 200)).encode()
+    listener = socket.create_server(("127.0.0.1", 0))
+
+    def serve() -> None:
+        conn, _ = listener.accept()
+        with conn:
+            conn.recv(65536)
+            head = f"HTTP/1.1 200 OK\r\nContent-Type: application/json\r\nContent-Length: {len(body)}\r\n\r\n"
+            conn.sendall(head.encode())
+            for byte in body:
+                try:
+                    conn.sendall(bytes([byte]))
+                except OSError:
+                    return
+                time.sleep(0.2)
+
+    threading.Thread(target=serve, daemon=True).start()
+    client = OpenAIChatBackend(
+        api_key=KEY,
+        base_url=f"http://127.0.0.1:{listener.getsockname()[1]}/v1",
+        timeout_s=1.0,
+        retry=RetryPolicy(0, 0.01, 0.01),
+    )
+    start = time.monotonic()
+    with pytest.raises(LLMRetriesExhaustedError, match=r"no answer within 1 s"):
+        client.complete(REQUEST)
+    assert time.monotonic() - start < 5.0
+    listener.close()
+
+
+def test_a_short_key_is_blanked_as_a_token_not_inside_words():
+    def echo_key(request):
+        return Reply.error(
+            401, f"too many tokens; key: any, Bearer {request.headers['Authorization'][7:]}"
+        )
+
+    with FakeLLMServer(echo_key) as server:
+        client = OpenAIChatBackend(
+            api_key="any", base_url=server.base_url, timeout_s=5.0, retry=FAST
+        )
+        with pytest.raises(LLMRequestError) as info:
+            client.complete(REQUEST)
+    assert "too many tokens; key: ***, Bearer ***" in str(info.value)
 
 
 def test_500_until_retries_run_out():

@@ -57,6 +57,9 @@ def test_json_fence_is_preferred_over_other_fences():
         ("no data here", "no JSON"),
         ('{"a": 1,, }', "invalid JSON"),
         ("__import__('os').system('true')", "no JSON"),
+        ("[" * 100_000 + "]" * 100_000, "nested too deeply"),
+        ('{"a": ' + "9" * 5000 + "}", "integer longer than Python converts"),
+        ('Here: {"b": ' + "[" * 100_000 + "]" * 100_000 + "}", "nested too deeply"),
     ],
 )
 def test_replies_without_json_are_rejected_as_data(text, words):
@@ -65,6 +68,22 @@ def test_replies_without_json_are_rejected_as_data(text, words):
 
 
 # --- schemas -------------------------------------------------------------------------------------
+
+
+@pytest.mark.parametrize("text", ["Cube\nlgrl plan: ok", "Cube\x1b[31m", "Cu\x00be", "a\tb"])
+def test_names_and_descriptions_with_control_characters_are_refused(text):
+    with pytest.raises(ValidationError) as info:
+        TaskPlanAnswer.model_validate({"primitives": [{"name": "pick", "object": text}]})
+    assert "contains the control character" in describe_validation_error(info.value)
+    with pytest.raises(ValidationError):
+        ModalityAnswer.model_validate({"alternatives": [f"grasp {text}"]})
+
+
+def test_a_validation_message_escapes_the_answers_own_keys():
+    with pytest.raises(ValidationError) as info:
+        ModalityAnswer.model_validate({"alternatives": ["top"], "x\nlgrl plan: ok": 1})
+    message = describe_validation_error(info.value)
+    assert "\n" not in message and "'x\\nlgrl plan: ok': Extra inputs" in message
 
 
 def test_task_plan_answer_parses_calls():
@@ -290,6 +309,8 @@ def _shipped(task_id: str) -> dict:
             "no keypoint 'corner'",
         ),
         (json.dumps({**_shipped("PickCube-v1"), "task": "Nope-v1"}), "unknown task 'Nope-v1'"),
+        ("[" * 100_000 + "]" * 100_000, "is not usable JSON: nested too deeply"),
+        (" " * 1_000_001, "is longer than 1000000 characters: not a plan"),
     ],
 )
 def test_malformed_plan_files_fail_with_one_line(tmp_path, content, words):

@@ -51,3 +51,17 @@ def atomic_torch_save(path: str | os.PathLike[str], obj: dict[str, Any]) -> Path
     buffer = io.BytesIO()
     torch.save(obj, buffer)
     return atomic_write_bytes(path, buffer.getvalue())
+
+
+class TextTooLongError(ValueError):
+    """A text file longer than its reader takes."""
+
+
+def read_text_at_most(path: str | os.PathLike[str], limit_chars: int) -> str:
+    """The file's text, refused past ``limit_chars``: read no further than that, so a device
+    (``/dev/zero``) or a huge file named by mistake costs no memory before the refusal."""
+    with open(path, encoding="utf-8") as file:
+        text = file.read(limit_chars + 1)
+    if len(text) > limit_chars:
+        raise TextTooLongError(f"{path} is longer than {limit_chars} characters")
+    return text

@@ -97,6 +97,23 @@ def add_llm_options(p: argparse._ActionsContainer, llm_help: str) -> None:
     )
 
 
+def plan_instruction(text: str) -> str:
+    """An instruction a plan can hold: one line of plain text within a description's length,
+    refused here rather than after every LLM call has been paid for."""
+    from lgrl.planning.schemas import MAX_DESCRIPTION_CHARS, one_plain_line
+
+    stripped = non_empty(text).strip()
+    if len(stripped) > MAX_DESCRIPTION_CHARS:
+        raise argparse.ArgumentTypeError(
+            f"is {len(stripped)} characters long; a plan's instruction holds at most "
+            f"{MAX_DESCRIPTION_CHARS}"
+        )
+    try:
+        return one_plain_line(stripped)
+    except ValueError as err:
+        raise argparse.ArgumentTypeError(str(err)) from None
+
+
 def register(
     subparsers: argparse._SubParsersAction[argparse.ArgumentParser],
     common: argparse.ArgumentParser,
@@ -120,7 +137,7 @@ def register(
     )
     p.add_argument(
         "--instruction",
-        type=non_empty,
+        type=plan_instruction,
         help="instruction for the planners (default: the task's own)",
     )
     add_llm_options(

@@ -22,13 +22,16 @@ from pathlib import Path
 
 import numpy as np
 import torch
+from numpy.typing import NDArray
 from torch import Tensor
 
 from lgrl.closing import Closing
 from lgrl.errors import LgrlError
 from lgrl.explorllm.observe import Perceived
 from lgrl.explorllm.perception import pixel_to_residual
+from lgrl.fileio import TextTooLongError, read_text_at_most
 from lgrl.sandbox import SandboxedFunction, SandboxError, SandboxLimits
+from lgrl.sandbox.static_check import MAX_SOURCE_CHARS
 
 HIGH_LEVEL_ENTRY = "choose_action"
 LOW_LEVEL_ENTRY = "affordance"
@@ -49,7 +52,13 @@ def read_source(path_or_name: str) -> str:
     """A code file: a path on disk, else a shipped file's name."""
     path = Path(path_or_name)
     if path.is_file():
-        return path.read_text(encoding="utf-8")
+        try:
+            return read_text_at_most(path, MAX_SOURCE_CHARS)
+        except TextTooLongError:
+            raise CodePolicyError(
+                f"code policy file {path_or_name!r} is longer than {MAX_SOURCE_CHARS} characters, "
+                "the limit for generated code"
+            ) from None
     if path.is_dir():
         raise CodePolicyError(f"code policy file {path_or_name!r} is a folder; give a .py file")
     try:
@@ -136,21 +145,17 @@ class CodePolicy(Closing):
             answer = self.high(state=self._state(perceived, env))
             if not (isinstance(answer, list | tuple) and len(answer) == 2):
                 raise ValueError(f"choose_action returned {answer!r}, not (primitive, index)")
-            primitive, index = (int(v) for v in answer)  # type: ignore[arg-type]
+            primitive, index = (_whole_number(v, answer) for v in answer)
             count = self.num_letters if primitive == 0 else num_bowls
             if primitive not in (0, 1) or not 0 <= index < count:
                 raise ValueError(f"choose_action returned ({primitive}, {index}): out of range")
             slot = index if primitive == 0 else self.num_letters + index
             crop = perceived.crops[env, slot].numpy().astype(np.float64)
-            heat = np.asarray(self.low(crop=crop, primitive=primitive), dtype=np.float64)
-            size = crop.shape[-1]
-            if heat.shape != (size, size) or not np.isfinite(heat).all() or (heat < 0).any():
-                raise ValueError(f"affordance returned shape {heat.shape} or bad values")
-            if heat.sum() <= 0:
-                raise ValueError("affordance returned an all-zero heat-map")
-        except (SandboxError, ValueError, TypeError) as err:
+            heat = _heat_map(self.low(crop=crop, primitive=primitive), crop.shape[-1])
+        except (SandboxError, ValueError, TypeError, OverflowError) as err:
             self._fail(str(err))
             return None
+        size = heat.shape[-1]
         flat = torch.as_tensor(heat.reshape(-1) / heat.sum())
         pixel = int(torch.multinomial(flat, 1, generator=self.generator))
         col_row = torch.tensor([pixel % size, pixel // size], dtype=torch.float32)
@@ -186,3 +191,37 @@ def best_candidate(
         except CodePolicyError:
             scores.append(float("-inf"))
     return int(np.argmax(scores)), scores
+
+
+def _whole_number(value: object, answer: object) -> int:
+    """A primitive or index from ``choose_action``: an integer, or a float that is one (numpy's
+    too); not a bool, text or fraction, which ``int()`` would silently turn into one."""
+    if isinstance(value, bool | np.bool_) or not isinstance(value, int | float | np.number):
+        raise ValueError(f"choose_action returned {answer!r}: give two whole numbers")
+    if isinstance(value, float | np.floating) and not (
+        np.isfinite(value) and float(value).is_integer()
+    ):
+        raise ValueError(f"choose_action returned {answer!r}: give two whole numbers")
+    return int(value)
+
+
+def _heat_map(value: object, size: int) -> NDArray[np.float64]:
+    """``affordance``'s answer as a (size, size) map of weights scaled to a maximum of 1 (so that
+    huge finite values cannot overflow their sum), or ValueError naming what is wrong."""
+    try:
+        heat = np.asarray(value, dtype=np.float64)
+    except (ValueError, TypeError) as err:
+        raise ValueError(
+            f"affordance returned {type(value).__name__}, not numbers: {err}"
+        ) from None
+    if heat.shape != (size, size):
+        raise ValueError(f"affordance returned shape {heat.shape}, not ({size}, {size})")
+    if not np.isfinite(heat).all():
+        raise ValueError("affordance returned NaN or infinite values")
+    if (heat < 0).any():
+        raise ValueError("affordance returned negative values")
+    peak = heat.max()
+    if peak <= 0:
+        raise ValueError("affordance returned an all-zero heat-map")
+    scaled: NDArray[np.float64] = heat / peak
+    return scaled

@@ -65,7 +65,7 @@ class DiskCache:
             record = json.loads(path.read_text(encoding="utf-8"))
         except FileNotFoundError:
             return None
-        except (OSError, ValueError) as err:
+        except (OSError, ValueError, RecursionError) as err:  # RecursionError: nested too deeply
             log.warning("ignoring unreadable LLM cache entry %s (%s)", path, err)
             return None
         reply = record.get("response") if isinstance(record, dict) else None

@@ -12,10 +12,12 @@ from __future__ import annotations
 
 import logging
 import os
+import re
+import threading
 import time
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
-from typing import Any, Protocol
+from typing import Any, Protocol, TypeVar, cast
 
 import openai
 from openai.types.chat import (
@@ -43,6 +45,7 @@ from lgrl.llm.structured import (
 )
 
 log = logging.getLogger(__name__)
+_T = TypeVar("_T")
 
 #: Environment variables read for the API key, first match wins.
 API_KEY_ENV_VARS: tuple[str, ...] = ("LGRL_LLM_API_KEY", "OPENAI_API_KEY")
@@ -264,10 +267,13 @@ class OpenAIChatBackend:
             timeout = max(0.001, min(timeout, request.deadline - time.monotonic()))
             params["timeout"] = timeout
         try:
-            return self._client.chat.completions.create(
-                model=request.model, messages=self._message_params(request), **params
+            return within_seconds(
+                timeout,
+                lambda: self._client.chat.completions.create(
+                    model=request.model, messages=self._message_params(request), **params
+                ),
             )
-        except openai.APITimeoutError:
+        except (openai.APITimeoutError, TimeoutError):
             raise _Transient(f"no answer within {timeout:.3g} s") from None
         except openai.APIConnectionError as err:
             raise _Transient(f"connection error: {self._scrub(_root_cause(err))}") from None
@@ -340,7 +346,39 @@ class OpenAIChatBackend:
         )
 
     def _scrub(self, text: str) -> str:
-        return text.replace(self.api_key, "***")
+        """The key blanked out where it stands as a token of its own (echoed in a header or URL);
+        inside a word it is no leak, and blanking it there garbles the message ("m***" for
+        "many" with the key "any")."""
+        if not self.api_key:
+            return text
+        return re.sub(rf"(?<![\w-]){re.escape(self.api_key)}(?![\w-])", "***", text)
+
+
+def within_seconds(seconds: float, call: Callable[[], _T]) -> _T:
+    """``call()``, or :class:`TimeoutError` once ``seconds`` of wall time have passed.
+
+    httpx's timeouts bound each socket operation, not a request: a server that sends a byte
+    every second never trips them, and a reply could take hours. So the request runs in a daemon
+    thread that is abandoned at the limit (its socket closes when the process ends or the server
+    finishes); httpx offers no whole-request limit to use instead.
+    """
+    outcome: list[tuple[bool, Any]] = []
+
+    def run() -> None:
+        try:
+            outcome.append((True, call()))
+        except BaseException as err:  # handed to the caller's thread as it is
+            outcome.append((False, err))
+
+    thread = threading.Thread(target=run, name="lgrl-llm-request", daemon=True)
+    thread.start()
+    thread.join(seconds)
+    if not outcome:
+        raise TimeoutError(f"no answer within {seconds:.3g} s")
+    ok, value = outcome[0]
+    if ok:
+        return cast(_T, value)
+    raise value
 
 
 def _count(value: object) -> int | None:

@@ -9,6 +9,8 @@ import json
 import re
 from typing import Any
 
+from lgrl.jsontext import undecodable
+
 _FENCE = re.compile(r"```[ \t]*([A-Za-z0-9_-]*)[ \t]*\r?\n(.*?)```", re.DOTALL)
 _DECODER = json.JSONDecoder()
 
@@ -32,6 +34,8 @@ def extract_json(text: str) -> Any:
             return json.loads(candidate)
         except json.JSONDecodeError as err:
             first_error = first_error or err
+        except (RecursionError, ValueError) as err:  # decodes as JSON, but not into Python
+            raise NoJSONError(f"invalid JSON: {undecodable(err)}") from None
     embedded = _embedded(stripped)
     if embedded is not None:
         return embedded
@@ -57,4 +61,6 @@ def _embedded(text: str) -> Any | None:
                 return value
             except json.JSONDecodeError:
                 start = text.find(opener, start + 1)
+            except (RecursionError, ValueError) as err:
+                raise NoJSONError(f"invalid JSON: {undecodable(err)}") from None
     return None

@@ -9,9 +9,11 @@ whether the names exist in a scene is checked by :mod:`lgrl.planning.scene_check
 
 from __future__ import annotations
 
+import unicodedata
 from typing import Annotated, Any, Final, Literal
 
 from pydantic import (
+    AfterValidator,
     BaseModel,
     ConfigDict,
     Field,
@@ -25,9 +27,26 @@ PLAN_FORMAT: Final = 1
 MAX_PRIMITIVES = 8
 MAX_ALTERNATIVES = 4
 
-Name = Annotated[str, StringConstraints(strip_whitespace=True, min_length=1, max_length=64)]
-Ref = Annotated[str, StringConstraints(strip_whitespace=True, min_length=1, max_length=128)]
-Description = Annotated[str, StringConstraints(strip_whitespace=True, min_length=1, max_length=300)]
+MAX_DESCRIPTION_CHARS = 300
+
+
+def one_plain_line(text: str) -> str:
+    """Refuse control characters (newlines, tabs, escapes): an LLM's text is echoed in plans and
+    error lines, where a newline would forge a line and an ANSI escape would rewrite the terminal."""
+    bad = next((c for c in text if unicodedata.category(c) == "Cc"), None)
+    if bad is not None:
+        raise ValueError(f"contains the control character {bad!r}; give one line of plain text")
+    return text
+
+
+_Plain = AfterValidator(one_plain_line)
+Name = Annotated[str, StringConstraints(strip_whitespace=True, min_length=1, max_length=64), _Plain]
+Ref = Annotated[str, StringConstraints(strip_whitespace=True, min_length=1, max_length=128), _Plain]
+Description = Annotated[
+    str,
+    StringConstraints(strip_whitespace=True, min_length=1, max_length=MAX_DESCRIPTION_CHARS),
+    _Plain,
+]
 
 
 class Strict(BaseModel):
@@ -99,11 +118,16 @@ LGRL_REFERENCE_PROVENANCE: dict[str, str] = {
 }
 
 
+def _escaped(text: str) -> str:
+    return text if text.isprintable() else ascii(text)
+
+
 def describe_validation_error(err: ValidationError, limit: int = 4) -> str:
     """A pydantic error as one line, e.g. ``primitives.0.object: Field required; ...``."""
     parts = []
     for item in err.errors()[:limit]:
-        loc = ".".join(str(p) for p in item["loc"]) or "(top level)"
+        # A location can hold the answer's own keys: escaped, so no key can forge a line.
+        loc = ".".join(_escaped(str(p)) for p in item["loc"]) or "(top level)"
         parts.append(f"{loc}: {item['msg']}")
     more = err.error_count() - limit
     if more > 0:

@@ -16,7 +16,8 @@ from pydantic import ValidationError
 
 from lgrl.envs.scene import SceneDescription
 from lgrl.errors import LgrlError
-from lgrl.fileio import atomic_write_text
+from lgrl.fileio import TextTooLongError, atomic_write_text, read_text_at_most
+from lgrl.jsontext import undecodable
 from lgrl.planning.plan import Plan, plan_problems
 from lgrl.planning.plan_sets import DEFAULT_PLAN_SET, PLAN_SETS
 from lgrl.planning.schemas import describe_validation_error
@@ -122,17 +123,27 @@ def load_plan(
     return validate_plan(data, source, scene)
 
 
+#: A plan file is a few kB; far more is not a plan (or a device such as /dev/zero).
+MAX_PLAN_FILE_CHARS = 1_000_000
+
+
 def _read_plan_file(path: Path) -> Any:
     try:
-        text = path.read_text(encoding="utf-8")
+        text = read_text_at_most(path, MAX_PLAN_FILE_CHARS)
     except FileNotFoundError:
         raise PlanFileError(f"plan file {path} does not exist") from None
+    except TextTooLongError:
+        raise PlanFileError(
+            f"plan file {path} is longer than {MAX_PLAN_FILE_CHARS} characters: not a plan"
+        ) from None
     except (OSError, UnicodeDecodeError) as err:
         raise PlanFileError(f"cannot read plan file {path}: {err}") from None
     try:
         return json.loads(text)
     except json.JSONDecodeError as err:
         raise PlanFileError(f"plan file {path} is not JSON: {err}") from None
+    except (RecursionError, ValueError) as err:
+        raise PlanFileError(f"plan file {path} is not usable JSON: {undecodable(err)}") from None
 
 
 def _shipped_plan_data(task_id: str) -> Any:

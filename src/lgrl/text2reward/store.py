@@ -11,7 +11,8 @@ from dataclasses import dataclass
 from importlib.resources import files
 from pathlib import Path
 
-from lgrl.fileio import atomic_write_text
+from lgrl.fileio import TextTooLongError, atomic_write_text, read_text_at_most
+from lgrl.sandbox.static_check import MAX_SOURCE_CHARS
 from lgrl.text2reward.errors import RewardFileError
 
 
@@ -50,9 +51,14 @@ def load_reward(task: str, path: str | os.PathLike[str] | None = None) -> Reward
         path = shipped
     file = Path(path)
     try:
-        source = file.read_text(encoding="utf-8")
+        source = read_text_at_most(file, MAX_SOURCE_CHARS)
     except FileNotFoundError:
         raise RewardFileError(f"reward file {file} does not exist") from None
+    except TextTooLongError:
+        raise RewardFileError(
+            f"reward file {file} is longer than {MAX_SOURCE_CHARS} characters, the limit for "
+            "reward code"
+        ) from None
     except (OSError, UnicodeDecodeError) as err:
         raise RewardFileError(f"cannot read reward file {file}: {err}") from None
     return RewardCode(task, source, str(file))
