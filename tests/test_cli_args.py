@@ -89,6 +89,12 @@ def test_an_instruction_no_plan_could_hold_is_refused_before_any_llm_call(
     assert words in one_line(capsys, "plan")
 
 
+def test_a_model_name_with_a_newline_is_refused(capsys: pytest.CaptureFixture[str]) -> None:
+    """It would break out of the header line of a generated reward or code file."""
+    assert main(["reward", "generate", "PickCube-v1", "--llm", "openai", "--model", "m\nx"]) == 2
+    assert "--model: 'm\\nx' contains a control character" in one_line(capsys, "reward generate")
+
+
 def test_reward_and_plan_files_are_read_no_further_than_their_limit(
     tmp_path: Path, capsys: pytest.CaptureFixture[str]
 ) -> None:

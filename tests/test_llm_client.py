@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import json
 import logging
+import re
 import socket
 import threading
 import time
@@ -229,3 +230,18 @@ def test_key_never_logged_nor_in_errors(caplog):
     assert caplog.records  # retries were logged...
     for text in [caplog.text, *messages]:
         assert KEY not in text  # ...but the key was never written
+
+
+@pytest.mark.parametrize(
+    ("url", "words"),
+    [
+        ("http://[::1", "is not a URL (Invalid IPv6 URL)"),
+        ("http://127.0.0.1:99999/v1", "is not a URL (Port out of range"),
+        ("", "is not an http(s) URL with a host"),
+        ("localhost:8080/v1", "is not an http(s) URL with a host"),
+        ("ftp://example.org/v1", "is not an http(s) URL with a host"),
+    ],
+)
+def test_a_server_url_no_request_could_reach_is_refused_before_any_is_sent(url, words):
+    with pytest.raises(LLMConfigError, match=re.escape(words)):
+        OpenAIChatBackend(api_key=KEY, base_url=url)

@@ -9,6 +9,7 @@ folder goes); the write itself stays atomic (:mod:`lgrl.fileio`).
 from __future__ import annotations
 
 import argparse
+import unicodedata
 from collections.abc import Callable
 from pathlib import Path
 
@@ -60,6 +61,14 @@ def positive_float(text: str) -> float:
     if not 0 < value < float("inf"):
         raise argparse.ArgumentTypeError(f"{text} is not a number above 0")
     return value
+
+
+def plain_name(text: str) -> str:
+    """A non-blank name on one line (a model name goes into file headers and requests, where a
+    newline or escape would break out of its line)."""
+    if any(unicodedata.category(c) == "Cc" for c in text):
+        raise argparse.ArgumentTypeError(f"{text!r} contains a control character (newline, tab)")
+    return non_empty(text)
 
 
 def non_empty(text: str) -> str:

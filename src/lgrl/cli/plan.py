@@ -23,6 +23,7 @@ from lgrl.cli._args import (
     non_negative_int,
     output_dir,
     output_file,
+    plain_name,
     positive_float,
 )
 from lgrl.errors import InvalidOptionError
@@ -67,7 +68,7 @@ def add_llm_options(p: argparse._ActionsContainer, llm_help: str) -> None:
     )
     p.add_argument(
         "--model",
-        type=non_empty,
+        type=plain_name,
         help=f"--llm openai: the model's name (default: $LGRL_LLM_MODEL, else {DEFAULT_MODEL}); "
         "--llm local: a GGUF model file (default: the embedded SmolLM2-135M-Instruct)",
     )

@@ -141,6 +141,8 @@ class CachedChat:
     cache: DiskCache | None
     mode: CacheMode = CacheMode.USE
     stats: CallStats = field(default_factory=CallStats)
+    #: Whether the latest answer came from the cache (a re-ask loop says so when it gives up).
+    last_from_cache: bool = False
 
     def __post_init__(self) -> None:
         self.mode = CacheMode(self.mode)
@@ -151,12 +153,14 @@ class CachedChat:
 
     def complete(self, request: ChatRequest) -> str:
         self.stats.calls += 1
+        self.last_from_cache = False
         key = request_key(request)
         if self.mode in (CacheMode.USE, CacheMode.REPLAY):
             assert self.cache is not None
             reply = self.cache.get(key)
             if reply is not None:
                 self.stats.hits += 1
+                self.last_from_cache = True
                 return reply
             if self.mode is CacheMode.REPLAY:
                 raise LLMCacheMissError(

@@ -15,6 +15,7 @@ import os
 import re
 import threading
 import time
+import urllib.parse
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
 from typing import Any, Protocol, TypeVar, cast
@@ -176,6 +177,8 @@ class OpenAIChatBackend:
     def __post_init__(self) -> None:
         if not self.api_key:
             raise LLMConfigError(f"empty API key; set {' or '.join(API_KEY_ENV_VARS)}")
+        if self.base_url is not None:
+            check_base_url(self.base_url)
         self._client = openai.OpenAI(
             api_key=self.api_key, base_url=self.base_url, timeout=self.timeout_s, max_retries=0
         )
@@ -352,6 +355,19 @@ class OpenAIChatBackend:
         if not self.api_key:
             return text
         return re.sub(rf"(?<![\w-]){re.escape(self.api_key)}(?![\w-])", "***", text)
+
+
+def check_base_url(url: str) -> None:
+    """Refuse a server URL no request could reach (no http(s) scheme, no host, a bad port)
+    before any is sent: the SDK would raise a traceback, or retry it as a connection failure."""
+    example = "give one like http://127.0.0.1:8080/v1 (--base-url or $LGRL_LLM_BASE_URL)"
+    try:
+        parts = urllib.parse.urlsplit(url)
+        parts.port  # noqa: B018  (raises ValueError for a port that is not a number in range)
+    except ValueError as err:
+        raise LLMConfigError(f"server URL {url!r} is not a URL ({err}); {example}") from None
+    if parts.scheme not in ("http", "https") or not parts.hostname:
+        raise LLMConfigError(f"server URL {url!r} is not an http(s) URL with a host; {example}")
 
 
 def within_seconds(seconds: float, call: Callable[[], _T]) -> _T:

@@ -59,6 +59,7 @@ def ask_until_accepted(
     (``time.monotonic()``), no attempt starts after it, and ``late(why)`` is raised (why: the
     last problem, or the backend's :class:`LLMDeadlineError`) once it has passed."""
     problem = ""
+    cached = 0  # answers served by an LLM cache (CachedChat.last_from_cache)
     for attempt in range(1, max_attempts + 1):
         if deadline is not None and time.monotonic() >= deadline:
             raise _late(late, problem)
@@ -71,6 +72,7 @@ def ask_until_accepted(
             reply, problem = cut.partial, truncation_problem(cut)
             messages = [*messages, {"role": "assistant", "content": reply}, *reask(problem)]
             continue
+        cached += bool(getattr(chat, "last_from_cache", False))
         try:
             return accept(reply), attempt
         except Exception as err:
@@ -78,6 +80,11 @@ def ask_until_accepted(
                 raise
             problem = str(err)
         messages = [*messages, {"role": "assistant", "content": reply}, *reask(problem)]
+    if cached:  # the same failure again from the cache, not from the LLM: say how to ask anew
+        problem += (
+            f" ({cached} of the {max_attempts} answers came from the LLM cache; --refresh asks "
+            "the LLM again)"
+        )
     raise give_up(problem) from None
 
 

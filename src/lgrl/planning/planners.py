@@ -55,6 +55,10 @@ class _WaitReporting:
     planner: LLMPlanner
     title: str
 
+    @property
+    def last_from_cache(self) -> bool:
+        return bool(getattr(self.planner.chat, "last_from_cache", False))
+
     def complete(self, request: ChatRequest) -> str:
         planner = self.planner
         planner.calls += 1
