@@ -117,6 +117,24 @@ def test_a_stop_signal_checkpoints_at_the_step_reached_and_the_resume_goes_on_fr
     assert json.loads(resumed.stdout.strip().splitlines()[-1])["steps"] >= stopped_at + 40
 
 
+@pytest.mark.sim
+def test_an_error_mid_training_is_a_line_of_its_own_after_the_progress_bar(tmp_path: Path) -> None:
+    """A reward that turns NaN once the run meets a real state (the cube resting on the table)."""
+    reward = tmp_path / "nan_on_the_table.py"
+    reward.write_text(
+        "import numpy as np\n\n\ndef compute_dense_reward(env, action):\n"
+        "    z = env.cube.centroid[:, 2]\n"
+        "    return np.where(z < 0.03, np.nan, 1.0) * np.ones_like(z)\n"
+    )
+    proc = run_lgrl(
+        "train", "PickCube-v1", "--method", "text2reward", "--reward-file", str(reward),
+        "--steps", "100", *SHORT, "--out", str(tmp_path / "run"),
+    )  # fmt: skip
+    assert proc.returncode == 2, proc.stderr[-2000:]
+    last = proc.stderr.strip().splitlines()[-1]
+    assert last.startswith("lgrl train: error: reward code returned NaN"), last
+
+
 def test_existing_run_without_resume_is_refused(tmp_path: Path) -> None:
     (tmp_path / "checkpoints").mkdir()
     (tmp_path / "checkpoints" / "last.pt").write_bytes(b"x")

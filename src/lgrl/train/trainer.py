@@ -248,41 +248,42 @@ class Trainer:
         )
         train_metrics: dict[str, float] = {}
         off_policy = get_algorithm(cfg.algo).off_policy
-        while True:
-            if progress.step >= next_eval or progress.step >= cfg.total_steps:
-                final = progress.step >= cfg.total_steps
-                sps = (progress.step - start_step) / max(time.perf_counter() - start_wall, 1e-9)
-                row = self._evaluate(eval_env, agent, selector, progress, recent, sps, final)
-                log_eval_row(writer, row)
-                bar.set_postfix(
-                    eval=f"{row['success_rate']:.2f}",
-                    llm_only=f"{progress.llm_only:.2f}",
-                    sps=f"{sps:.0f}",
-                )
-                next_eval = progress.step + cfg.eval_every
-                if final:
-                    break
-            if stop.signum is not None:
-                bar.close()
-                self._checkpoint(agent, selector, progress)
-                writer.close()
-                raise RunStopped(stop.signum, progress.step, self.run_dir.root)
-            if progress.step >= next_ckpt:
-                self._checkpoint(agent, selector, progress)
-                next_ckpt = progress.step + cfg.checkpoint_every
-            out, metrics = training_step(env, agent, obs, off_policy)
-            train_metrics = metrics or train_metrics
-            ever = out.episode_success  # the residual env records the selector's outcomes
-            done = out.done.cpu()
-            recent.extend(ever[done].float().tolist())
-            progress.episodes += int(done.sum())
-            obs = out.obs
-            progress.step += env.num_envs
-            bar.update(env.num_envs)
-            if progress.step % 500 < env.num_envs:
-                log_train_metrics(writer, train_metrics, progress.step)
-                writer.add_scalar("train/success", _mean(recent), progress.step)
-        bar.close()
+        try:  # closed on any error too, so its message starts on a line of its own
+            while True:
+                if progress.step >= next_eval or progress.step >= cfg.total_steps:
+                    final = progress.step >= cfg.total_steps
+                    sps = (progress.step - start_step) / max(time.perf_counter() - start_wall, 1e-9)
+                    row = self._evaluate(eval_env, agent, selector, progress, recent, sps, final)
+                    log_eval_row(writer, row)
+                    bar.set_postfix(
+                        eval=f"{row['success_rate']:.2f}",
+                        llm_only=f"{progress.llm_only:.2f}",
+                        sps=f"{sps:.0f}",
+                    )
+                    next_eval = progress.step + cfg.eval_every
+                    if final:
+                        break
+                if stop.signum is not None:
+                    self._checkpoint(agent, selector, progress)
+                    writer.close()
+                    raise RunStopped(stop.signum, progress.step, self.run_dir.root)
+                if progress.step >= next_ckpt:
+                    self._checkpoint(agent, selector, progress)
+                    next_ckpt = progress.step + cfg.checkpoint_every
+                out, metrics = training_step(env, agent, obs, off_policy)
+                train_metrics = metrics or train_metrics
+                ever = out.episode_success  # the residual env records the selector's outcomes
+                done = out.done.cpu()
+                recent.extend(ever[done].float().tolist())
+                progress.episodes += int(done.sum())
+                obs = out.obs
+                progress.step += env.num_envs
+                bar.update(env.num_envs)
+                if progress.step % 500 < env.num_envs:
+                    log_train_metrics(writer, train_metrics, progress.step)
+                    writer.add_scalar("train/success", _mean(recent), progress.step)
+        finally:
+            bar.close()
         self._checkpoint(agent, selector, progress)
         writer.close()
         return self._finish(selector, agent, plan, progress, time.perf_counter() - start_wall)
