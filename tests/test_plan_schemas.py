@@ -45,6 +45,11 @@ def test_json_is_found_plain_fenced_or_in_prose(text):
     assert extract_json(text) == {"a": [1, 2]}
 
 
+def test_one_object_repeated_or_followed_by_stray_brackets_is_still_one_answer():
+    assert extract_json('{"a": 1}\n\nAgain: {"a": 1}') == {"a": 1}
+    assert extract_json('{"a": [1]} }}} garbage') == {"a": [1]}
+
+
 def test_json_fence_is_preferred_over_other_fences():
     text = '```python\nprint({"x": 0})\n```\n```json\n{"a": 1}\n```'
     assert extract_json(text) == {"a": 1}
@@ -60,6 +65,8 @@ def test_json_fence_is_preferred_over_other_fences():
         ("[" * 100_000 + "]" * 100_000, "nested too deeply"),
         ('{"a": ' + "9" * 5000 + "}", "integer longer than Python converts"),
         ('Here: {"b": ' + "[" * 100_000 + "]" * 100_000 + "}", "nested too deeply"),
+        ('{"a": 1}\n{"a": 2}', "more than one JSON object; answer with exactly one"),
+        ('Plan: {"a": 1}. Or rather {"b": {"c": 2}}', "more than one JSON object"),
     ],
 )
 def test_replies_without_json_are_rejected_as_data(text, words):
@@ -147,6 +154,16 @@ def test_transport_spec_defaults_and_bounds():
         TransportSpec.model_validate({**spec.model_dump(), "aligned_axes": [pair] * 3})
     with pytest.raises(ValidationError):
         TransportSpec.model_validate({**spec.model_dump(), "offset": 3.0})
+    for offset in ("0.1", False):  # text or a bool is no number, whatever pydantic would make of it
+        with pytest.raises(ValidationError, match="valid number"):
+            TransportSpec.model_validate({**spec.model_dump(), "offset": offset})
+    assert TransportSpec.model_validate({**spec.model_dump(), "offset": 0}).offset == 0.0
+    for pairs in (
+        [["Peg.major_axis", "ABSOLUTE_VERTICAL"], ["-Peg.major_axis", "WORLD_X"]],
+        [["Peg.major_axis", "ABSOLUTE_VERTICAL"], ["Peg.z_axis", "ABSOLUTE_DOWN"]],
+    ):
+        with pytest.raises(ValidationError, match="axes on different lines"):
+            TransportSpec.model_validate({**spec.model_dump(), "aligned_axes": pairs})
 
 
 # --- scene validation ----------------------------------------------------------------------------
@@ -180,6 +197,14 @@ def test_valid_specs_have_no_problems():
         ({"position": "centroid"}, "not of the form Object.keypoint"),
         ({"position": "Peg.head", "z_axis": "Peg.up"}, "Peg has no axis 'up'"),
         ({"position": "Peg.head", "x_axis": "SIDEWAYS"}, "neither a world axis"),
+        (
+            {"position": "Peg.head", "z_axis": "ABSOLUTE_VERTICAL", "x_axis": "ABSOLUTE_DOWN"},
+            "z_axis ABSOLUTE_VERTICAL and x_axis ABSOLUTE_DOWN lie on one line",
+        ),
+        (
+            {"position": "Peg.head", "z_axis": "Peg.major_axis", "x_axis": "-Peg.major_axis"},
+            "lie on one line; the gripper's axes must be perpendicular",
+        ),
     ],
 )
 def test_pick_spec_scene_errors(spec, words):

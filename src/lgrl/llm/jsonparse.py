@@ -7,6 +7,7 @@ from __future__ import annotations
 
 import json
 import re
+from collections.abc import Iterator
 from typing import Any
 
 from lgrl.jsontext import undecodable
@@ -52,15 +53,35 @@ def _candidates(text: str) -> list[str]:
 
 
 def _embedded(text: str) -> Any | None:
-    """The first complete object (preferred) or array found by decoding at each opening bracket."""
+    """The first complete object (preferred) or array found by decoding at each opening bracket.
+    A second, different object after it makes the reply ambiguous (which one did the model
+    mean?): refused, so that it is asked for one."""
     for opener in "{[":
         start = text.find(opener)
         while start != -1:
             try:
-                value, _ = _DECODER.raw_decode(text, start)
-                return value
+                value, end = _DECODER.raw_decode(text, start)
             except json.JSONDecodeError:
                 start = text.find(opener, start + 1)
+                continue
             except (RecursionError, ValueError) as err:
                 raise NoJSONError(f"invalid JSON: {undecodable(err)}") from None
+            if any(other != value for other in _objects_after(text, end)):
+                raise NoJSONError(
+                    "the reply holds more than one JSON object; answer with exactly one"
+                )
+            return value
     return None
+
+
+def _objects_after(text: str, start: int) -> Iterator[Any]:
+    """Each complete JSON object that starts after ``start``."""
+    position = text.find("{", start)
+    while position != -1:
+        try:
+            value, end = _DECODER.raw_decode(text, position)
+        except (RecursionError, ValueError):  # JSONDecodeError among them: not an object here
+            position = text.find("{", position + 1)
+            continue
+        yield value
+        position = text.find("{", end)

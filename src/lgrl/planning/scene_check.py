@@ -81,6 +81,18 @@ def axis_problems(
     return []
 
 
+def same_line(a: str, b: str) -> bool:
+    """Whether two axis references lie on one line: the same axis, either one reversed, or two
+    world axes that are (anti-)parallel. ``DEFAULT`` lies on no line (the primitive picks it)."""
+    a, b = a.removeprefix(REVERSED), b.removeprefix(REVERSED)
+    if DEFAULT_AXIS in (a, b):
+        return False
+    if a in WORLD_AXES and b in WORLD_AXES:
+        dot = sum(x * y for x, y in zip(WORLD_AXES[a], WORLD_AXES[b], strict=True))
+        return abs(dot) > 0.999
+    return a == b
+
+
 def role_problems(
     scene: SceneDescription, name: str, where: str, allowed: Sequence[Role], action: str
 ) -> list[str]:

@@ -33,6 +33,7 @@ from lgrl.planning.scene_check import (
     keypoint_refs,
     ref_object,
     role_problems,
+    same_line,
 )
 from lgrl.planning.schemas import (
     MAX_ALTERNATIVES,
@@ -164,7 +165,19 @@ class Pick(Primitive[PickStep, PickSpec, PickParams]):
             keypoint_problems(scene, spec.position, f"{where} position", owner=call.object)
             + axis_problems(scene, spec.z_axis, f"{where} z_axis", allow_default=True)
             + axis_problems(scene, spec.x_axis, f"{where} x_axis", allow_default=True)
+            + self._frame_problems(spec, where)
         )
+
+    @staticmethod
+    def _frame_problems(spec: PickSpec, where: str) -> list[str]:
+        """The gripper's z and x axes span its frame: on one line they span none (the executor
+        would fall back to its default x, so the plan would say one thing and do another)."""
+        if not same_line(spec.z_axis, spec.x_axis):
+            return []
+        return [
+            f"{where}: z_axis {spec.z_axis} and x_axis {spec.x_axis} lie on one line; the "
+            "gripper's axes must be perpendicular (or leave x_axis DEFAULT)"
+        ]
 
     def describe_spec(self, spec: PickSpec) -> str:
         return f"grasp at {spec.position}, gripper z: {spec.z_axis}, x: {spec.x_axis}"

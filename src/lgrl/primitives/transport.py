@@ -48,6 +48,7 @@ from lgrl.planning.scene_check import (
     keypoint_problems,
     keypoint_refs,
     role_problems,
+    same_line,
 )
 from lgrl.planning.schemas import (
     MAX_ALTERNATIVES,
@@ -95,13 +96,18 @@ class TransportSpec(Strict):
     #: A world axis or an axis of the target; the final approach runs along this line.
     approach_axis: Ref
     #: Metres from the target keypoint along ``approach_axis`` (positive = the axis' direction).
-    offset: float = Field(default=0.0, ge=-0.5, le=0.5)
+    #: Strict: a number, not text or a bool that pydantic would turn into one.
+    offset: float = Field(default=0.0, ge=-0.5, le=0.5, strict=True)
 
     @field_validator("aligned_axes")
     @classmethod
     def _distinct_pairs(cls, value: list[tuple[str, str]]) -> list[tuple[str, str]]:
-        if len(value) == 2 and (value[0][0] == value[1][0] or value[0][1] == value[1][1]):
-            raise ValueError("the two aligned axis pairs must use different axes")
+        """Two pairs on one line (an axis and its reverse, ABSOLUTE_VERTICAL and ABSOLUTE_DOWN)
+        fix one direction twice, and contradict each other unless they agree."""
+        if len(value) == 2 and (
+            same_line(value[0][0], value[1][0]) or same_line(value[0][1], value[1][1])
+        ):
+            raise ValueError("the two aligned axis pairs must use axes on different lines")
         return value
 
 
