@@ -9,6 +9,7 @@ from pathlib import Path
 
 import pytest
 
+from cli_helpers import run_lgrl
 from lgrl.cli.main import main
 from lgrl.errors import InvalidOptionError
 from lgrl.train.bounds import LEAST_COUNTS
@@ -93,6 +94,21 @@ def test_a_model_name_with_a_newline_is_refused(capsys: pytest.CaptureFixture[st
     """It would break out of the header line of a generated reward or code file."""
     assert main(["reward", "generate", "PickCube-v1", "--llm", "openai", "--model", "m\nx"]) == 2
     assert "--model: 'm\\nx' contains a control character" in one_line(capsys, "reward generate")
+
+
+def test_the_sandbox_child_prints_nothing_around_the_one_line_error(tmp_path: Path) -> None:
+    """numpy, out of memory, imports its exception module; the sandbox refuses that import and
+    the child would print the refusal's traceback to the terminal."""
+    reward = tmp_path / "arange.py"
+    reward.write_text(
+        "import numpy as np\n\n\ndef compute_dense_reward(env, action):\n"
+        "    return np.arange(10**12).sum() * np.ones(action.shape[0])\n"
+    )
+    proc = run_lgrl("reward", "check", "PickCube-v1", str(reward))
+    assert proc.returncode == 2
+    assert proc.stderr.strip().splitlines() == [
+        "lgrl reward: error: reward code exceeded its memory limit of 1024 MB (line 5: MemoryError)"
+    ], proc.stderr
 
 
 def test_reward_and_plan_files_are_read_no_further_than_their_limit(

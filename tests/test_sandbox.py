@@ -262,6 +262,8 @@ def compute_dense_reward(case, x):
         return float(np.ones(2**27)[0])
     if case == "numpy_huge":
         return float(np.ones(10**11)[0])
+    if case == "numpy_arange":
+        return float(np.arange(10**12).sum())
     if case == "list_huge":
         return len([0] * 10**9)
     if case == "divide":
@@ -320,7 +322,7 @@ def test_cpu_limit_stops_a_long_native_call_and_the_child_is_replaced(
     assert cases.starts == starts + 1
 
 
-@pytest.mark.parametrize("case", ["numpy_gib", "numpy_huge", "list_huge"])
+@pytest.mark.parametrize("case", ["numpy_gib", "numpy_huge", "numpy_arange", "list_huge"])
 def test_memory_limit_stops_huge_allocations(cases: SandboxedFunction, case: str) -> None:
     with pytest.raises(
         SandboxError, match=r"^reward code exceeded its memory limit of 256 MB"

@@ -134,8 +134,9 @@ def test_reward_reads_the_state_by_attribute_and_returns_a_float32_tensor():
         ("return np.zeros((4, 1))", "shape (4, 1); expected (4,)"),
         ("return 1.0", "one number"),
         ("return env.robot.tcp_position[:, 0] > 0", None),  # booleans are real numbers: accepted
+        ("return np.ones(4) * 1e300", "values beyond float32's range (e.g. 1e+300)"),
     ],
-    ids=["nan", "inf", "short", "column", "scalar", "bool"],
+    ids=["nan", "inf", "short", "column", "scalar", "bool", "beyond-float32"],
 )
 def test_bad_results_are_one_line_errors(body, words):
     source = f"import numpy as np\n\n\ndef compute_dense_reward(env, action):\n    {body}\n"

@@ -10,6 +10,7 @@ the memory limit measures the code, not the libraries. Every message to the pare
 
 from __future__ import annotations
 
+import os
 import signal
 import time
 import traceback
@@ -38,6 +39,7 @@ def serve(conn: Connection, source: str, entry: str, label: str, limits: Sandbox
     started = time.perf_counter()
     signal.signal(signal.SIGINT, signal.SIG_IGN)  # Ctrl-C is the parent's to handle
     warnings.simplefilter("ignore")  # numeric warnings would go, once per call site, to its stderr
+    _quiet_stderr()
     try:
         served = _set_up(source, entry, label, limits)
     except BaseException as exc:  # report anything, then end: the parent raises it
@@ -50,6 +52,16 @@ def serve(conn: Connection, source: str, entry: str, label: str, limits: Sandbox
         except (EOFError, OSError):  # the parent closed the pipe or died
             return
         conn.send_bytes(served.answer(request))
+
+
+def _quiet_stderr() -> None:
+    """Point the child's stderr at /dev/null: all it has to say goes to the parent through the
+    pipe, while what C code prints would reach the user's terminal around the one-line error
+    (numpy, out of memory, tries to import its own exception module, which the sandbox refuses,
+    and prints that refusal's traceback). Done before the limits forbid opening files."""
+    devnull = os.open(os.devnull, os.O_WRONLY)
+    os.dup2(devnull, 2)
+    os.close(devnull)
 
 
 @dataclass

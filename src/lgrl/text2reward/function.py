@@ -62,6 +62,12 @@ def reward_array(value: Value, num_envs: int, label: str = LABEL) -> NDArray[np.
         raise _bad_result(label, f"an array of dtype {value.dtype}; rewards must be real numbers")
     if value.shape != (num_envs,):
         raise _bad_result(label, f"shape {value.shape}; expected ({num_envs},), one reward per env")
+    huge = np.isfinite(value) & (np.abs(value) > np.finfo(np.float32).max)
+    if huge.any():  # the cast would turn them into inf, and the message would blame the code's inf
+        raise _bad_result(
+            label,
+            f"values beyond float32's range (e.g. {float(value[huge][0]):.3g}); keep rewards small",
+        )
     return value.astype(np.float32)
 
 
