@@ -559,7 +559,7 @@ def test_a_run_stopped_by_a_signal_says_to_run_the_bench_again(
     monkeypatch.setattr(runner, "train_run", train_run)
     assert main(argv) == 128 + signal.SIGTERM
     last = capsys.readouterr().err.strip().splitlines()[-1]
-    assert last.startswith("lgrl bench: error: stopped by SIGTERM at env step 42")
+    assert last.startswith("lgrl bench sample-efficiency: error: stopped by SIGTERM at env step 42")
     assert last.endswith("run the same lgrl bench command again; it resumes this run from there")
 
 

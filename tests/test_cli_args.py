@@ -17,6 +17,11 @@ from lgrl.train.config import TrainConfig
 from lgrl.train.trainer import validate
 
 
+def command_of(argv: list[str]) -> str:
+    """The command's full name as its errors name it (``reward generate``, ``bench report``)."""
+    return " ".join(argv[:2]) if argv[0] in ("reward", "bench") else argv[0]
+
+
 def one_line(capsys: pytest.CaptureFixture[str], command: str) -> str:
     err = capsys.readouterr().err.strip()
     assert err.startswith(f"lgrl {command}: error:") and "\n" not in err, err
@@ -39,7 +44,7 @@ def test_a_seed_outside_numpys_range_is_refused_by_every_command(
     argv: list[str], value: str, capsys: pytest.CaptureFixture[str]
 ) -> None:
     assert main([*argv, value]) == 2
-    message = one_line(capsys, " ".join(argv[:2]) if argv[0] in ("reward", "bench") else argv[0])
+    message = one_line(capsys, command_of(argv))
     assert "--seed" in message and value in message
 
 
@@ -52,6 +57,7 @@ def test_a_seed_outside_numpys_range_is_refused_by_every_command(
         (["train", "PickCube-v1", "--dry-run", "--video-episodes", "-1"], "--video-episodes"),
         (["train", "PickCube-v1", "--dry-run", "--final-eval-episodes", "0"], "--final-eval"),
         (["doctor", "--steps", "0"], "--steps"),
+        (["plan", "PickCube-v1", "--llm", "openai", "--max-retries", "21"], "--max-retries"),
     ],
 )
 def test_numbers_out_of_range_are_refused_before_any_work(
@@ -107,7 +113,7 @@ def test_the_sandbox_child_prints_nothing_around_the_one_line_error(tmp_path: Pa
     proc = run_lgrl("reward", "check", "PickCube-v1", str(reward))
     assert proc.returncode == 2
     assert proc.stderr.strip().splitlines() == [
-        "lgrl reward: error: reward code exceeded its memory limit of 1024 MB (line 5: MemoryError)"
+        "lgrl reward check: error: reward code exceeded its memory limit of 1024 MB (line 5: MemoryError)"
     ], proc.stderr
 
 
@@ -119,7 +125,7 @@ def test_reward_and_plan_files_are_read_no_further_than_their_limit(
     huge.write_text("#" * 100_001)
     assert main(["reward", "check", "PickCube-v1", str(huge)]) == 2
     assert "is longer than 100000 characters, the limit for reward code" in one_line(
-        capsys, "reward"
+        capsys, "reward check"
     )
     assert main(["plan", "PickCube-v1", "--plan", "/dev/zero"]) == 2
     assert "plan file /dev/zero is longer than 1000000 characters" in one_line(capsys, "plan")
@@ -163,7 +169,7 @@ def test_an_existing_output_is_replaced_only_with_overwrite(
         ["plan", "PickCube-v1", "--out", str(made["plan.json"])],
     ):
         assert main(argv) == 2, argv
-        assert "exists; give another --out, or --overwrite" in one_line(capsys, argv[0])
+        assert "exists; give another --out, or --overwrite" in one_line(capsys, command_of(argv))
     assert all(path.read_text() == "made earlier" for path in made.values())
     assert main(["plan", "PickCube-v1", "--out", str(made["plan.json"]), "--overwrite"]) == 0
     assert json.loads(made["plan.json"].read_text())["task"] == "PickCube-v1"
@@ -248,7 +254,7 @@ def test_a_benchmark_whose_runs_cannot_start_is_refused_before_it_is_recorded(
 ) -> None:
     out = tmp_path / "bench"
     assert main(["bench", "sample-efficiency", "--out", str(out), "--steps", "5", *argv]) == 2
-    assert expected in one_line(capsys, "bench")
+    assert expected in one_line(capsys, "bench sample-efficiency")
     assert not out.exists()
 
 
@@ -277,7 +283,7 @@ def test_a_report_on_a_training_run_points_to_eval(
 ) -> None:
     (tmp_path / "config.json").write_text("{}")
     assert main(["bench", "report", str(tmp_path)]) == 2
-    assert "is a training run" in one_line(capsys, "bench")
+    assert "is a training run" in one_line(capsys, "bench report")
 
 
 def test_eval_names_a_run_of_another_kind(
@@ -317,4 +323,4 @@ def test_a_bench_json_that_cannot_be_read_is_one_line(
 ) -> None:
     (tmp_path / "bench.json").mkdir()
     assert main(["bench", "report", str(tmp_path)]) == 2
-    assert "bench.json is corrupt (IsADirectoryError)" in one_line(capsys, "bench")
+    assert "bench.json is corrupt (IsADirectoryError)" in one_line(capsys, "bench report")

@@ -13,6 +13,7 @@ from lgrl.errors import UnknownTaskError
 from lgrl.llm.jsonparse import NoJSONError, extract_json
 from lgrl.planning import PlanFileError, load_plan, plan_to_json
 from lgrl.planning.plan import Plan, TaskPlanAnswer, plan_problems, task_plan_problems
+from lgrl.planning.scene_check import object_problem
 from lgrl.planning.schemas import ModalityAnswer, describe_validation_error
 from lgrl.planning.store import scene_for_task, shipped_plan_path
 from lgrl.primitives.pick import Pick, PickCall, PickSpec
@@ -186,6 +187,11 @@ def test_valid_specs_have_no_problems():
         approach_axis="Hole.insertion_axis",
     )
     assert transport_spec_problems(PEG, INSERT, spec) == []
+
+
+def test_an_unknown_name_with_a_look_alike_letter_shows_it_escaped():
+    problems = object_problem(PEG, "P\u0435g", "step 1")  # a Cyrillic e
+    assert problems == ["step 1: unknown object 'P\\u0435g'; objects are Peg, Hole"]
 
 
 @pytest.mark.parametrize(

@@ -35,13 +35,16 @@ def seed(text: str) -> int:
     return value
 
 
-def at_least(minimum: int) -> Callable[[str], int]:
-    """An integer >= ``minimum`` (1 for counts that must be positive, 0 for ones that may be 0)."""
+def at_least(minimum: int, maximum: int | None = None) -> Callable[[str], int]:
+    """An integer >= ``minimum`` (1 for counts that must be positive, 0 for ones that may be 0),
+    and <= ``maximum`` where one is given."""
 
     def check(text: str) -> int:
         value = _integer(text)
         if value < minimum:
             raise argparse.ArgumentTypeError(f"{value} is below {minimum}; give {minimum} or more")
+        if maximum is not None and value > maximum:
+            raise argparse.ArgumentTypeError(f"{value} is above {maximum}; give {maximum} or less")
         return value
 
     check.__name__ = f"integer >= {minimum}"  # argparse names the type in its messages

@@ -93,7 +93,18 @@ def build_parser() -> argparse.ArgumentParser:
     common = common_options()
     for name in command_modules():
         importlib.import_module(f"lgrl.cli.{name}").register(sub, common)
+    _name_each_command(parser)
     return parser
+
+
+def _name_each_command(parser: argparse.ArgumentParser) -> None:
+    """Give every (sub-)command its full name (``lgrl reward generate``) as ``args.prog``, so a
+    run-time error is prefixed exactly as argparse prefixes that command's usage errors."""
+    for action in parser._actions:
+        if isinstance(action, argparse._SubParsersAction):
+            for command in action.choices.values():
+                command.set_defaults(prog=command.prog)
+                _name_each_command(command)
 
 
 def unknown_task_message(err: UnknownTaskError, loaded_task_modules: bool) -> str:
@@ -129,10 +140,10 @@ def main(argv: list[str] | None = None) -> int:
         message = str(err)
         if isinstance(err, UnknownTaskError):
             message = unknown_task_message(err, bool(args.task_module))
-        print(f"lgrl {args.command}: error: {message}", file=sys.stderr)
+        print(f"{args.prog}: error: {message}", file=sys.stderr)
         return err.exit_code
     except KeyboardInterrupt:
-        print(f"lgrl {args.command}: interrupted", file=sys.stderr)
+        print(f"{args.prog}: interrupted", file=sys.stderr)
         return 130
 
 

@@ -18,9 +18,9 @@ from typing import TYPE_CHECKING, Any
 
 from lgrl.cli._args import (
     add_overwrite_option,
+    at_least,
     check_overwrite,
     non_empty,
-    non_negative_int,
     output_dir,
     output_file,
     plain_name,
@@ -92,10 +92,14 @@ def add_llm_options(p: argparse._ActionsContainer, llm_help: str) -> None:
     )
     p.add_argument(
         "--max-retries",
-        type=non_negative_int,
+        type=at_least(0, MAX_RETRIES),
         default=3,
-        help="retries of a failed request (default 3)",
+        help=f"retries of a failed request (default 3, at most {MAX_RETRIES})",
     )
+
+
+#: Retries back off up to 8 s each: 20 of them are minutes of a server that keeps failing.
+MAX_RETRIES = 20
 
 
 def plan_instruction(text: str) -> str:

@@ -22,7 +22,8 @@ def ref_object(ref: str) -> str:
 def object_problem(scene: SceneDescription, name: str, where: str) -> list[str]:
     if name in scene.object_names():
         return []
-    return [f"{where}: unknown object {name!r}; objects are {', '.join(scene.object_names())}"]
+    shown = repr(name) if name.isascii() else ascii(name)  # a look-alike letter shows as \u....
+    return [f"{where}: unknown object {shown}; objects are {', '.join(scene.object_names())}"]
 
 
 def keypoint_problems(
