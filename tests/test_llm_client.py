@@ -2,12 +2,14 @@
 
 from __future__ import annotations
 
+import email.utils
 import json
 import logging
 import re
 import socket
 import threading
 import time
+from datetime import UTC, datetime, timedelta
 
 import pytest
 
@@ -191,6 +193,21 @@ def test_retry_after_header_is_used():
     with FakeLLMServer([limited, "ok"]) as server:
         assert backend(server, sleep=waits.append).complete(REQUEST) == "ok"
     assert waits == [0.04]
+
+
+def test_retry_after_as_an_http_date_or_nan():
+    """RFC 9110 allows a date; a NaN is no delay at all, and the policy's own backoff is used."""
+    waits: list[float] = []
+    soon = email.utils.format_datetime(datetime.now(UTC) + timedelta(seconds=3), usegmt=True)
+    replies = [
+        Reply.error(429, headers={"Retry-After": soon}),
+        Reply.error(429, headers={"Retry-After": "nan"}),
+        "ok",
+    ]
+    patient = RetryPolicy(max_retries=2, backoff_s=0.01, max_backoff_s=10.0)
+    with FakeLLMServer(replies) as server:
+        assert backend(server, sleep=waits.append, retry=patient).complete(REQUEST) == "ok"
+    assert 1.0 < waits[0] <= 3.0 and waits[1] == patient.delay(1)
 
 
 def test_missing_key_names_both_variables(monkeypatch):

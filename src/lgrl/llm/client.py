@@ -10,7 +10,9 @@ of it in case a server echoes it back.
 
 from __future__ import annotations
 
+import email.utils
 import logging
+import math
 import os
 import re
 import threading
@@ -18,6 +20,7 @@ import time
 import urllib.parse
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
+from datetime import UTC, datetime
 from typing import Any, Protocol, TypeVar, cast
 
 import openai
@@ -413,7 +416,16 @@ def _root_cause(err: BaseException) -> str:
 
 
 def _retry_after(err: openai.APIStatusError) -> float | None:
+    """The server's Retry-After in seconds: a number, or an HTTP date (RFC 9110 allows both)."""
+    header = err.response.headers.get("retry-after", "")
     try:
-        return float(err.response.headers.get("retry-after", ""))
+        seconds = float(header)
     except (TypeError, ValueError):
-        return None
+        try:
+            when = email.utils.parsedate_to_datetime(header)
+        except (TypeError, ValueError):
+            return None
+        if when.tzinfo is None:  # an HTTP date is in GMT
+            when = when.replace(tzinfo=UTC)
+        seconds = (when - datetime.now(UTC)).total_seconds()
+    return max(0.0, seconds) if math.isfinite(seconds) else None
