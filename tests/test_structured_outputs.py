@@ -170,6 +170,18 @@ def test_the_planner_reports_its_wait_and_stops_at_the_deadline() -> None:
     assert len(waits) >= 2 and waits[0][0] == "task planner" and waits[-1][1] < 2.5
 
 
+def test_a_deadline_reached_while_waiting_keeps_the_last_answers_problem() -> None:
+    from lgrl.planning import PlanningError
+
+    replies = [Reply(content='{"primitives": []}'), Reply(content="{}", delay_s=30.0)]
+    with FakeLLMServer(replies) as server:
+        backend = OpenAIChatBackend(api_key=KEY, base_url=server.base_url, retry=RetryPolicy(3))
+        planner = LLMPlanner(CachedChat(backend, None, CacheMode.OFF), "fake-model", deadline_s=2.0)
+        with pytest.raises(PlanningError, match="deadline of 2 s") as info:
+            planner.plan(scene_for_task("PickCube-v1"))
+    assert "last problem: the JSON does not match the required format" in str(info.value)
+
+
 def _cut_off(content: str) -> Reply:
     """A chat completion the server ended at its token limit."""
     import json

@@ -65,8 +65,8 @@ def ask_until_accepted(
             raise _late(late, problem)
         try:
             reply = chat.complete(request(messages))
-        except LLMDeadlineError as err:
-            raise _late(late, str(err)) from None
+        except LLMDeadlineError as err:  # keep the last answer's problem: it is the news
+            raise _late(late, f"{err}; last problem: {problem}" if problem else str(err)) from None
         except LLMTruncatedError as cut:
             # Never parsed: a cut-off JSON could still parse (a list closed early).
             reply, problem = cut.partial, truncation_problem(cut)
