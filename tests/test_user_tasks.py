@@ -210,7 +210,10 @@ def test_a_task_module_name_is_imported_and_passed_on_to_workers(
         ),
         ("import sys\nsys.exit(0)\n", "failed to import: SystemExit: 0"),
         (
-            TASK_FILE.replace(TASK_ID, BROKEN_ID).replace("@register_adapter\n", ""),
+            # An env id of its own: ManiSkill warns when one is registered twice.
+            TASK_FILE.replace(TASK_ID, "LgrlTestUndecoratedCube-v1").replace(
+                "@register_adapter\n", ""
+            ),
             "registers no task and no primitive: decorate its TaskAdapter subclass with "
             "@register_adapter",
         ),
