@@ -9,12 +9,12 @@ folder goes); the write itself stays atomic (:mod:`lgrl.fileio`).
 from __future__ import annotations
 
 import argparse
-import unicodedata
 from collections.abc import Callable
 from pathlib import Path
 
 from lgrl.errors import InvalidOptionError
 from lgrl.fileio import file_in_the_way
+from lgrl.plaintext import first_control_character
 
 #: numpy's and ManiSkill's seeds are unsigned 32-bit integers.
 MAX_SEED = 2**32 - 1
@@ -69,7 +69,7 @@ def positive_float(text: str) -> float:
 def plain_name(text: str) -> str:
     """A non-blank name on one line (a model name goes into file headers and requests, where a
     newline or escape would break out of its line)."""
-    if any(unicodedata.category(c) == "Cc" for c in text):
+    if first_control_character(text) is not None:
         raise argparse.ArgumentTypeError(f"{text!r} contains a control character (newline, tab)")
     return non_empty(text)
 

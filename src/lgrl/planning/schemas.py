@@ -9,7 +9,6 @@ whether the names exist in a scene is checked by :mod:`lgrl.planning.scene_check
 
 from __future__ import annotations
 
-import unicodedata
 from typing import Annotated, Any, Final, Literal
 
 from pydantic import (
@@ -23,6 +22,8 @@ from pydantic import (
     field_validator,
 )
 
+from lgrl.plaintext import first_control_character
+
 PLAN_FORMAT: Final = 1
 MAX_PRIMITIVES = 8
 MAX_ALTERNATIVES = 4
@@ -33,7 +34,7 @@ MAX_DESCRIPTION_CHARS = 300
 def one_plain_line(text: str) -> str:
     """Refuse control characters (newlines, tabs, escapes): an LLM's text is echoed in plans and
     error lines, where a newline would forge a line and an ANSI escape would rewrite the terminal."""
-    bad = next((c for c in text if unicodedata.category(c) == "Cc"), None)
+    bad = first_control_character(text)
     if bad is not None:
         raise ValueError(f"contains the control character {bad!r}; give one line of plain text")
     return text
