@@ -207,6 +207,10 @@ def test_explorllm_dry_run_prints_its_config_and_trains_nothing(
     assert "--algo goes with the LGRL tasks" in one_line(capsys, "train")
     assert main([*argv, "--dry-run", "--candidate-episodes", "0"]) == 2
     assert "--candidate-episodes" in one_line(capsys, "train")
+    assert main([*argv, "--dry-run", "--deadline", "5"]) == 2  # the shipped code: no LLM
+    assert "--deadline goes with --llm openai or local" in one_line(capsys, "train")
+    assert main(["train", "PickCube-v1", "--dry-run", "--deadline", "5"]) == 2
+    assert "--deadline goes with --method explorllm" in one_line(capsys, "train")
     assert not out.exists()
 
 
@@ -306,6 +310,9 @@ def test_llm_options_without_an_llm_are_refused(
 ) -> None:
     assert main(["plan", "PickCube-v1", *option]) == 2
     assert "goes with --llm openai or local" in one_line(capsys, "plan")
+    if option[0] != "--schema":  # the options every command that asks an LLM has
+        assert main(["reward", "generate", "PickCube-v1", *option]) == 2
+        assert "goes with --llm openai or local" in one_line(capsys, "reward generate")
 
 
 def test_an_output_named_for_another_format_is_refused(

@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import time
+
 import pytest
 
 from lgrl.explorllm.code_policy import CodePolicy, CodePolicyError, provenance, read_source
@@ -13,7 +15,7 @@ from lgrl.explorllm.interpret import (
     TemplateInterpreter,
 )
 from lgrl.llm import CachedChat, CacheMode, OpenAIChatBackend, RetryPolicy
-from llm_server import FakeLLMServer
+from llm_server import FakeLLMServer, Reply
 
 KEY = "sk-explorllm-secret-3"
 HIGH = """```python
@@ -69,6 +71,30 @@ def test_no_usable_answer_names_the_last_problem() -> None:
         _generator(server, attempts=2).generate("high", "Put all letters")
 
 
+def test_a_failed_generation_writes_no_code_folder(tmp_path) -> None:
+    """The high-level function was accepted, the low-level one never: no folder of some files
+    is left for a later run to mistake for a whole code policy."""
+    with (
+        FakeLLMServer([HIGH, "no code here"]) as server,
+        pytest.raises(CodeGenerationError, match="low-level code in 2 attempt.*no code block"),
+    ):
+        _generator(server, attempts=2).generate_files("Put all letters", 1, tmp_path / "code")
+    assert server.count == 3 and not (tmp_path / "code").exists()
+
+
+def test_the_deadline_bounds_every_function_and_keeps_the_last_problem(tmp_path) -> None:
+    first, then_hang = Reply("no code here"), Reply("no code here", delay_s=30.0)
+    with FakeLLMServer(lambda request: then_hang if server.count > 1 else first) as server:
+        generator = _generator(server, attempts=10)
+        generator.deadline_s = 2.0
+        with pytest.raises(CodeGenerationError) as info:
+            generator.generate_files("Put all letters", 3, tmp_path / "code")
+    assert server.count == 2  # not 10 attempts: the second answer would have come after 30 s
+    message = str(info.value)
+    assert message.startswith("writing the code policy ran past its deadline of 2 s")
+    assert "no code block" in message and not (tmp_path / "code").exists()
+
+
 LABELS = SceneLabels(("O", "T", "L"), ("red", "blue", "green"), ("blue", "green", "red"))
 
 
@@ -112,7 +138,7 @@ def test_train_option_llm_openai_writes_the_code_the_run_then_uses(tmp_path, mon
         args = argparse.Namespace(
             llm="openai", base_url=server.base_url, model="fake-model", cache="off",
             refresh=False, cache_dir=None, timeout=10.0, max_retries=0, code_candidates=2,
-            high_level=None, low_level=None,
+            high_level=None, low_level=None, deadline=None, started=time.monotonic(),
         )  # fmt: skip
         _generate_code(args, cfg, tmp_path)
     assert cfg.high_level == str(tmp_path / "code" / "high_level.py")

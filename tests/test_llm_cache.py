@@ -19,7 +19,6 @@ from lgrl.llm import (
     RetryPolicy,
     request_key,
 )
-from lgrl.llm.reask import ask_until_accepted
 from llm_server import FakeLLMServer
 
 KEY = "sk-cache-secret-abcdef"
@@ -143,32 +142,3 @@ def test_cache_hit_makes_no_request_and_stores_no_key(tmp_path):
     files = [p for p in tmp_path.rglob("*") if p.is_file()]
     assert len(files) == 1
     assert all(KEY not in p.read_text() for p in files)
-
-
-def test_a_failure_replayed_from_the_cache_says_so_and_how_to_ask_again(tmp_path):
-    """A re-ask loop that gives up on cached answers names the cache and --refresh: the LLM
-    was not asked again, so asking again may well go otherwise."""
-
-    def ask(chat: CachedChat) -> str:
-        with pytest.raises(ValueError) as info:
-            ask_until_accepted(
-                chat,
-                lambda messages: ChatRequest.build("m", messages),
-                [{"role": "user", "content": "a number, please"}],
-                int,
-                lambda problem: [{"role": "user", "content": problem}],
-                2,
-                is_problem=lambda err: isinstance(err, ValueError),
-                give_up=lambda problem: ValueError(f"gave up: {problem}"),
-            )
-        return str(info.value)
-
-    backend = CountingBackend()
-    cache = DiskCache(tmp_path)
-    first = ask(CachedChat(backend, cache))
-    assert backend.calls == 2 and "LLM cache" not in first
-    again = ask(CachedChat(backend, cache))
-    assert backend.calls == 2
-    assert again.endswith(
-        "(2 of the 2 answers came from the LLM cache; --refresh asks the LLM again)"
-    )

@@ -23,6 +23,7 @@ from lgrl.llm import (
     RetryPolicy,
     api_key_from_env,
 )
+from lgrl.llm.errors import LLMDeadlineError
 from lgrl.llm.server import free_port
 from llm_server import FakeLLMServer, Reply, completion
 
@@ -74,6 +75,18 @@ def test_timeouts_until_retries_run_out():
             LLMRetriesExhaustedError, match=r"2 attempt\(s\).*no answer within 0.3 s"
         ):
             client.complete(REQUEST)
+    assert server.count == 2
+
+
+def test_a_last_attempt_cut_short_by_the_deadline_is_the_deadlines_failure():
+    """The deadline shortens the request's timeout; when that ends the last attempt, the error
+    is the deadline's (which a caller turns into "ran past its deadline"), not a retry budget's."""
+    with FakeLLMServer(["on time", Reply(content="late", delay_s=5.0)]) as server:
+        client = backend(server, retry=RetryPolicy(0))
+        assert client.complete(REQUEST) == "on time"  # the client's connection is set up
+        late = ChatRequest(**{**vars(REQUEST), "deadline": time.monotonic() + 0.5})
+        with pytest.raises(LLMDeadlineError, match="in time, last: no answer within 0.5"):
+            client.complete(late)
     assert server.count == 2
 
 

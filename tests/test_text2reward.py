@@ -32,7 +32,7 @@ from lgrl.text2reward.store import shipped_reward_path
 from lgrl.text2reward.task_notes import RewardNotes, register_reward_notes
 from lgrl.text2reward.trial import synthetic_state
 from lgrl.train.evaluate import make_eval_env
-from llm_server import FakeLLMServer
+from llm_server import FakeLLMServer, Reply
 
 SHIPPED = ("PickCube-v1", "StackCube-v1", "PegInsertionSide-v1")
 KEY = "sk-text2reward-secret-9"
@@ -250,6 +250,33 @@ def test_answer_refused_every_time_fails_with_one_line():
     message = str(info.value)
     assert "StackCube-v1" in message and "3 attempt(s)" in message and "'os'" in message
     assert "\n" not in message
+
+
+def test_a_deadline_ends_the_generation_in_one_line_with_the_last_problem(
+    tmp_path, monkeypatch, capsys
+):
+    """``lgrl reward generate --deadline``: a slow server that keeps giving refused code is cut
+    off at the deadline, long before the attempts run out, and the line keeps the last problem."""
+    monkeypatch.setenv("LGRL_LLM_API_KEY", KEY)
+    # In-process, the clock starts when main() is called, not when pytest imported the CLI; the
+    # client is imported first, so the deadline's time goes to the server's answers.
+    monkeypatch.setattr("lgrl.cli.main._first_call", False)
+    import openai  # noqa: F401
+
+    first, then_hang = Reply(IMPORTS_OS), Reply(IMPORTS_OS, delay_s=30.0)
+    with FakeLLMServer(lambda request: then_hang if server.count > 1 else first) as server:
+        argv = ["reward", "generate", "PickCube-v1", "--llm", "openai", "--base-url"]
+        argv += [server.base_url, "--model", "fake", "--cache", "off", "--deadline", "3"]
+        assert main(argv) == 2
+    assert server.count == 2  # not 3 attempts: the second answer would have come after 30 s
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "the reward's generation ran past its deadline of 3 s" in err[0]
+    assert "'os'" in err[0]
+    assert main(["reward", "generate", "PickCube-v1", "--deadline", "5"]) == 2
+    assert "--deadline goes with --llm openai or local" in capsys.readouterr().err
+    with pytest.raises(ValueError, match="a deadline must be > 0 s"):
+        offline = CachedChat(None, DiskCache(tmp_path), CacheMode.REPLAY)
+        RewardGenerator(offline, model="m", deadline_s=0.0)
 
 
 def test_cli_check_refuses_a_file_that_opens_files(tmp_path, capsys):

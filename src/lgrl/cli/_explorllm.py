@@ -82,7 +82,7 @@ def check_method_fits_task(args: argparse.Namespace) -> None:
         )
     explorllm_only = (
         "epsilon", "warmup_steps", "layout", "high_level", "low_level", "updates_per_step",
-        "candidate_episodes",
+        "candidate_episodes", "deadline",
     )  # fmt: skip
     given = [name for name in explorllm_only if getattr(args, name, None) is not None]
     if getattr(args, "llm", "replay") != "replay" and not tabletop:
@@ -90,6 +90,10 @@ def check_method_fits_task(args: argparse.Namespace) -> None:
     if given and not tabletop:
         flag = "--" + given[0].replace("_", "-")
         raise InvalidOptionError(f"{flag} goes with --method explorllm")
+    if tabletop:
+        from lgrl.cli.plan import refuse_llm_options_on_replay
+
+        refuse_llm_options_on_replay(args)
 
 
 def train(args: argparse.Namespace) -> int:
@@ -176,9 +180,11 @@ def _generate_code(args: argparse.Namespace, cfg: ExplorllmConfig, out: Path) ->
     if args.high_level is not None or args.low_level is not None:
         raise InvalidOptionError("--high-level/--low-level are files; an LLM writes its own")
     chat, model = build_chat(args)
-    generator = CodeGenerator(chat, model=model, crop_width_m=2 * cfg.crop_radius)
+    generator = CodeGenerator(
+        chat, model=model, crop_width_m=2 * cfg.crop_radius, deadline_s=args.deadline
+    )
     high, lows = generator.generate_files(
-        TABLETOP_TASKS[cfg.task].code_instruction, args.code_candidates, out / "code"
+        TABLETOP_TASKS[cfg.task].code_instruction, args.code_candidates, out / "code", args.started
     )
     cfg.high_level, cfg.low_level = str(high), [str(p) for p in lows]
     stats = chat.stats

@@ -52,8 +52,10 @@ def add_plan_set_option(p: argparse._ActionsContainer) -> None:
     )
 
 
-def add_llm_options(p: argparse._ActionsContainer, llm_help: str) -> None:
-    """The options of every command that can ask an LLM: which one, where, and its cache."""
+def add_llm_options(p: argparse._ActionsContainer, llm_help: str, deadline_covers: str) -> None:
+    """The options of every command that can ask an LLM: which one, where, its cache, and how
+    long it may take (``deadline_covers``: what ``--deadline`` bounds, e.g. "the planning of a
+    task")."""
     p.add_argument(
         "--llm",
         choices=("replay", "openai", "local"),
@@ -96,6 +98,33 @@ def add_llm_options(p: argparse._ActionsContainer, llm_help: str) -> None:
         default=3,
         help=f"retries of a failed request (default 3, at most {MAX_RETRIES})",
     )
+    p.add_argument(
+        "--deadline",
+        type=positive_float,
+        metavar="S",
+        help=f"with --llm openai or local: seconds {deadline_covers} may take in all (every call, "
+        "re-ask and retry; default: no limit beyond --timeout and --max-retries)",
+    )
+
+
+def refuse_llm_options_on_replay(args: argparse.Namespace, *more: tuple[str, bool]) -> None:
+    """With ``--llm replay`` nothing asks an LLM: an option that only bounds or refreshes LLM
+    calls (``more``: a command's own, as (flag, given)) is refused rather than ignored."""
+    if args.llm != "replay":
+        return
+    given = [
+        flag
+        for flag, on in (
+            ("--deadline", args.deadline is not None),
+            ("--refresh", args.refresh),
+            *more,
+        )
+        if on
+    ]
+    if given:
+        raise InvalidOptionError(
+            f"{given[0]} goes with --llm openai or local; --llm replay asks no LLM"
+        )
 
 
 #: Retries back off up to 8 s each: 20 of them are minutes of a server that keeps failing.
@@ -129,7 +158,8 @@ def register(
         help="show a task's plan, or make one with an LLM",
         description=(
             "Show the stored plan of a task (--llm replay, no LLM call), or plan it with the three "
-            "LLM planners on an OpenAI-compatible server (--llm openai), cached on disk."
+            "LLM planners on an OpenAI-compatible server (--llm openai), cached on disk. While "
+            "a call is in flight, a line every few seconds says which planner waits."
         ),
     )
     p.add_argument("task", nargs="?", help="task id, e.g. PegInsertionSide-v1 (see `lgrl tasks`)")
@@ -149,6 +179,7 @@ def register(
         p,
         "replay: the stored plan, no LLM call (default); openai: plan with an "
         "OpenAI-compatible server",
+        "the planning of a task",
     )
     p.add_argument(
         "--schema",
@@ -156,13 +187,6 @@ def register(
         default="on",
         help="with --llm openai or local: send each answer's JSON schema, the scene's names as enums, as "
         "structured output in the first form the server takes (default on); off: the prompts alone",
-    )
-    p.add_argument(
-        "--deadline",
-        type=positive_float,
-        metavar="S",
-        help="with --llm openai or local: seconds the planning of a task may take in all (every call, "
-        "re-ask and retry); while a call is in flight a line says which planner waits",
     )
     p.add_argument(
         "--plan", type=Path, metavar="FILE", help="with --llm replay: read this plan file"
@@ -183,21 +207,7 @@ def run(args: argparse.Namespace) -> int:
 
     if bool(args.task) == bool(args.all):
         raise InvalidOptionError("give a task id or --all (not both)")
-    if args.llm == "replay":
-        unused = [
-            flag
-            for flag, given in (
-                ("--deadline", args.deadline is not None),
-                ("--schema off", args.schema == "off"),
-                ("--refresh", args.refresh),
-            )
-            if given
-        ]
-        if unused:
-            raise InvalidOptionError(
-                f"{unused[0]} goes with --llm openai or local; --llm replay reads a stored plan "
-                "and asks no LLM"
-            )
+    refuse_llm_options_on_replay(args, ("--schema off", args.schema == "off"))
     if args.all and (args.plan or args.out or args.instruction):
         raise InvalidOptionError("--all goes without --plan, --out and --instruction")
     if args.out:

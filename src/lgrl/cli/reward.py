@@ -24,7 +24,12 @@ from lgrl.cli._args import (
     seed,
 )
 from lgrl.cli.main import subcommand_task_module_option
-from lgrl.cli.plan import API_KEY_ENV_VARS, add_llm_options, build_chat
+from lgrl.cli.plan import (
+    API_KEY_ENV_VARS,
+    add_llm_options,
+    build_chat,
+    refuse_llm_options_on_replay,
+)
 from lgrl.errors import InvalidOptionError
 
 if TYPE_CHECKING:  # torch, the simulator and the LLM client load only when a command runs
@@ -91,6 +96,7 @@ def _register_generate(
         p,
         "replay: the shipped reward, no LLM call (default); openai: ask an OpenAI-compatible "
         "server",
+        "the reward's generation",
     )
     p.add_argument(
         "--instruction", type=non_empty, help="instruction for the prompt (default: the task's own)"
@@ -185,6 +191,7 @@ def run_generate(args: argparse.Namespace) -> int:
     adapter = get_adapter(args.task)
     if args.out:
         check_overwrite(args.out, args.overwrite)
+    refuse_llm_options_on_replay(args)
     if args.llm == "replay":
         if args.instruction or args.numpy_only:
             raise InvalidOptionError(
@@ -193,8 +200,11 @@ def run_generate(args: argparse.Namespace) -> int:
         text, stats = load_reward(args.task).source, CallStats()
     else:
         chat, model = build_chat(args)
-        generator = RewardGenerator(chat, model=model, allow_torch=not args.numpy_only)
-        text = generator.generate(EnvAbstraction(adapter), args.instruction).file_text()
+        generator = RewardGenerator(
+            chat, model=model, allow_torch=not args.numpy_only, deadline_s=args.deadline
+        )
+        reward = generator.generate(EnvAbstraction(adapter), args.instruction, args.started)
+        text = reward.file_text()
         stats = chat.stats
     if args.out:
         save_reward(text, args.out)

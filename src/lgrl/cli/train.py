@@ -140,6 +140,7 @@ def register(
         p.add_argument_group("LLM (--method explorllm: who writes the code policy)"),
         "replay: the shipped code policy (default); openai: ask an OpenAI-compatible server for "
         "it once, into RUN/code/",
+        "writing the code policy (every function and candidate)",
     )
     p.set_defaults(func=run, run_defaults={dest: p.get_default(dest) for dest in RUN_SETTINGS})
 

@@ -196,13 +196,13 @@ def best_candidate(
 def _whole_number(value: object, answer: object) -> int:
     """A primitive or index from ``choose_action``: an integer, or a float that is one (numpy's
     too); not a bool, text or fraction, which ``int()`` would silently turn into one."""
-    if isinstance(value, bool | np.bool_) or not isinstance(value, int | float | np.number):
-        raise ValueError(f"choose_action returned {answer!r}: give two whole numbers")
-    if isinstance(value, float | np.floating) and not (
-        np.isfinite(value) and float(value).is_integer()
-    ):
-        raise ValueError(f"choose_action returned {answer!r}: give two whole numbers")
-    return int(value)
+    if isinstance(value, int | float | np.number) and not isinstance(value, bool | np.bool_):
+        whole = not isinstance(value, float | np.floating) or (
+            np.isfinite(value) and float(value).is_integer()
+        )
+        if whole:
+            return int(value)
+    raise ValueError(f"choose_action returned {answer!r}: give two whole numbers")
 
 
 def _heat_map(value: object, size: int) -> NDArray[np.float64]:

@@ -30,7 +30,7 @@ from lgrl.explorllm.observe import Perceived
 from lgrl.explorllm.prompt import ask, load_prompt
 from lgrl.fileio import atomic_write_text
 from lgrl.llm.client import ChatBackend
-from lgrl.llm.reask import request_builder
+from lgrl.llm.reask import deadline_after, past_deadline, request_builder
 from lgrl.sandbox import SandboxLimits
 from lgrl.sandbox.allowlist import TOP_LEVEL_MODULES
 from lgrl.sandbox.rules import unavailable_rule
@@ -83,9 +83,20 @@ class CodeGenerator:
     max_attempts: int = 3
     limits: SandboxLimits | None = None
     crop_width_m: float = 0.1
+    #: Seconds one :meth:`generate_files` may take in all (every function, call, re-ask, retry
+    #: and trial run); None: each call is bounded by the client's timeout and retries only.
+    deadline_s: float | None = None
 
-    def generate(self, kind: str, instruction: str, candidate: int = 1) -> str:
-        """The file text of one accepted ``kind`` ('high' or 'low') function."""
+    def __post_init__(self) -> None:
+        deadline_after(self.deadline_s)  # refuses one <= 0 before any call
+
+    def generate(
+        self, kind: str, instruction: str, candidate: int = 1, deadline: float | None = None
+    ) -> str:
+        """The file text of one accepted ``kind`` ('high' or 'low') function; ``deadline``
+        (``time.monotonic()``) bounds it, by default ``deadline_s`` from now."""
+        if deadline is None:
+            deadline = deadline_after(self.deadline_s)
         entry, signature = KINDS[kind]
         limits = self.limits or SandboxLimits()
         template = load_prompt(f"{kind}_level")
@@ -96,7 +107,9 @@ class CodeGenerator:
             values |= {"candidate": str(candidate), "crop_width": f"{self.crop_width_m:g} m"}
         messages = template.render(**values)
 
-        request = request_builder(self.model, self.temperature, self.max_tokens, template.version)
+        request = request_builder(
+            self.model, self.temperature, self.max_tokens, template.version, deadline
+        )
 
         def accept(reply: str) -> str:
             source = extract_code(reply, entry, signature)
@@ -114,6 +127,8 @@ class CodeGenerator:
                 f"the LLM gave no usable {kind}-level code in {self.max_attempts} attempt(s); "
                 f"last problem: {problem}"
             ),
+            deadline,
+            past_deadline(CodeGenerationError, "writing the code policy", self.deadline_s),
         )
         date = datetime.now(UTC).date().isoformat()
         header = (
@@ -133,13 +148,16 @@ class CodeGenerator:
                 raise CodePolicyError(p.failures[-1])
 
     def generate_files(
-        self, instruction: str, candidates: int, out_dir: Path
+        self, instruction: str, candidates: int, out_dir: Path, started: float | None = None
     ) -> tuple[Path, list[Path]]:
-        """Write ``high_level.py`` and ``low_level_K.py`` (K = 1..candidates) into ``out_dir``."""
+        """Write ``high_level.py`` and ``low_level_K.py`` (K = 1..candidates) into ``out_dir``,
+        once every one of them was accepted: a failed generation leaves no folder of some files
+        (the answers it paid for are in the LLM cache, so asking again costs nothing). The
+        deadline's clock started at ``started`` (``time.monotonic()``), if before now."""
+        deadline = deadline_after(self.deadline_s, started)
+        texts = {"high_level.py": self.generate("high", instruction, deadline=deadline)}
+        for k in range(1, candidates + 1):
+            texts[f"low_level_{k}.py"] = self.generate("low", instruction, k, deadline)
         out_dir.mkdir(parents=True, exist_ok=True)
-        high = atomic_write_text(out_dir / "high_level.py", self.generate("high", instruction))
-        lows = [
-            atomic_write_text(out_dir / f"low_level_{k}.py", self.generate("low", instruction, k))
-            for k in range(1, candidates + 1)
-        ]
+        high, *lows = (atomic_write_text(out_dir / name, text) for name, text in texts.items())
         return high, lows

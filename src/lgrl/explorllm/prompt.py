@@ -29,11 +29,13 @@ def ask(
     max_attempts: int,
     problems: tuple[type[Exception], ...],
     give_up: Callable[[str], Exception],
+    deadline: float | None = None,
+    late: Callable[[str], Exception] | None = None,
 ) -> tuple[T, int]:
     """An ExploRLLM question: re-asked with ``prompts/reask.md`` while ``accept`` raises one of
-    ``problems`` (see :func:`lgrl.llm.reask.ask_until_accepted`)."""
+    ``problems`` (see :func:`lgrl.llm.reask.ask_until_accepted`, also for ``deadline``)."""
     return ask_until_accepted(
         chat, request, messages, accept,
         lambda problem: load_prompt("reask").render(problem=problem), max_attempts,
-        lambda err: isinstance(err, problems), give_up,
+        lambda err: isinstance(err, problems), give_up, deadline, late,
     )  # fmt: skip

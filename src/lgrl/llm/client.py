@@ -223,6 +223,7 @@ class OpenAIChatBackend:
                 )
                 self.sleep(wait)
         assert last is not None
+        self._time_left(request, last)  # a last attempt cut short by the deadline: the deadline's
         raise LLMRetriesExhaustedError(
             f"LLM server {self.server} failed {attempts} attempt(s) in a row, last: {last.reason}"
         )

@@ -7,13 +7,14 @@ from __future__ import annotations
 
 import json
 import re
-from collections.abc import Iterator
-from typing import Any
+from collections.abc import Callable, Iterator
+from typing import Any, TypeVar
 
 from lgrl.jsontext import undecodable
 
 _FENCE = re.compile(r"```[ \t]*([A-Za-z0-9_-]*)[ \t]*\r?\n(.*?)```", re.DOTALL)
 _DECODER = json.JSONDecoder()
+T = TypeVar("T")
 
 
 class NoJSONError(ValueError):
@@ -32,17 +33,27 @@ def extract_json(text: str) -> Any:
     first_error: json.JSONDecodeError | None = None
     for candidate in _candidates(stripped):
         try:
-            return json.loads(candidate)
+            return _into_python(json.loads, candidate)
         except json.JSONDecodeError as err:
             first_error = first_error or err
-        except (RecursionError, ValueError) as err:  # decodes as JSON, but not into Python
-            raise NoJSONError(f"invalid JSON: {undecodable(err)}") from None
     embedded = _embedded(stripped)
     if embedded is not None:
         return embedded
     if first_error is not None and stripped[:1] in "{[`":
         raise NoJSONError(f"invalid JSON: {first_error}")
     raise NoJSONError("no JSON object found in the reply")
+
+
+def _into_python(decode: Callable[..., T], *args: Any) -> T:
+    """``decode(*args)``; JSON that decodes but not into Python (nested past the recursion
+    limit, an integer past Python's digit limit) becomes a NoJSONError naming why. Malformed
+    JSON (json.JSONDecodeError) passes through for the caller to try the next candidate."""
+    try:
+        return decode(*args)
+    except json.JSONDecodeError:
+        raise
+    except (RecursionError, ValueError) as err:
+        raise NoJSONError(f"invalid JSON: {undecodable(err)}") from None
 
 
 def _candidates(text: str) -> list[str]:
@@ -60,12 +71,10 @@ def _embedded(text: str) -> Any | None:
         start = text.find(opener)
         while start != -1:
             try:
-                value, end = _DECODER.raw_decode(text, start)
+                value, end = _into_python(_DECODER.raw_decode, text, start)
             except json.JSONDecodeError:
                 start = text.find(opener, start + 1)
                 continue
-            except (RecursionError, ValueError) as err:
-                raise NoJSONError(f"invalid JSON: {undecodable(err)}") from None
             if any(other != value for other in _objects_after(text, end)):
                 raise NoJSONError(
                     "the reply holds more than one JSON object; answer with exactly one"

@@ -20,26 +20,53 @@ Messages = list[dict[str, str]]
 
 
 def request_builder(
-    model: str, temperature: float, max_tokens: int | None, prompt_version: str
+    model: str,
+    temperature: float,
+    max_tokens: int | None,
+    prompt_version: str,
+    deadline: float | None = None,
 ) -> Callable[[Messages], ChatRequest]:
-    """The requests of one conversation: same model and sampling, growing history."""
+    """The requests of one conversation: same model, sampling and deadline, growing history."""
 
     def build(history: Messages) -> ChatRequest:
         return ChatRequest.build(
             model, history, temperature=temperature, max_tokens=max_tokens,
-            prompt_version=prompt_version,
+            prompt_version=prompt_version, deadline=deadline,
         )  # fmt: skip
 
     return build
 
 
-def truncation_problem(cut: LLMTruncatedError) -> str:
-    """What the model is told when its answer was cut off at the token limit."""
+def deadline_after(seconds: float | None, started: float | None = None) -> float | None:
+    """The ``time.monotonic()`` deadline ``seconds`` after ``started`` (default: now); None for
+    no deadline. Every LLM conversation with a user's ``--deadline`` starts its clock here."""
+    if seconds is None:
+        return None
+    if not seconds > 0:
+        raise ValueError(f"a deadline must be > 0 s, got {seconds:g}")
+    return (time.monotonic() if started is None else started) + seconds
+
+
+def truncation_problem(cut: LLMTruncatedError) -> tuple[str, str]:
+    """When an answer was cut off at the token limit: what the user reads if it stays the last
+    problem, and what the model is told (the same fact, with how to answer again)."""
     limit = f" of {cut.max_tokens} tokens" if cut.max_tokens else ""
-    return (
-        f"your answer was cut off at the length limit{limit} before it ended; answer again, "
-        "shorter: the answer alone, with no text around it"
-    )
+    fact = f"the answer was cut off at the length limit{limit} before it ended"
+    return fact, f"your {fact[4:]}; answer again, shorter: the answer alone, with no text around it"
+
+
+def past_deadline(
+    error: Callable[[str], Exception], what: str, seconds: float | None, at: str = ""
+) -> Callable[[str], Exception]:
+    """The ``late`` of :func:`ask_until_accepted`: ``error`` saying that ``what`` ran past its
+    deadline of ``seconds`` (``at`` where), with why (the last problem) when there is one."""
+
+    def late(why: str) -> Exception:
+        where = f" at {at}" if at else ""
+        because = f" ({why})" if why else ""
+        return error(f"{what} ran past its deadline of {seconds:g} s{where}{because}")
+
+    return late
 
 
 def ask_until_accepted(
@@ -69,8 +96,8 @@ def ask_until_accepted(
             raise _late(late, f"{err}; last problem: {problem}" if problem else str(err)) from None
         except LLMTruncatedError as cut:
             # Never parsed: a cut-off JSON could still parse (a list closed early).
-            reply, problem = cut.partial, truncation_problem(cut)
-            messages = [*messages, {"role": "assistant", "content": reply}, *reask(problem)]
+            problem, told = truncation_problem(cut)
+            messages = [*messages, {"role": "assistant", "content": cut.partial}, *reask(told)]
             continue
         cached += bool(getattr(chat, "last_from_cache", False))
         try:

@@ -23,7 +23,7 @@ from lgrl.envs.scene import SceneDescription
 from lgrl.errors import LgrlError
 from lgrl.llm.client import ChatBackend, ChatRequest
 from lgrl.llm.jsonparse import NoJSONError, extract_json
-from lgrl.llm.reask import ask_until_accepted
+from lgrl.llm.reask import ask_until_accepted, deadline_after, past_deadline
 from lgrl.llm.structured import ResponseSchema
 from lgrl.planning.json_schema import REASONING_KEY, list_of, model_schema, with_reasoning
 from lgrl.planning.plan import Plan, TaskPlanAnswer, task_plan_problems
@@ -110,8 +110,7 @@ class LLMPlanner:
     wait_report_s: float = 5.0
 
     def __post_init__(self) -> None:
-        if self.deadline_s is not None and self.deadline_s <= 0:
-            raise ValueError(f"the planning deadline must be > 0 s, got {self.deadline_s:g}")
+        deadline_after(self.deadline_s)  # refuses one <= 0 here; each plan() starts the clock
         self._deadline: float | None = None
         #: Planner queries begun and LLM calls made by the last :meth:`plan` (the calls beyond
         #: one per query were re-asks), whether it gave a plan or not.
@@ -134,8 +133,7 @@ class LLMPlanner:
         call (a command's start-up counts towards the time its user gave it)."""
         instruction = instruction or scene.instruction
         self.queries = self.calls = 0
-        if self.deadline_s is not None:
-            self._deadline = (time.monotonic() if started is None else started) + self.deadline_s
+        self._deadline = deadline_after(self.deadline_s, started)
         context = _Context(render_scene(scene), instruction)
         calls = self.task_plan(scene, context)
         context.plan = render_calls(calls)
@@ -264,15 +262,9 @@ class LLMPlanner:
                 f"last problem: {problem}"
             ),
             deadline=self._deadline,
-            late=lambda why: self._late(title, why),
+            late=past_deadline(PlanningError, "planning", self.deadline_s, at=f"the {title}"),
         )
         return answer
-
-    def _late(self, title: str, why: str) -> PlanningError:
-        return PlanningError(
-            f"planning ran past its deadline of {self.deadline_s:g} s at the {title}"
-            + (f" ({why})" if why else "")
-        )
 
     def _request(
         self,

@@ -14,7 +14,7 @@ from dataclasses import dataclass
 from datetime import UTC, datetime
 
 from lgrl.llm.client import ChatBackend
-from lgrl.llm.reask import ask_until_accepted, request_builder
+from lgrl.llm.reask import ask_until_accepted, deadline_after, past_deadline, request_builder
 from lgrl.sandbox import SandboxError, SandboxLimits
 from lgrl.text2reward.answer import NoCodeError, extract_code
 from lgrl.text2reward.errors import RewardGenerationError
@@ -60,15 +60,25 @@ class RewardGenerator:
     max_attempts: int = 3
     allow_torch: bool = True
     limits: SandboxLimits | None = None
+    #: Seconds one :meth:`generate` may take in all (every call, re-ask, retry and trial run);
+    #: None: each call is bounded by the client's timeout and retries only.
+    deadline_s: float | None = None
+
+    def __post_init__(self) -> None:
+        deadline_after(self.deadline_s)  # refuses one <= 0 before any call
 
     def generate(
-        self, abstraction: EnvAbstraction, instruction: str | None = None
+        self,
+        abstraction: EnvAbstraction,
+        instruction: str | None = None,
+        started: float | None = None,
     ) -> GeneratedReward:
-        """A reward function for the task of ``abstraction`` that ran once in the sandbox."""
+        """A reward function for the task of ``abstraction`` that ran once in the sandbox.
+        ``started`` (``time.monotonic()``): when the deadline's clock started, if before now."""
         version = load_prompt(ZERO_SHOT).version
         messages = zero_shot_messages(abstraction, instruction, self.allow_torch, self.limits)
-
-        request = request_builder(self.model, self.temperature, self.max_tokens, version)
+        deadline = deadline_after(self.deadline_s, started)
+        request = request_builder(self.model, self.temperature, self.max_tokens, version, deadline)
 
         def is_problem(err: Exception) -> bool:
             if isinstance(err, SandboxError):
@@ -87,6 +97,8 @@ class RewardGenerator:
                 f"the Text2Reward generator for {abstraction.task_id} gave no usable reward in "
                 f"{self.max_attempts} attempt(s); last problem: {problem}"
             ),
+            deadline,
+            past_deadline(RewardGenerationError, "the reward's generation", self.deadline_s),
         )
         date = datetime.now(UTC).date().isoformat()
         return GeneratedReward(abstraction.task_id, source, self.model, version, attempt, date)
