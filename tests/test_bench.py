@@ -30,7 +30,7 @@ from lgrl.envs.registry import get_adapter
 from lgrl.errors import InvalidOptionError
 from lgrl.train.config import TrainConfig
 from lgrl.train.methods import RLPD_UTD
-from lgrl.train.rundir import RunDir
+from lgrl.train.rundir import RunDir, RunDirError
 from lgrl.train.stopping import RunStopped
 
 PICK, STACK = "PickCube-v1", "StackCube-v1"
@@ -114,7 +114,8 @@ def test_an_unknown_method_is_refused_with_what_is_valid(label: str, expected: s
         ({"steps_per_task": ["PickCube-v1"]}, "--steps-per-task takes TASK=N"),
         ({"steps_per_task": ["PegInsertionSide-v1=5"]}, "which is not in --tasks"),
         ({"steps_per_task": ["PickCube-v1=0"]}, "--steps-per-task PickCube-v1 must be >= 1"),
-        ({"rlpd_utd": 0.0}, "--utd must be > 0"),
+        ({"rlpd_utd": 0.0}, "--utd must be a finite number > 0"),
+        ({"rlpd_utd": float("nan")}, "--utd must be a finite number > 0"),
         (
             {"tasks": [PICK, STACK], "steps": None, "steps_per_task": ["PickCube-v1=5"]},
             "no step budget for StackCube-v1",
@@ -754,3 +755,61 @@ def test_a_report_of_a_folder_with_no_finished_run_says_so_in_one_line(
     assert json.loads(capsys.readouterr().out) == []
     assert main(["bench", "report", str(tmp_path / "missing")]) == 2
     assert "neither a benchmark folder nor a folder of rows" in capsys.readouterr().err
+
+
+COMMITTED_ROW = (
+    Path(__file__).parents[1] / "benchmarks/results/fig3/PickCube-v1/gpt4o/lgrl-td3/s0.json"
+)
+
+
+@pytest.mark.parametrize(
+    ("change", "words"),
+    [
+        (lambda row: {**row, "llm_only": float("nan")}, "a success rate is nan"),
+        (lambda row: {**row, "success": [7.5] * len(row["steps"])}, "a success rate is 7.5"),
+        (lambda row: {**row, "success": "lots"}, "success is not a list as long as steps"),
+        (lambda row: {**row, "success": row["success"][:-1]}, "not a list as long as steps"),
+        (lambda row: {**row, "seed": "zero"}, "seed is 'zero', not a whole number"),
+        (lambda row: {**row, "sps": float("inf")}, "sps is inf"),
+        (lambda row: [row], "a row is a JSON object, not list"),
+    ],
+)
+def test_a_damaged_row_is_one_line_naming_it(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str], change, words: str
+) -> None:
+    """Rows are committed files a person may edit: an impossible one is refused, not drawn."""
+    path = tmp_path / "rows" / "PickCube-v1" / "gpt4o" / "lgrl-td3" / "s0.json"
+    path.parent.mkdir(parents=True)
+    path.write_text(json.dumps(change(json.loads(COMMITTED_ROW.read_text()))))
+    assert main(["bench", "report", str(tmp_path / "rows")]) == 2
+    err = capsys.readouterr().err.strip()
+    assert "\n" not in err and f"{path} is not a benchmark row" in err and words in err, err
+
+
+def test_a_row_that_is_a_folder_or_binary_is_one_line(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    folder = tmp_path / "rows" / "PickCube-v1" / "gpt4o" / "lgrl-td3"
+    (folder / "s0.json").mkdir(parents=True)
+    assert main(["bench", "report", str(tmp_path / "rows")]) == 2
+    assert "is not a benchmark row (Is a directory)" in capsys.readouterr().err
+    (folder / "s0.json").rmdir()
+    (folder / "s0.json").write_bytes(bytes(range(128, 256)))
+    assert main(["bench", "report", str(tmp_path / "rows")]) == 2
+    assert "is not a benchmark row" in capsys.readouterr().err
+
+
+def test_a_finished_run_with_a_damaged_result_or_metrics_is_one_line(tmp_path: Path) -> None:
+    run = RunDir(tmp_path / "run")
+    run.root.mkdir()
+    run.result.write_text("[]")
+    run.metrics.write_text("step,success_rate\n0,0.0\n")
+    with pytest.raises(RunDirError, match=r"run holds a damaged result \(AttributeError"):
+        read_run(PICK, "gpt4o", "lgrl-td3", 0, run)
+    run.result.write_text(json.dumps({"steps": 10, "llm_only_success": 0.5}))
+    run.metrics.write_text("step,success_rate\nx,y\n")
+    with pytest.raises(RunDirError, match=r"metrics.csv is corrupt \(could not convert"):
+        read_run(PICK, "gpt4o", "lgrl-td3", 0, run)
+    run.metrics.write_text("step,success_rate\n10,7.5\n")
+    with pytest.raises(RunDirError, match=r"a success rate is 7.5, not a number in \[0, 1\]"):
+        read_run(PICK, "gpt4o", "lgrl-td3", 0, run)

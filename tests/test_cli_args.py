@@ -325,9 +325,67 @@ def test_an_output_named_for_another_format_is_refused(
     assert not any(tmp_path.iterdir())
 
 
+@pytest.mark.parametrize(
+    "argv",
+    [
+        ["demos", "PickCube-v1", "--n", "1", "--out", "/proc/d.npz"],  # before any demo is made
+        ["train", "PickCube-v1", "--out", "/proc/lgrl/run", "--dry-run"],
+    ],
+)
+def test_an_output_where_nothing_can_be_written_is_refused_before_any_work(
+    argv: list[str], capsys: pytest.CaptureFixture[str]
+) -> None:
+    """Tried by writing, not by permissions: root may write anywhere by those, yet not in /proc."""
+    assert main(argv) == 2
+    message = one_line(capsys, argv[0])
+    assert "/proc cannot be written into" in message and "give a path you can write to" in message
+
+
 def test_a_bench_json_that_cannot_be_read_is_one_line(
     tmp_path: Path, capsys: pytest.CaptureFixture[str]
 ) -> None:
     (tmp_path / "bench.json").mkdir()
     assert main(["bench", "report", str(tmp_path)]) == 2
     assert "bench.json is corrupt (IsADirectoryError)" in one_line(capsys, "bench report")
+
+
+def _hand_made_run(root: Path, **changes: object) -> Path:
+    """A run folder with a config.json (``changes`` applied) and a result.json at 300 steps."""
+    root.mkdir()
+    config = {**TrainConfig(task="PickCube-v1", total_steps=300).to_dict(), **changes}
+    (root / "config.json").write_text(json.dumps(config))
+    (root / "result.json").write_text(json.dumps({"steps": 300, "llm_only_success": 0.5}))
+    return root
+
+
+@pytest.mark.parametrize(
+    ("change", "words"),
+    [
+        ({"episode_steps": -5}, "episode-steps must be >= 1, got -5"),
+        ({"num_envs": 0}, "num-envs must be >= 1, got 0"),
+        ({"method": "magic"}, "magic"),
+        ({"seed": "zero"}, "WrongTypeError"),
+    ],
+)
+def test_a_run_config_no_run_could_train_is_refused_by_eval_and_resume_naming_the_file(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str], change: dict[str, object], words: str
+) -> None:
+    """A hand-edited config.json: one line naming the file, not a silently wrong evaluation
+    (a negative episode length evaluated to success 0.00) or a traceback."""
+    run = _hand_made_run(tmp_path / "run", **change)
+    assert main(["eval", "PickCube-v1", "--policy", str(run)]) == 2
+    message = one_line(capsys, "eval")
+    assert f"{run / 'config.json'} is not a valid run config" in message and words in message
+    assert main(["train", "PickCube-v1", "--resume", "--out", str(run), "--steps", "600"]) == 2
+    assert f"{run / 'config.json'} is not a valid run config" in one_line(capsys, "train")
+
+
+def test_a_finished_run_is_not_resumed_unless_its_budget_grows(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    run = _hand_made_run(tmp_path / "run")
+    before = sorted(p.name for p in run.iterdir())
+    for steps in ([], ["--steps", "200"], ["--steps", "300"]):
+        assert main(["train", "PickCube-v1", "--resume", "--out", str(run), *steps]) == 2
+        assert "finished at env step 300; give --steps above 300" in one_line(capsys, "train")
+    assert sorted(p.name for p in run.iterdir()) == before  # nothing written

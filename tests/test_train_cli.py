@@ -90,13 +90,16 @@ def test_kill_9_then_resume_continues_from_the_checkpoint(
 
 @pytest.mark.parametrize(
     ("signum", "num_envs", "to_group"),
-    [(signal.SIGTERM, 1, False), (signal.SIGINT, 2, True)],  # a scheduler's notice; Ctrl-C
+    # A scheduler's notice to the learner; Ctrl-C; `timeout`, `docker stop` or SLURM's SIGTERM
+    # to the whole process group.
+    [(signal.SIGTERM, 1, False), (signal.SIGINT, 2, True), (signal.SIGTERM, 2, True)],
 )
 def test_a_stop_signal_checkpoints_at_the_step_reached_and_the_resume_goes_on_from_it(
     tmp_path: Path, signum: signal.Signals, num_envs: int, to_group: bool
 ) -> None:
     """No periodic checkpoint falls in the run, so every step kept is the stop's checkpoint.
-    Ctrl-C reaches the simulator workers too (the process group): they leave it to the learner."""
+    A signal to the process group reaches the simulator workers too: they leave it to the
+    learner."""
     run = tmp_path / "run"
     args = ["train", "PickCube-v1", "--steps", "100000", "--checkpoint-every", "100000"]
     args += [*SHORT, "--eval-every", "100000", "--num-envs", str(num_envs), "--out", str(run)]

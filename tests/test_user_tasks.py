@@ -217,8 +217,21 @@ def test_a_task_module_name_is_imported_and_passed_on_to_workers(
             "registers no task and no primitive: decorate its TaskAdapter subclass with "
             "@register_adapter",
         ),
+        (
+            TASK_FILE.replace(TASK_ID, "LgrlTestNumberedCube-v1").replace(
+                "task_id = TASK_ID", "task_id = 42"
+            ),
+            "task_id is 42; give it as one line of text",
+        ),
     ],
-    ids=["missing", "import-error", "fails-after-registering", "exits", "registers-nothing"],
+    ids=[
+        "missing",
+        "import-error",
+        "fails-after-registering",
+        "exits",
+        "registers-nothing",
+        "id-not-text",
+    ],
 )
 def test_a_bad_task_file_fails_with_one_line_and_registers_nothing(
     tmp_path: Path,
@@ -336,3 +349,26 @@ def test_an_llm_answer_picking_the_goal_marker_is_reasked(
     plan = load_plan(out, scene=scene_for_task("PickCube-v1"), expected_task="PickCube-v1")
     assert plan.to_json_dict()["primitives"] == reference.to_json_dict()["primitives"]
     assert plan.provenance.source == "llm"
+
+
+@pytest.mark.sim
+@pytest.mark.parametrize(
+    ("change", "words"),
+    [
+        (("maniskill_id = TASK_ID", 'maniskill_id = "NoSuchEnv-v9"'), "is no registered ManiSkill"),
+        (('actor="cube"', 'actor="nope"'), "has no attribute 'nope' (an object's actor)"),
+    ],
+    ids=["unknown-maniskill-env", "unknown-actor"],
+)
+def test_a_task_whose_env_or_actor_does_not_exist_is_one_line_naming_its_file(
+    tmp_path: Path, change: tuple[str, str], words: str
+) -> None:
+    """Caught where the env is made, not as a traceback from the first state read."""
+    path = tmp_path / "wrong_cube.py"
+    path.write_text(TASK_FILE.replace(*change), encoding="utf-8")
+    proc = run_lgrl(
+        "eval", TASK_ID, "--policy", "base", "--episodes", "1", "--task-module", str(path)
+    )
+    assert proc.returncode == 2
+    lines = error_lines(proc)
+    assert len(lines) == 1 and words in lines[0] and "wrong_cube.py" in lines[0], proc.stderr

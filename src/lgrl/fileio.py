@@ -39,6 +39,20 @@ def file_in_the_way(folder: Path) -> Path | None:
     return None
 
 
+def cannot_write_into(folder: Path) -> str | None:
+    """Why nothing could be written into ``folder`` (made if need be), checked before any work
+    by creating a nameless temporary file in its nearest existing folder: None when it can.
+    Permissions alone do not tell (root may write anywhere by them, yet not into /proc)."""
+    for path in (folder, *folder.parents):
+        if path.is_dir():
+            try:
+                with tempfile.TemporaryFile(dir=path):
+                    return None
+            except OSError as err:
+                return f"{path} cannot be written into ({err.strerror or err})"
+    return None
+
+
 def atomic_write_text(path: str | os.PathLike[str], text: str) -> Path:
     return atomic_write_bytes(path, text.encode("utf-8"))
 

@@ -45,8 +45,9 @@ def read_rows(root: Path) -> list[RunRecord]:
     for path in sorted(root.glob(f"*/*/*/s*{ROW_SUFFIX}")):
         try:
             records.append(RunRecord.from_dict(json.loads(path.read_text(encoding="utf-8"))))
-        except (json.JSONDecodeError, TypeError) as err:
-            raise InvalidOptionError(f"{path} is not a benchmark row ({err}); remove it") from None
+        except (OSError, UnicodeDecodeError, TypeError, ValueError) as err:  # JSON's too
+            why = err.strerror if isinstance(err, OSError) and err.strerror else err
+            raise InvalidOptionError(f"{path} is not a benchmark row ({why}); remove it") from None
     return records
 
 

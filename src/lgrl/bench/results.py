@@ -32,7 +32,7 @@ from typing import Any
 from lgrl.algorithms import ALGORITHMS, get_algorithm
 from lgrl.bench.layout import BenchDir
 from lgrl.bench.spec import NO_PLAN, BenchSpec
-from lgrl.train.rundir import RunDir
+from lgrl.train.rundir import RunDir, RunDirError
 
 #: Budgets of the table's success columns, as fractions of the task's steps.
 BUDGETS = (0.25, 0.5, 0.75, 1.0)
@@ -95,8 +95,50 @@ class RunRecord:
         return asdict(self)
 
     @classmethod
-    def from_dict(cls, data: dict[str, Any]) -> RunRecord:
-        return cls(**data)
+    def from_dict(cls, data: Any) -> RunRecord:
+        """A recorded row, checked: TypeError or ValueError naming what is wrong."""
+        if not isinstance(data, dict):
+            raise TypeError(f"a row is a JSON object, not {type(data).__name__}")
+        record = cls(**data)
+        problem = record.problem()
+        if problem is not None:
+            raise ValueError(problem)
+        return record
+
+    def problem(self) -> str | None:
+        """What makes this record impossible (a row edited or damaged by hand), or None: the
+        report would otherwise crash on it or print a mean outside its own interval."""
+        fields: tuple[tuple[str, object], ...] = (
+            ("task", self.task), ("plan_set", self.plan_set), ("method", self.method),
+        )  # fmt: skip
+        for name, text in fields:
+            if not isinstance(text, str):
+                return f"{name} is {text!r}, not text"
+        for name, number in (("seed", self.seed), ("budget", self.budget)):
+            if not _is_whole(number):
+                return f"{name} is {number!r}, not a whole number"
+        if not isinstance(self.steps, list) or not all(_is_whole(s) for s in self.steps):
+            return "steps is not a list of whole numbers"
+        if not isinstance(self.success, list) or len(self.success) != len(self.steps):
+            return "success is not a list as long as steps"
+        for rate in (*self.success, self.llm_only):
+            if not _is_rate(rate):
+                return f"a success rate is {rate!r}, not a number in [0, 1]"
+        if self.sps is not None and not (_is_number(self.sps) and 0 <= self.sps < math.inf):
+            return f"sps is {self.sps!r}, not a finite number >= 0"
+        return None
+
+
+def _is_number(value: object) -> bool:
+    return isinstance(value, int | float) and not isinstance(value, bool)
+
+
+def _is_whole(value: object) -> bool:
+    return isinstance(value, int) and not isinstance(value, bool)
+
+
+def _is_rate(value: object) -> bool:
+    return _is_number(value) and 0.0 <= value <= 1.0  # type: ignore[operator]  # NaN: False
 
 
 @dataclass(frozen=True)
@@ -115,6 +157,17 @@ def read_run(task: str, plan_set: str, method: str, seed: int, run_dir: RunDir) 
     resumed after its final checkpoint evaluates that step again); None if it has not finished."""
     if not run_dir.result.exists():
         return None
+    try:
+        record = _run_record(task, plan_set, method, seed, run_dir)
+        problem = record.problem()
+    except (KeyError, TypeError, ValueError, AttributeError) as err:
+        problem = f"{type(err).__name__}: {err}"
+    if problem is not None:
+        raise RunDirError(f"{run_dir.root} holds a damaged result ({problem}); re-run training")
+    return record
+
+
+def _run_record(task: str, plan_set: str, method: str, seed: int, run_dir: RunDir) -> RunRecord:
     result = run_dir.read_json(run_dir.result)
     rows = [r for r in run_dir.read_metrics() if "success_rate" in r and "step" in r]
     by_step = {int(r["step"]): r for r in rows}

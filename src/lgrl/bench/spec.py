@@ -17,6 +17,7 @@ from __future__ import annotations
 
 import dataclasses
 import json
+import math
 from collections.abc import Sequence
 from dataclasses import MISSING, dataclass
 from pathlib import Path
@@ -287,8 +288,8 @@ def build_spec(
     _at_least("--num-envs", num_envs, 1)
     if eval_every is not None:
         _at_least("--eval-every", eval_every, 1)
-    if rlpd_utd is not None and rlpd_utd <= 0:
-        raise InvalidOptionError(f"--utd must be > 0, got {rlpd_utd:g}")
+    if rlpd_utd is not None and not 0 < rlpd_utd < math.inf:  # NaN too: bench.json is strict JSON
+        raise InvalidOptionError(f"--utd must be a finite number > 0, got {rlpd_utd:g}")
     from lgrl.train.methods import RLPD_UTD
 
     per_task = parse_steps_per_task(steps_per_task, task_list)

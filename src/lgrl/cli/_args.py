@@ -13,7 +13,7 @@ from collections.abc import Callable
 from pathlib import Path
 
 from lgrl.errors import InvalidOptionError
-from lgrl.fileio import file_in_the_way
+from lgrl.fileio import cannot_write_into, file_in_the_way
 from lgrl.plaintext import first_control_character
 
 #: numpy's and ManiSkill's seeds are unsigned 32-bit integers.
@@ -89,7 +89,15 @@ def output_file(text: str) -> Path:
     blocking = file_in_the_way(path.parent)
     if blocking is not None:
         raise argparse.ArgumentTypeError(f"{blocking} is a file, so {path} cannot be written")
+    _writable(path.parent)
     return path
+
+
+def _writable(folder: Path) -> None:
+    """Refused now rather than after the work whose output would have gone there."""
+    why = cannot_write_into(folder)
+    if why is not None:
+        raise argparse.ArgumentTypeError(f"{why}; give a path you can write to")
 
 
 def output_file_ending(*suffixes: str) -> Callable[[str], Path]:
@@ -121,6 +129,7 @@ def output_dir(text: str) -> Path:
     blocking = file_in_the_way(path.parent)
     if blocking is not None:
         raise argparse.ArgumentTypeError(f"{blocking} is a file, so {path} cannot be made")
+    _writable(path)
     return path
 
 

@@ -357,38 +357,25 @@ def _load_run(root: Path, task: str) -> tuple[AgentFactory, TrainConfig, str, di
     one-line errors."""
     import torch
 
-    from lgrl.envs.registry import get_adapter, load_task_module
+    from lgrl.envs.registry import get_adapter
     from lgrl.errors import InvalidOptionError
-    from lgrl.train.config import config_from_dict
     from lgrl.train.methods import get_method
     from lgrl.train.rundir import RunDir, RunDirError
-    from lgrl.train.trainer import build_agent
+    from lgrl.train.trainer import build_agent, read_run_config
 
     run_dir = RunDir(root)
     if not root.is_dir():
-        raise RunDirError(
-            f"--policy {root}: no such run directory (use 'base' or a directory from 'lgrl train')"
-        )
+        what = "is a file, not a run directory" if root.exists() else "no such run directory"
+        raise RunDirError(f"--policy {root}: {what} (use 'base' or a directory from 'lgrl train')")
     data = run_dir.read_json(run_dir.config)
     if isinstance(data, dict) and data.get("method") == "explorllm":
         raise InvalidOptionError(
             f"{root} is an ExploRLLM run of {data.get('task')}, not an LGRL or baseline run of "
             f"{task}"
         )
-    try:
-        config = config_from_dict(data)
-    except RunDirError:
-        raise
-    except Exception as err:
-        raise RunDirError(
-            f"{run_dir.config} is not a valid run config ({type(err).__name__}: {err})".splitlines()[
-                0
-            ]
-        ) from None
+    config = read_run_config(run_dir)
     if config.task != task:
         raise InvalidOptionError(f"run {root} was trained on {config.task}, not {task}")
-    for source in config.task_modules:
-        load_task_module(source)
     checkpoint = run_dir.load_checkpoint()
     if get_method(config.method).residual and not run_dir.plan.exists():  # a baseline reads none
         raise RunDirError(f"{root} is not a run directory: plan.json is missing")

@@ -21,6 +21,7 @@ from lgrl.train.methods import METHODS
 
 if TYPE_CHECKING:
     from lgrl.train.config import TrainConfig
+    from lgrl.train.rundir import RunDir
 
 
 def count(field: str) -> Callable[[str], int]:
@@ -158,6 +159,22 @@ RUN_SETTINGS = {
 }  # fmt: skip
 
 
+def _refuse_a_finished_run(run_dir: RunDir, total_steps: int) -> None:
+    """A resume of a run that has reached its budget would only evaluate it again (and add a
+    second final row to its metrics): refused, with the way to train it further."""
+    from lgrl.errors import InvalidOptionError
+
+    if not run_dir.result.exists():
+        return
+    finished = run_dir.read_json(run_dir.result)
+    done = finished.get("steps") if isinstance(finished, dict) else None
+    if isinstance(done, int) and total_steps <= done:
+        raise InvalidOptionError(
+            f"{run_dir.root} finished at env step {done}; give --steps above {done} to train "
+            "it further"
+        )
+
+
 def check_resume_options(args: argparse.Namespace, config: TrainConfig, out: Path) -> None:
     """Refuse an option given to ``--resume`` that would change the run (see RUN_SETTINGS)."""
     from lgrl.errors import InvalidOptionError
@@ -177,10 +194,10 @@ def check_resume_options(args: argparse.Namespace, config: TrainConfig, out: Pat
 
 def run(args: argparse.Namespace) -> int:
     from lgrl.errors import InvalidOptionError
-    from lgrl.train.config import TrainConfig, config_from_dict
+    from lgrl.train.config import TrainConfig
     from lgrl.train.methods import get_method
     from lgrl.train.rundir import RunDir
-    from lgrl.train.trainer import Trainer
+    from lgrl.train.trainer import Trainer, read_run_config
 
     _explorllm.check_method_fits_task(args)
     if args.method == "explorllm":
@@ -191,12 +208,13 @@ def run(args: argparse.Namespace) -> int:
     out = Path(args.out or f"runs/{args.task}-{name}-s{args.seed}")
     run_dir = RunDir(out)
     if args.resume:
-        config = config_from_dict(run_dir.read_json(run_dir.config))
+        config = read_run_config(run_dir)
         if config.task != args.task:
             raise InvalidOptionError(f"{out} is a {config.task} run, not {args.task}")
         check_resume_options(args, config, out)
         if args.steps is not None:
             config.total_steps = args.steps
+        _refuse_a_finished_run(run_dir, config.total_steps)
     else:
         config = TrainConfig(
             task=args.task,

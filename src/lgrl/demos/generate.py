@@ -210,7 +210,7 @@ class DemoGenerator(Closing):
             task_modules=task_module_sources(),
         )
         kwargs = spec.gym_kwargs(self.adapter, cpu=True)
-        return gym.make(self.adapter.maniskill_id, num_envs=1, sim_backend="cpu", **kwargs)
+        return self.adapter.make_env(num_envs=1, sim_backend="cpu", **kwargs)
 
     def close(self) -> None:
         self.plan_env.close()  # type: ignore[no-untyped-call]  # gymnasium leaves it unannotated

@@ -21,7 +21,6 @@ from __future__ import annotations
 
 import functools
 import logging
-import signal
 from abc import ABC, abstractmethod
 from dataclasses import dataclass, field
 from typing import Any, Literal, Self, SupportsFloat, cast
@@ -36,6 +35,7 @@ from lgrl.envs.episode_success import EpisodeSuccess
 from lgrl.envs.registry import get_adapter, load_task_module, task_module_sources
 from lgrl.envs.state import TaskState
 from lgrl.errors import InvalidOptionError
+from lgrl.stop_signals import leave_stop_signals_to_the_parent
 
 Backend = Literal["cpu", "gpu"]
 STATE_INFO_KEY = "lgrl_state"
@@ -236,16 +236,12 @@ def _make_cpu_worker(spec: EnvSpec, own_process: bool) -> gym.Env[Any, Any]:
         # One simulator per process on a few cores: intra-op threads would only fight each
         # other. An env in the learner's process leaves the learner's threads as they are.
         torch.set_num_threads(1)
-        # Ctrl-C reaches the whole process group: it is the learner's to handle (it checkpoints,
-        # then closes its workers; lgrl.train.stopping), not a reason for a worker to die first.
-        signal.signal(signal.SIGINT, signal.SIG_IGN)
+        leave_stop_signals_to_the_parent()
     quiet_maniskill_logs()
     for source in spec.task_modules:
         load_task_module(source)
     adapter = get_adapter(spec.task_id)
-    env = gym.make(
-        adapter.maniskill_id, num_envs=1, sim_backend="cpu", **spec.gym_kwargs(adapter, cpu=True)
-    )
+    env = adapter.make_env(num_envs=1, sim_backend="cpu", **spec.gym_kwargs(adapter, cpu=True))
     env = CPUGymWrapper(env, ignore_terminations=spec.ignore_terminations)
     return _StateInInfo(env, adapter)
 
@@ -329,8 +325,7 @@ class GpuBatchedEnv(BatchedEnv):
         import mani_skill.envs  # noqa: F401
 
         super().__init__(spec, num_envs, torch.device("cuda"))
-        self._env = gym.make(
-            self.adapter.maniskill_id,
+        self._env = self.adapter.make_env(
             num_envs=num_envs,
             sim_backend="gpu",
             **spec.gym_kwargs(self.adapter, cpu=False),

@@ -25,8 +25,9 @@ from importlib.metadata import entry_points
 from pathlib import Path
 from typing import TYPE_CHECKING
 
-from lgrl.errors import LgrlError, UnknownTaskError
-from lgrl.registration import check_new, record, recording_registrations
+from lgrl.errors import LgrlError, TaskDefinitionError, UnknownTaskError
+from lgrl.plaintext import first_control_character
+from lgrl.registration import check_new, record, recording_registrations, where
 
 if TYPE_CHECKING:
     from lgrl.envs.adapters.base import TaskAdapter
@@ -54,6 +55,13 @@ def register_adapter(cls: type[TaskAdapter], *, replace: bool = False) -> type[T
     whatever module registers first.
     """
     _discover()
+    for attr in ("task_id", "maniskill_id"):
+        value = getattr(cls, attr, None)
+        if not isinstance(value, str) or not value.strip() or first_control_character(value):
+            raise TaskDefinitionError(
+                f"{where(cls)}: {attr} is {value!r}; give it as one line of text, e.g. "
+                "'PickCube-v1'"
+            )
     check_new("task", cls.task_id, _ADAPTERS.get(cls.task_id), cls, replace)
     if cls.task_id not in _ADAPTERS:
         _TASK_IDS.append(cls.task_id)

@@ -11,7 +11,6 @@ the memory limit measures the code, not the libraries. Every message to the pare
 from __future__ import annotations
 
 import os
-import signal
 import time
 import traceback
 import warnings
@@ -32,12 +31,13 @@ from lgrl.sandbox.limits import (
 from lgrl.sandbox.namespace import AttrNamespace
 from lgrl.sandbox.runtime import RuntimeRefusal, build_modules, compile_guarded, make_globals
 from lgrl.sandbox.static_check import check_source, code_filename
+from lgrl.stop_signals import leave_stop_signals_to_the_parent
 
 
 def serve(conn: Connection, source: str, entry: str, label: str, limits: SandboxLimits) -> None:
     """Child main: set up, report ``ready`` (or why not), then answer calls until the pipe closes."""
     started = time.perf_counter()
-    signal.signal(signal.SIGINT, signal.SIG_IGN)  # Ctrl-C is the parent's to handle
+    leave_stop_signals_to_the_parent()
     warnings.simplefilter("ignore")  # numeric warnings would go, once per call site, to its stderr
     _quiet_stderr()
     try:

@@ -121,7 +121,8 @@ class RunDir:
             return checkpoint
         except Exception as err:
             raise RunDirError(
-                f"checkpoint {self.checkpoint} is corrupt ({type(err).__name__}); delete it to start over"
+                f"checkpoint {self.checkpoint} is corrupt ({type(err).__name__}); restore it, "
+                "or train anew into another --out (without --resume)"
             ) from None
 
     def write_metrics(self, rows: list[dict[str, Any]]) -> None:
@@ -137,8 +138,12 @@ class RunDir:
     def read_metrics(self) -> list[dict[str, float]]:
         if not self.metrics.exists():
             return []
-        with self.metrics.open(newline="") as f:
-            return [{k: float(v) for k, v in row.items() if v != ""} for row in csv.DictReader(f)]
+        try:
+            with self.metrics.open(newline="") as f:
+                rows = csv.DictReader(f)
+                return [{k: float(v) for k, v in row.items() if v != ""} for row in rows]
+        except (ValueError, TypeError, UnicodeDecodeError) as err:  # a cell that is no number
+            raise RunDirError(f"{self.metrics} is corrupt ({err}); re-run training") from None
 
 
 def _csv_cell(value: Any) -> str:

@@ -18,8 +18,8 @@ from pathlib import Path
 from types import FrameType
 
 from lgrl.errors import LgrlError
+from lgrl.stop_signals import STOP_SIGNALS
 
-STOP_SIGNALS = (signal.SIGINT, signal.SIGTERM)
 RESUME_WITH_TRAIN = "go on with the same command and --resume"
 
 

@@ -45,10 +45,10 @@ from lgrl.rl.seeding import (
 )
 from lgrl.selector import AffordanceSelector
 from lgrl.train.bounds import LEAST_COUNTS
-from lgrl.train.config import TrainConfig
+from lgrl.train.config import TrainConfig, config_from_dict
 from lgrl.train.evaluate import evaluate, make_eval_env
 from lgrl.train.methods import RunContext, get_method
-from lgrl.train.rundir import ResumePoint, RunDir
+from lgrl.train.rundir import ResumePoint, RunDir, RunDirError
 from lgrl.train.scalars import log_eval_row, log_train_metrics
 from lgrl.train.stopping import RunStopped, StopRequest, stop_requests
 
@@ -64,6 +64,26 @@ def validate(config: TrainConfig) -> None:
         value = getattr(config, name)
         if value is not None and value < least:  # None: the default (episode_steps)
             raise InvalidOptionError(f"{name.replace('_', '-')} must be >= {least}, got {value}")
+
+
+def read_run_config(run_dir: RunDir) -> TrainConfig:
+    """A run's ``config.json`` as a config a run could train (its task modules loaded), or one
+    :class:`RunDirError` naming the file: a hand-edited or damaged config is caught here, not
+    as a traceback from deep inside an env or an agent."""
+    data = run_dir.read_json(run_dir.config)
+    try:
+        config = config_from_dict(data)
+        for source in config.task_modules:
+            load_task_module(source)
+        validate(config)
+    except RunDirError:
+        raise
+    except Exception as err:  # dacite's, a count's, an unknown name's: all the file's fault
+        first = f"{type(err).__name__}: {err}".splitlines()[0]
+        raise RunDirError(
+            f"{run_dir.config} is not a valid run config ({first}); restore it or train anew"
+        ) from None
+    return config
 
 
 def check_run_files(config: TrainConfig) -> None:

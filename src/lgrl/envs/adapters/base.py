@@ -14,7 +14,7 @@ import json
 from abc import ABC, abstractmethod
 from functools import cached_property
 from importlib.resources import files
-from typing import Any, ClassVar
+from typing import TYPE_CHECKING, Any, ClassVar
 
 import torch
 
@@ -23,7 +23,12 @@ from lgrl.envs.profile import TaskProfile
 from lgrl.envs.scene import ObjectFrames, SceneDescription
 from lgrl.envs.state import StateLayout, TaskState
 from lgrl.envs.task_object import TaskObject
+from lgrl.errors import TaskDefinitionError
+from lgrl.registration import where
 from lgrl.robot import PANDA, RobotDescription
+
+if TYPE_CHECKING:  # gymnasium loads when an env is made
+    import gymnasium as gym
 
 
 class TaskAdapter(ABC):
@@ -56,6 +61,30 @@ class TaskAdapter(ABC):
     #: never re-draw: ManiSkill cannot reconfigure during the partial resets they rely on, and
     #: their many parallel envs already each draw their own scene.
     cpu_reconfiguration_freq: ClassVar[int] = 0
+
+    def make_env(self, **kwargs: Any) -> gym.Env[Any, Any]:
+        """``gym.make`` of this task's ManiSkill env (the caller's kwargs: envs, backend, modes).
+        A ``maniskill_id`` that names no registered env is one line naming the adapter to fix,
+        not gymnasium's traceback."""
+        import gymnasium
+
+        try:
+            env = gymnasium.make(self.maniskill_id, **kwargs)
+        except gymnasium.error.Error as err:  # NameNotFound, VersionNotFound, ...
+            raise TaskDefinitionError(
+                f"task {self.task_id}: its maniskill_id {self.maniskill_id!r} is no registered "
+                f"ManiSkill env ({err}); fix it in {where(type(self))}"
+            ) from None
+        # Checked once here: the state is read every step, where a wrong name would be a
+        # traceback from deep inside the loop.
+        missing = [a for a in self.object_attributes.values() if not hasattr(env.unwrapped, a)]
+        if missing:
+            env.close()  # type: ignore[no-untyped-call]  # gymnasium leaves close() unannotated
+            raise TaskDefinitionError(
+                f"task {self.task_id}: {self.maniskill_id} has no attribute {missing[0]!r} (an "
+                f"object's actor); fix it in {where(type(self))}"
+            )
+        return env
 
     def scene(self) -> SceneDescription:
         """Objects with their roles, keypoints and axes the planners may reference."""
