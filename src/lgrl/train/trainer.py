@@ -26,7 +26,7 @@ from tqdm import tqdm
 from lgrl.algorithms import get_algorithm
 from lgrl.envs.batched import BatchedEnv, StepResult, make_env
 from lgrl.envs.registry import get_adapter, load_task_module
-from lgrl.errors import InvalidOptionError
+from lgrl.errors import InvalidOptionError, LgrlError
 from lgrl.fileio import atomic_torch_save, atomic_write_text
 from lgrl.planning.plan import Plan
 from lgrl.planning.store import load_plan, plan_source, plan_to_json
@@ -73,17 +73,22 @@ def read_run_config(run_dir: RunDir) -> TrainConfig:
     data = run_dir.read_json(run_dir.config)
     try:
         config = config_from_dict(data)
-        for source in config.task_modules:
-            load_task_module(source)
+    except Exception as err:  # dacite's: a missing field, a wrong type, an unknown key
+        raise _not_a_run_config(run_dir, err) from None
+    for source in config.task_modules:  # a broken task module is its own one-line error
+        load_task_module(source)
+    try:
         validate(config)
-    except RunDirError:
-        raise
-    except Exception as err:  # dacite's, a count's, an unknown name's: all the file's fault
-        first = f"{type(err).__name__}: {err}".splitlines()[0]
-        raise RunDirError(
-            f"{run_dir.config} is not a valid run config ({first}); restore it or train anew"
-        ) from None
+    except LgrlError as err:  # a count below its least, an unknown task, method or algorithm
+        raise _not_a_run_config(run_dir, err) from None
     return config
+
+
+def _not_a_run_config(run_dir: RunDir, err: Exception) -> RunDirError:
+    first = f"{type(err).__name__}: {err}".splitlines()[0]
+    return RunDirError(
+        f"{run_dir.config} is not a valid run config ({first}); restore it or train anew"
+    )
 
 
 def check_run_files(config: TrainConfig) -> None:
