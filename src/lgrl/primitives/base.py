@@ -27,12 +27,13 @@ import dataclasses
 from abc import ABC, abstractmethod
 from collections.abc import Mapping
 from dataclasses import dataclass
-from enum import IntEnum
+from enum import EnumType, IntEnum
 from typing import TYPE_CHECKING, Any, ClassVar, Generic, Literal, TypeVar
 
 import torch
 from pydantic import BaseModel
 
+from lgrl.deprecation import warn_renamed
 from lgrl.envs.scene import Role
 from lgrl.planning.json_schema import Allowed, model_schema
 from lgrl.planning.scene_check import objects_with_roles
@@ -49,7 +50,32 @@ if TYPE_CHECKING:
 Tensor = torch.Tensor
 
 
-class Phase(IntEnum):
+#: Phase names of lgrl 0.1 -> their names since 0.2 (deprecated aliases until 0.3).
+_RENAMED_PHASES = {"GRIP": "CONTACT", "LIFT": "RETREAT"}
+
+
+class _PhaseType(EnumType):
+    """Phase's metaclass: a 0.1 phase name (``Phase.GRIP``, ``Phase["LIFT"]``) still resolves,
+    warning once that it is deprecated and what it became."""
+
+    if not TYPE_CHECKING:  # to the type checker, the old names do not exist
+
+        def __getattr__(cls, name):
+            new = _RENAMED_PHASES.get(name)
+            if new is None:
+                return super().__getattr__(name)
+            warn_renamed(f"Phase.{name}", f"Phase.{new}")
+            return cls[new]
+
+        def __getitem__(cls, name):
+            new = _RENAMED_PHASES.get(name)
+            if new is not None:
+                warn_renamed(f"Phase.{name}", f"Phase.{new}")
+                name = new
+            return super().__getitem__(name)
+
+
+class Phase(IntEnum, metaclass=_PhaseType):
     """The four slots of every primitive's state machine (what each does is the primitive's): to
     the pre-pose, the approach to the goal, what happens at the goal (a pick closes the gripper, a
     transport releases, a push pushes) and the retreat along the approach axis."""

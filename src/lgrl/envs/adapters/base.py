@@ -12,6 +12,7 @@ from __future__ import annotations
 
 import json
 from abc import ABC, abstractmethod
+from collections.abc import Mapping
 from functools import cached_property
 from importlib.resources import files
 from typing import TYPE_CHECKING, Any, ClassVar
@@ -19,10 +20,11 @@ from typing import TYPE_CHECKING, Any, ClassVar
 import torch
 
 from lgrl.control.ik import ik_failed
+from lgrl.deprecation import warn_renamed
 from lgrl.envs.profile import TaskProfile
-from lgrl.envs.scene import ObjectFrames, SceneDescription
+from lgrl.envs.scene import ObjectFrame, ObjectFrames, SceneDescription
 from lgrl.envs.state import StateLayout, TaskState
-from lgrl.envs.task_object import TaskObject
+from lgrl.envs.task_object import TaskObject, Vector, object_frame
 from lgrl.errors import TaskDefinitionError
 from lgrl.registration import where
 from lgrl.robot import PANDA, RobotDescription
@@ -61,6 +63,17 @@ class TaskAdapter(ABC):
     #: never re-draw: ManiSkill cannot reconfigure during the partial resets they rely on, and
     #: their many parallel envs already each draw their own scene.
     cpu_reconfiguration_freq: ClassVar[int] = 0
+
+    def __init_subclass__(cls, **kwargs: Any) -> None:
+        super().__init_subclass__(**kwargs)
+        # lgrl 0.1's adapters named their bodies in an ``object_attributes`` dict and wrote
+        # scene() and frames() themselves; such an adapter still works (deprecated until 0.3).
+        if isinstance(cls.__dict__.get("object_attributes"), dict):
+            warn_renamed(
+                "TaskAdapter.object_attributes (a dict)",
+                "objects = (TaskObject(..., actor=...), ...) (lgrl.envs.task_object)",
+                stacklevel=4,  # the class statement (past ABCMeta.__new__)
+            )
 
     def make_env(self, **kwargs: Any) -> gym.Env[Any, Any]:
         """``gym.make`` of this task's ManiSkill env (the caller's kwargs: envs, backend, modes).
@@ -138,6 +151,20 @@ class TaskAdapter(ABC):
     def frames(self, state: TaskState) -> ObjectFrames:
         """Batched object frames with local keypoints and axes, from a state."""
         return {o.name: o.frame(state) for o in self.objects}
+
+    def object_frame(
+        self,
+        pose: torch.Tensor,
+        keypoints: Mapping[str, torch.Tensor | Vector],
+        axes: Mapping[str, torch.Tensor | Vector],
+    ) -> ObjectFrame:
+        """Deprecated (lgrl 0.1's frame builder): use :func:`lgrl.envs.task_object.object_frame`,
+        or declare the objects with :class:`TaskObject`, whose frames the adapter derives."""
+        warn_renamed(
+            "TaskAdapter.object_frame",
+            "lgrl.envs.task_object.object_frame, or objects = (TaskObject(...), ...)",
+        )
+        return object_frame(pose, keypoints, axes)
 
     def layout(self) -> StateLayout:
         fields: list[tuple[str, tuple[int, ...]]] = [
