@@ -108,3 +108,27 @@ def test_a_driver_of_its_own_still_lets_evaluation_trust_the_critic() -> None:
             env.value_fn = lambda obs, end=end: -(obs[:, obs_dim : obs_dim + 3] - end).norm(dim=-1)
             env.reset(seed=seed)
             assert (env.executor.goal[0, :3] - end[0]).norm() < 1e-4
+
+
+@pytest.mark.parametrize("mode", ["goal", "action"])
+def test_a_zero_residual_sends_exactly_the_base_action_in_either_mode(mode: str) -> None:
+    import dataclasses
+
+    plan = load_plan("PickCube-v1")
+    inner = make_env("PickCube-v1", 1, max_episode_steps=12)
+    config = dataclasses.replace(inner.adapter.profile().residual, mode=mode)
+    with ResidualEnv(inner, plan, config) as env:
+        sent: list[torch.Tensor] = []
+        step_async = inner.step_async
+
+        def record(action: torch.Tensor) -> None:
+            sent.append(action.clone())
+            step_async(action)
+
+        inner.step_async = record  # type: ignore[method-assign]
+        env.reset(seed=1)
+        base = []
+        for _ in range(12):
+            base.append(env._base_action.clone())
+            env.step(torch.zeros(1, 7))
+        assert all(torch.equal(a, b.clamp(-1.0, 1.0)) for a, b in zip(sent, base, strict=True))

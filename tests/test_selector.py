@@ -8,7 +8,7 @@ import math
 import pytest
 import torch
 
-from lgrl.selector import AffordanceSelector, SelectorConfig
+from lgrl.selector import AffordanceSelector, SelectorConfig, probability_best
 
 
 def trained(num_alternatives: list[int], **overrides: float) -> AffordanceSelector:
@@ -244,3 +244,80 @@ def test_outcomes_survive_a_checkpoint_and_old_checkpoints_load() -> None:
     fresh = trained([2])
     fresh.load_state_dict(old)
     assert fresh.outcome_count[0].tolist() == [0.0, 0.0]
+
+
+# The outcome rule (default): eq. 6-8 weighed by P(alternative is the most successful) ----------
+
+
+def with_outcomes(
+    rule: str, outcomes: dict[int, tuple[int, int]], m: int = 2, **overrides: float
+) -> AffordanceSelector:
+    """A trained selector of one primitive with m alternatives whose training episodes ended
+    as given: alternative -> (successes, failures), recorded in an interleaved order."""
+    sel = AffordanceSelector([m], SelectorConfig(warmup_episodes=0, rule=rule, **overrides))  # type: ignore[arg-type]
+    for i, (wins, losses) in outcomes.items():
+        results = [1.0] * wins + [0.0] * losses
+        sel.record_outcomes(torch.full((len(results), 1), i), torch.tensor(results))
+    return sel
+
+
+def test_probability_best_matches_monte_carlo_and_sums_to_one() -> None:
+    successes = torch.tensor([3.0, 5.0, 0.0])
+    failures = torch.tensor([7.0, 5.0, 2.0])
+    exact = probability_best(successes, failures)
+    draws = torch.distributions.Beta(1.0 + successes, 1.0 + failures).sample((200_000,))
+    sampled = torch.bincount(draws.argmax(-1), minlength=3).double() / len(draws)
+    torch.testing.assert_close(exact, sampled, atol=0.01, rtol=0.0)
+    assert float(exact.sum()) == pytest.approx(1.0)
+    # Equal evidence: equal chances, whatever the counts.
+    even = probability_best(torch.tensor([4.0, 4.0]), torch.tensor([6.0, 6.0]))
+    torch.testing.assert_close(even, torch.tensor([0.5, 0.5], dtype=torch.float64))
+
+
+def test_without_outcomes_the_outcome_rule_is_the_papers() -> None:
+    values = torch.tensor([[1.0, 0.0], [3.0, 0.0]], dtype=torch.float64)
+    ours = with_outcomes("outcomes", {}).probabilities(0, values)
+    paper = with_outcomes("paper", {}).probabilities(0, values)
+    torch.testing.assert_close(ours, paper)
+
+
+def test_an_alternative_that_always_fails_while_another_works_is_rarely_chosen() -> None:
+    outcomes = {0: (0, 20), 1: (8, 12)}
+    values = torch.zeros(1000, 2, dtype=torch.float64)  # a critic that cannot tell them apart
+    ours = with_outcomes("outcomes", outcomes)
+    share = float((ours.select(0, values) == 0).double().mean())
+    assert share < 0.03
+    assert ours.stats_since_last_call()["selector/best0_0"] == pytest.approx(0.01)
+    # The paper's rule ignores the outcomes: half the episodes go to the failing grasp.
+    paper = with_outcomes("paper", outcomes)
+    assert 0.45 < float((paper.select(0, values) == 0).double().mean()) < 0.55
+
+
+def test_an_alternative_whose_success_is_rising_keeps_being_explored() -> None:
+    # 4 of its 20 episodes succeeded against the other's 10 of 20: behind, not ruled out.
+    sel = with_outcomes("outcomes", {0: (4, 16), 1: (10, 10)})
+    p = sel.probabilities(0, torch.zeros(1, 2, dtype=torch.float64))
+    assert 0.02 < float(p[0, 0]) < 0.2
+    # With no success anywhere, the less-tried alternative is preferred (it is less known).
+    untried = with_outcomes("outcomes", {0: (0, 30), 1: (0, 5)})
+    p = untried.probabilities(0, torch.zeros(1, 2, dtype=torch.float64))
+    assert float(p[0, 1]) > 0.7
+
+
+def test_outcome_weights_use_the_recent_window() -> None:
+    # 100 failures, then 40 successes (the residual learned to make it work), against an
+    # alternative that always succeeded: over a window of 20 episodes it is back in the running,
+    # where all 140 episodes would rule it out.
+    sel = with_outcomes("outcomes", {1: (20, 0)}, outcome_window=20)
+    sel.record_outcomes(torch.zeros(100, 1, dtype=torch.long), torch.zeros(100))
+    sel.record_outcomes(torch.zeros(40, 1, dtype=torch.long), torch.ones(40))
+    assert float(sel.outcome_weights(0)[0]) > 0.05
+    whole_history = probability_best(torch.tensor([40.0, 20.0]), torch.tensor([100.0, 0.0]))
+    assert float(whole_history[0]) < 1e-6
+
+
+def test_bad_rule_and_floor_are_refused() -> None:
+    with pytest.raises(ValueError, match="rule"):
+        SelectorConfig(rule="bandit")  # type: ignore[arg-type]
+    with pytest.raises(ValueError, match="outcome_floor"):
+        SelectorConfig(outcome_floor=0.0)

@@ -211,3 +211,51 @@ def test_the_residual_penalty_leaves_the_gripper_free(monkeypatch: pytest.Monkey
         residual = agent.actor(obs)
     loss = agent._actor_step(obs)
     assert torch.isclose(loss, residual[:, :6].pow(2).sum(-1).mean())
+
+
+def test_held_episode_noise_stays_until_that_envs_episode_ends() -> None:
+    agent = TD3Agent(OBS, ACT, small_config(exploration_noise=0.0, episode_noise=0.3))
+    obs = torch.zeros(2, OBS)
+    first, again = agent.act(obs), agent.act(obs)
+    assert torch.equal(first, again) and first.abs().sum() > 0  # the actor is 0: all noise
+    agent.observe(
+        obs, first, torch.zeros(2), obs, torch.tensor([True, False]), torch.tensor([False, False])
+    )
+    after = agent.act(obs)
+    assert not torch.equal(after[0], first[0])  # env 0 started a new episode: a new draw
+    assert torch.equal(after[1], first[1])
+    # In a share 0 of the episodes nothing is held.
+    none = TD3Agent(OBS, ACT, small_config(exploration_noise=0.0, episode_noise=0.3,
+                                            episode_noise_fraction=0.0))  # fmt: skip
+    assert torch.equal(none.act(obs), torch.zeros(2, ACT))
+
+
+class _Critic(torch.nn.Module):
+    """Twin critics of a fixed landscape: Q = -||a - best||^2 for both."""
+
+    def __init__(self, best: torch.Tensor):
+        super().__init__()
+        self.best = best
+
+    def forward(self, obs: torch.Tensor, action: torch.Tensor) -> tuple[torch.Tensor, ...]:
+        q = -(action - self.best).square().sum(-1)
+        return q, q
+
+    def q1_value(self, obs: torch.Tensor, action: torch.Tensor) -> torch.Tensor:
+        return self.forward(obs, action)[0]
+
+
+@pytest.mark.parametrize("gate", [True, False])
+def test_the_critic_gate_keeps_the_base_action_where_the_residual_is_worth_less(
+    gate: bool,
+) -> None:
+    agent = TD3Agent(OBS, ACT, small_config(gate_residual=gate))
+    torch.nn.init.constant_(agent.actor.net[-1].bias, 0.5)  # the actor outputs tanh(0.5) always
+    agent.num_actor_updates = 1
+    residual = torch.tanh(torch.tensor(0.5))
+    obs = torch.zeros(1, OBS)
+    agent.critic = _Critic(torch.tensor([0.0, 0.0]))  # type: ignore[assignment]
+    gated = agent.act(obs, deterministic=True)
+    assert torch.equal(gated, torch.zeros(1, ACT)) if gate else torch.allclose(gated, residual)
+    agent.critic = _Critic(torch.tensor([1.0, 1.0]))  # type: ignore[assignment]
+    torch.testing.assert_close(agent.act(obs, deterministic=True), residual.expand(1, ACT))

@@ -9,6 +9,22 @@ an alternative is sampled from p and its uncertainty score decays, c <- max(c - 
 (eq. 8), once per selection. For the first ``warmup_episodes`` episodes the critic is untrained, so
 p ∝ c only. In evaluation the highest-valued alternative is taken and nothing changes.
 
+Two training rules (``SelectorConfig.rule``):
+
+- ``paper``: eq. 6-8 as above. The critic's values of alternatives that never succeed can stay
+  close to the others' (a critic trained on shaped intrinsic rewards values a grasp that fails
+  later almost like one that works), so such an alternative keeps about its share of episodes.
+- ``outcomes`` (default): eq. 6-8 multiplied by each alternative's probability of being the one
+  that succeeds most often, given the training episodes that took it, p ∝ exp(β·V)·c·w_i with
+  w_i = P(θ_i = max_k θ_k), θ_k ~ Beta(1 + successes_k, 1 + failures_k). Sampling from w is
+  Thompson sampling (Thompson, 1933; Chapelle & Li, 2011, "An Empirical Evaluation of Thompson
+  Sampling"); the counts are those of a sliding window of about ``outcome_window`` recent episodes
+  (sliding-window Thompson sampling, Trovò et al., 2020), because an alternative's success rises
+  as the residual learns. w is computed exactly (numerical integration over θ), not sampled, and
+  kept above ``outcome_floor`` so that no alternative is dropped for good. Before any episode
+  succeeds all w are equal up to their counts, and p is eq. 6-8's; an alternative with many
+  failures while another succeeds gets w ≈ 0.
+
 Centring per row makes p invariant to the critic's overall scale drift; clipping bounds how sharply
 an early, over-confident critic can rule an alternative out *(ref)*.
 
@@ -22,7 +38,7 @@ All work is batched over envs; a primitive with a single alternative costs nothi
 from __future__ import annotations
 
 from dataclasses import asdict, dataclass
-from typing import Any
+from typing import Any, Literal
 
 import torch
 from torch import Tensor
@@ -56,6 +72,14 @@ class SelectorConfig:
     is within this of the best alternative's"""
     outcome_window: int = 100
     """recent training success per alternative averages over about this many episodes"""
+    rule: Literal["outcomes", "paper"] = "outcomes"
+    """training choice: ``outcomes`` weighs eq. 6-8 by each alternative's probability of being
+    the most successful one given its training episodes (see the module docstring); ``paper``
+    is eq. 6-8 alone"""
+    outcome_floor: float = 0.01
+    """least outcome weight w of an alternative (``rule="outcomes"``): one that failed every
+    time while another succeeds is still tried in about this share of the selections, more
+    where the critic or its uncertainty score favour it"""
 
     def __post_init__(self) -> None:
         if self.beta < 0 or not 0.0 <= self.alpha < 1.0:
@@ -66,6 +90,32 @@ class SelectorConfig:
             raise ValueError("need warmup_episodes >= 0 and value_clip > 0")
         if self.eval_min_episodes < 0 or self.eval_margin < 0 or self.outcome_window < 1:
             raise ValueError("need eval_min_episodes >= 0, eval_margin >= 0, outcome_window >= 1")
+        if self.rule not in ("outcomes", "paper"):
+            raise ValueError(f"rule must be 'outcomes' or 'paper', got {self.rule!r}")
+        if not 0.0 < self.outcome_floor <= 1.0:
+            raise ValueError("need 0 < outcome_floor <= 1")
+
+
+#: Grid points of the numerical integration over a success rate θ in (0, 1).
+_THETA_GRID = 1024
+
+
+def probability_best(successes: Tensor, failures: Tensor) -> Tensor:
+    """P(θ_i is the largest) for independent θ_i ~ Beta(1 + successes_i, 1 + failures_i), (m,).
+
+    P(i best) = ∫ f_i(θ) Π_{k≠i} F_k(θ) dθ, by the midpoint rule on a fixed grid; the density
+    is normalised on the grid, so the result sums to 1 up to round-off (renormalised). Counts
+    may be fractional (a sliding window's effective counts)."""
+    theta = (torch.arange(_THETA_GRID, dtype=torch.float64) + 0.5) / _THETA_GRID
+    a = 1.0 + successes.to(torch.float64).clamp_min(0.0).unsqueeze(-1)
+    b = 1.0 + failures.to(torch.float64).clamp_min(0.0).unsqueeze(-1)
+    log_pdf = (a - 1.0) * theta.log() + (b - 1.0) * (1.0 - theta).log()
+    pdf = torch.softmax(log_pdf, dim=-1)  # (m, G): mass per grid cell, each row sums to 1
+    cdf = pdf.cumsum(-1) - 0.5 * pdf  # at the cell's midpoint
+    log_cdf = cdf.clamp_min(1e-300).log()
+    others = log_cdf.sum(0, keepdim=True) - log_cdf  # Π_{k≠i} F_k in log space
+    best = (pdf * others.exp()).sum(-1)
+    return best / best.sum()
 
 
 class AffordanceSelector:
@@ -126,10 +176,23 @@ class AffordanceSelector:
             ok = ok & valid.to(device=values.device, dtype=torch.bool)
         return ok | ~ok.any(dim=-1, keepdim=True)  # no valid alternative: all of them
 
+    def outcome_weights(self, primitive: int) -> Tensor:
+        """w (m,) of the ``outcomes`` rule: each alternative's probability of having the highest
+        success rate given its recent training episodes, at least ``outcome_floor``; all 1
+        under the ``paper`` rule."""
+        m = self.num_alternatives[primitive]
+        if self.config.rule == "paper" or m == 1:
+            return torch.ones(m, dtype=torch.float64)
+        tries = self.outcome_count[primitive].clamp(max=float(self.config.outcome_window))
+        successes = self.outcome_rate[primitive] * tries
+        w = probability_best(successes, tries - successes)
+        return w.clamp_min(self.config.outcome_floor)
+
     def _probabilities(self, primitive: int, values: Tensor, ok: Tensor) -> Tensor:
         """Float64 p (B, m) for the valid mask ``ok``; values already float64."""
         cfg = self.config
-        logits = self.c[primitive].to(values.device).log().expand_as(values)
+        prior = self.c[primitive] * self.outcome_weights(primitive)
+        logits = prior.to(values.device).log().expand_as(values)
         if not self.warming_up:
             v = torch.where(ok, values, torch.zeros_like(values)).nan_to_num(0.0, 0.0, 0.0)
             mean = v.sum(-1, keepdim=True) / ok.sum(-1, keepdim=True)
@@ -138,7 +201,8 @@ class AffordanceSelector:
         return torch.softmax(logits.masked_fill(~ok, -torch.inf), dim=-1)
 
     def probabilities(self, primitive: int, values: Tensor, valid: Tensor | None = None) -> Tensor:
-        """p (B, m_j) of eq. 6/7 for critic values (B, m_j); p ∝ c during warm-up."""
+        """p (B, m_j) of eq. 6/7 for critic values (B, m_j), times the outcome weights of the
+        ``outcomes`` rule; p ∝ c (times those weights) during warm-up."""
         m = self._check(primitive, values)
         if m == 1:
             return torch.ones_like(values)
@@ -238,8 +302,10 @@ class AffordanceSelector:
         """Per multi-alternative primitive j and alternative i, over the training selections since
         the previous call: mean p, mean V, and the fraction that chose i ("selector/p{j}_{i}",
         "v", "chosen"); with none in between, the last selection's p and V and no fraction (NaN;
-        NaN too before the first). Plus c. Primitives with one alternative are left out. Each call
-        starts a new interval: a single selection's p is too noisy to report on its own."""
+        NaN too before the first). Plus c, the recent training success ("success"), the training
+        episodes that ended on it ("tries") and the outcome weight w ("best", 1 under the paper's
+        rule). Primitives with one alternative are left out. Each call starts a new interval: a
+        single selection's p is too noisy to report on its own."""
         out: dict[str, float] = {"selector/warmup": float(self.warming_up)}
         for j, m in enumerate(self.num_alternatives):
             if m == 1:
@@ -256,12 +322,15 @@ class AffordanceSelector:
                 p = last_p if last_p is not None else nan
                 v = last_v if last_v is not None else nan
                 chosen = nan
+            best = self.outcome_weights(j)
             for i in range(m):
                 out[f"selector/p{j}_{i}"] = float(p[i])
                 out[f"selector/v{j}_{i}"] = float(v[i])
                 out[f"selector/chosen{j}_{i}"] = float(chosen[i])
                 out[f"selector/c{j}_{i}"] = float(self.c[j][i])
                 out[f"selector/success{j}_{i}"] = float(self.outcome_rate[j][i])
+                out[f"selector/tries{j}_{i}"] = float(self.outcome_count[j][i])
+                out[f"selector/best{j}_{i}"] = float(best[i])
             for acc in (self._sum_p[j], self._sum_v[j], self._n_v[j], self._chosen[j]):
                 acc.zero_()
         return out

@@ -43,6 +43,10 @@ def one_plain_line(text: str) -> str:
 _Plain = AfterValidator(one_plain_line)
 Name = Annotated[str, StringConstraints(strip_whitespace=True, min_length=1, max_length=64), _Plain]
 Ref = Annotated[str, StringConstraints(strip_whitespace=True, min_length=1, max_length=128), _Plain]
+#: A length in metres within half a metre either way; a number, not text or a bool.
+Metres = Annotated[float, Field(ge=-0.5, le=0.5, strict=True)]
+#: A world-frame displacement (m) along x, y and z: where a plan names a point beside a keypoint.
+Shift = tuple[Metres, Metres, Metres]
 Description = Annotated[
     str,
     StringConstraints(strip_whitespace=True, min_length=1, max_length=MAX_DESCRIPTION_CHARS),

@@ -11,6 +11,14 @@ command and speed class; the tables are built once, so a control step costs the 
 When a step starts in some envs, its alternatives are parsed into goals and a *chooser* picks one
 per env (the affordance selector during RL; uniform or fixed for the LLM-only baseline). After the
 last step the policy holds its final target.
+
+A control step is two calls: :meth:`PlanExecutor.advance` moves the state machines on the new
+state (phase ends, step starts, targets), :meth:`PlanExecutor.command` turns each env's target into
+the PD action. ``command`` takes an optional per-env *target correction* (a world-frame translation
+and rotation vector, :func:`corrected_target`): a goal residual moves the target the PD controller
+tracks, and the next ``advance`` judges "reached" against the corrected target, so a phase ends
+where the corrected target is, not where the plan put it. :meth:`PlanExecutor.act` is both calls
+with no correction: the LLM-only base policy.
 """
 
 from __future__ import annotations
@@ -23,6 +31,7 @@ import torch
 from lgrl.control.ik import ReachScale
 from lgrl.envs.adapters import TaskAdapter
 from lgrl.envs.state import TaskState
+from lgrl.geometry import axis_angle_to_quat, normalize, quat_multiply
 from lgrl.planning.plan import Plan
 from lgrl.primitives.base import Phase, Primitive, StepContext
 from lgrl.primitives.config import ExecutorConfig
@@ -37,6 +46,20 @@ _SPEED_CLASSES = ("free", "fine", "insert")
 
 def first_alternative(primitive: int, env_idx: torch.Tensor, goals: torch.Tensor) -> torch.Tensor:
     return torch.zeros(len(env_idx), dtype=torch.long, device=goals.device)
+
+
+def corrected_target(target: torch.Tensor, correction: torch.Tensor | None) -> torch.Tensor:
+    """``target`` (N, 7) moved by ``correction`` (N, 6): translated by its first three entries (m,
+    world frame) and turned by its last three (a world-frame rotation vector, rad) about its own
+    position. None or a zero correction returns the target unchanged."""
+    if correction is None:
+        return target
+    rotvec = correction[:, 3:6].to(target)
+    turned = normalize(quat_multiply(axis_angle_to_quat(rotvec), target[:, 3:7]))
+    # Bit for bit the target where there is no turn (a zero residual is the base policy).
+    still = (rotvec == 0).all(dim=-1, keepdim=True)
+    quat = torch.where(still, target[:, 3:7], turned)
+    return torch.cat([target[:, :3] + correction[:, :3].to(target), quat], dim=-1)
 
 
 class PlanExecutor:
@@ -96,6 +119,14 @@ class PlanExecutor:
         #: Per env, the fraction of the commanded arm step sent (shrunk where the arm's IK
         #: fails; ``lgrl.rollout`` counts those steps per episode).
         self.reach = ReachScale(n, d)
+        #: (N, 6) the target correction of the last :meth:`command` (zero: none), against which
+        #: the next :meth:`advance` measures whether the target was reached.
+        self.correction = torch.zeros(n, 6, device=d)
+        # Filled by advance() for the command() that follows it.
+        self._tcp = torch.zeros(n, 7, device=d)
+        self._speeds = torch.zeros(n, device=d)
+        self._error: tuple[torch.Tensor, torch.Tensor] | None = None
+        self._reach_known = False
 
     # ------------------------------------------------------------------ public API
     @property
@@ -118,12 +149,19 @@ class PlanExecutor:
             return
         self.primitive[idx] = 0
         self.chosen[idx] = 0
+        self.correction[idx] = 0.0
         self.reach.reset(idx)
         self._start_steps(idx, state)
         self._refresh_targets()
 
     def act(self, state: TaskState) -> torch.Tensor:
         """Advance every env's state machine on ``state`` and return base actions (N, 7)."""
+        self.advance(state)
+        return self.command()
+
+    def advance(self, state: TaskState) -> None:
+        """Move every env's state machine on ``state``: track goals, end phases and steps (judged
+        against the target as corrected by the last :meth:`command`), start the next steps."""
         ctx = self._context(state)
         for j, (primitive, step, params) in enumerate(self._bound()):
             primitive.track(step, ctx, self.primitive == j, params)
@@ -137,32 +175,44 @@ class PlanExecutor:
         release = self._tables["release"][current, self.phase]
         self.policy_release = release & ~self.finished
         self.policy_opened = torch.zeros_like(self.policy_opened)  # read by this step only
-        speeds = self._speed_values()[speed_class]
+        self._speeds = self._speed_values()[speed_class]
+        self._tcp = ctx.tcp
+        # Unchanged phases keep the targets the transitions were measured against (reused by an
+        # uncorrected command only where they were measured without a correction).
+        reuse = not changed and not bool(self.correction.any())
+        self._error = ctx.error if reuse else None
+        self.phase_steps += 1
+        self._note_reach(state)
+
+    def command(self, correction: torch.Tensor | None = None) -> torch.Tensor:
+        """The PD action (N, 7) towards each env's current target, moved by ``correction`` (N, 6;
+        :func:`corrected_target`), on the state of the last :meth:`advance`."""
+        if correction is None:
+            self.correction.zero_()
+        else:
+            self.correction = correction.to(self.device)
         axis = torch.where(
             self.guarded.unsqueeze(-1), self.approach, torch.zeros_like(self.approach)
         )
         action = pd_action(
             self.mapping,
             self.config.gains,
-            ctx.tcp,
-            self.target,
+            self._tcp,
+            corrected_target(self.target, correction),
             self.gripper_goal,
-            speeds,
+            self._speeds,
             approach_axis=axis,
-            # Unchanged phases keep the targets the transitions were measured against.
-            error=None if changed else ctx.error,
+            error=self._error if correction is None else None,
         )
-        self.phase_steps += 1
-        return self._shrink_where_unreachable(action, state)
+        return self.reach.apply(action, self.robot) if self._reach_known else action
 
-    def _shrink_where_unreachable(self, action: torch.Tensor, state: TaskState) -> torch.Tensor:
+    def _note_reach(self, state: TaskState) -> None:
         """Near the edge of the arm's reach a full step's IK can fail where a shorter one
         succeeds (:mod:`lgrl.control.ik`): the arm's step shrinks there (:class:`ReachScale`)."""
         flag = state.get("ik_failed")
-        if flag is None:  # a state made without the simulator (tests)
-            return action
-        self.reach.update(flag.reshape(-1).to(self.device) > 0.5)
-        return self.reach.apply(action, self.robot)
+        self._reach_known = flag is not None  # not in a state made without the simulator (tests)
+        if flag is not None:
+            self.reach.update(flag.reshape(-1).to(self.device) > 0.5)
 
     def scoring_gripper(self, j: int) -> float:
         """Gripper goal the critic sees when scoring step j's alternatives."""
@@ -271,7 +321,8 @@ class PlanExecutor:
         """Phase transitions on the current state; starts the next step where one ended.
 
         Returns whether any env changed phase or step (its targets need refreshing)."""
-        ctx.measure(self.target)  # the targets as refreshed after tracking moved the goals
+        # The targets as refreshed after tracking moved the goals, where the last command moved them.
+        ctx.measure(corrected_target(self.target, self.correction))
         for j, (primitive, step, params) in enumerate(self._bound()):
             here = self.primitive == j
             if here.any():

@@ -41,6 +41,7 @@ from lgrl.planning.schemas import (
     PlanStep,
     PrimitiveCall,
     Ref,
+    Shift,
     Strict,
 )
 from lgrl.planning.templates import PromptTemplate, load_prompt
@@ -73,6 +74,8 @@ class PickSpec(Strict):
     position: Ref
     z_axis: Ref = DEFAULT_AXIS
     x_axis: Ref = DEFAULT_AXIS
+    #: Metres along the world x, y and z axes added to the grasp point.
+    shift: Shift | None = None
 
 
 class PickAlternative(Alternative):
@@ -105,6 +108,8 @@ def pick_goal(spec: PickSpec, frames: ObjectFrames, tcp_pose: Tensor) -> Tensor:
     tcp_z = frame_axis(tcp_pose, 2)
     tcp_x = frame_axis(tcp_pose, 0)
     position = resolve_keypoint(frames, spec.position).to(like)
+    if spec.shift is not None:
+        position = position + like.new_tensor(spec.shift)
     if spec.z_axis == DEFAULT_AXIS:
         z = const_vector((0.0, 0.0, -1.0), like)
     else:
@@ -180,7 +185,10 @@ class Pick(Primitive[PickStep, PickSpec, PickParams]):
         ]
 
     def describe_spec(self, spec: PickSpec) -> str:
-        return f"grasp at {spec.position}, gripper z: {spec.z_axis}, x: {spec.x_axis}"
+        shift = ""
+        if spec.shift is not None and any(spec.shift):
+            shift = " + ({:g}, {:g}, {:g}) m".format(*spec.shift)
+        return f"grasp at {spec.position}{shift}, gripper z: {spec.z_axis}, x: {spec.x_axis}"
 
     def phase_rows(
         self, step: PickStep, params: PickParams, robot: RobotDescription

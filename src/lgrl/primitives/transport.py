@@ -21,6 +21,7 @@ Reward (eq. 10): 2 - 2 tanh of the held object's pose error to its goal.
 
 from __future__ import annotations
 
+import math
 from collections.abc import Mapping
 from dataclasses import dataclass
 from enum import Enum
@@ -32,6 +33,7 @@ from pydantic import Field, field_validator
 from lgrl.envs.scene import ObjectFrames, Role, SceneDescription, resolve_keypoint
 from lgrl.envs.state import TaskState
 from lgrl.geometry import (
+    axis_angle_to_quat,
     normalize,
     pose_compose,
     pose_inverse,
@@ -57,6 +59,7 @@ from lgrl.planning.schemas import (
     PlanStep,
     PrimitiveCall,
     Ref,
+    Shift,
     Strict,
 )
 from lgrl.planning.templates import PromptTemplate, load_prompt
@@ -98,6 +101,10 @@ class TransportSpec(Strict):
     #: Metres from the target keypoint along ``approach_axis`` (positive = the axis' direction).
     #: Strict: a number, not text or a bool that pydantic would turn into one.
     offset: float = Field(default=0.0, ge=-0.5, le=0.5, strict=True)
+    #: Metres along the world x, y and z axes added to the target point (after ``offset``).
+    shift: Shift | None = None
+    #: Degrees the object's goal orientation turns about ``approach_axis`` (right-handed).
+    turn_degrees: float | None = Field(default=None, ge=-180.0, le=180.0, strict=True)
 
     @field_validator("aligned_axes")
     @classmethod
@@ -164,7 +171,12 @@ def transport_goal(spec: TransportSpec, frames: ObjectFrames, grasp: Tensor) -> 
     q_obj = frame.pose[..., 3:7].to(like)
     q_goal = _goal_orientation(spec.aligned_axes, frames, q_obj)
     approach = normalize(world_axis(frames, spec.approach_axis, like))
+    if spec.turn_degrees:
+        turn = axis_angle_to_quat(approach * math.radians(spec.turn_degrees))
+        q_goal = normalize(quat_multiply(turn, q_goal))
     target = resolve_keypoint(frames, spec.target_keypoint).to(like) + spec.offset * approach
+    if spec.shift is not None:
+        target = target + like.new_tensor(spec.shift)
     local_keypoint = frame.keypoints[keypoint].to(like)
     object_goal = torch.cat([target - quat_apply(q_goal, local_keypoint), q_goal], dim=-1)
     travel = target - frame.keypoint_world(keypoint).to(like)
@@ -270,9 +282,12 @@ class Transport(Primitive[TransportStep, TransportSpec, TransportParams]):
     def describe_spec(self, spec: TransportSpec) -> str:
         aligned = ", ".join(f"{a} -> {b}" for a, b in spec.aligned_axes) or "keep orientation"
         offset = f" + {spec.offset:g} m" if spec.offset else ""
+        if spec.shift is not None and any(spec.shift):
+            offset += " + ({:g}, {:g}, {:g}) m".format(*spec.shift)
+        turn = f", turned {spec.turn_degrees:g} deg about it" if spec.turn_degrees else ""
         return (
             f"{spec.object_keypoint} -> {spec.target_keypoint}{offset}; align: {aligned}; "
-            f"approach along {spec.approach_axis}"
+            f"approach along {spec.approach_axis}{turn}"
         )
 
     def phase_rows(

@@ -1,8 +1,11 @@
 """The residual environment: the agent acts on top of the plan-driven base policy.
 
-Action: a = clip(a_p + λ · a_re, -1, 1) with a_p from :class:`PlanExecutor` and the agent's residual
-a_re ∈ [-1, 1]^7 (λ = ``residual_scale``, shrunk where the base policy needs precision, see
-:class:`ResidualConfig`). Observation: the task's state observation, the current
+Action: the agent's residual a_re ∈ [-1, 1]^7 on top of the plan's base policy
+(:class:`PlanExecutor`), in one of two modes (:mod:`lgrl.residual.config`). ``goal``: a_re's arm
+part moves the target the PD controller tracks (:func:`goal_correction`, up to the configured
+reach), and the base policy's action towards the moved target is applied. ``action``: a = clip(a_p
++ λ · a_re, -1, 1) (λ = ``residual_scale``, shrunk where the base policy needs precision). In both
+the gripper is the base policy's but where the phase lets the policy release. Observation: the task's state observation, the current
 primitive's goal g (7), one-hot primitive index (P + 1, the last meaning "plan finished"), one-hot
 phase (4) and the gripper goal (1). Reward: the intrinsic reward of the current primitive plus the
 success bonus (see :mod:`lgrl.residual.rewards`).
@@ -37,6 +40,26 @@ Selection = Literal["train", "evaluate", "uniform"]
 NUM_PHASES = len(Phase)
 
 
+def goal_correction(residual: torch.Tensor, config: ResidualConfig) -> torch.Tensor:
+    """(N, 6) target correction of a goal residual (N, 7): its position part times
+    ``goal_reach`` (m), its rotation part times ``goal_turn`` (rad, a world-frame rotation
+    vector); the gripper entry is not part of it. This is the residual's whole reach: at most
+    ``goal_reach`` along each world axis, in every phase."""
+    scale = residual.new_tensor([config.goal_reach] * 3 + [config.goal_turn] * 3)
+    return residual[:, :6] * scale
+
+
+def gripper_weights(
+    config: ResidualConfig, release: torch.Tensor, robot: RobotDescription = PANDA
+) -> torch.Tensor:
+    """(N, A) weights of a goal residual on the action: zero on the arm (its arm part moves the
+    target instead), ``release_authority`` on the gripper where the phase lets the policy
+    release."""
+    weights = torch.zeros(len(release), robot.action_dim, device=release.device)
+    weights[:, robot.gripper_index] = torch.where(release, config.release_authority, 0.0)
+    return weights
+
+
 def residual_weights(
     config: ResidualConfig,
     target: torch.Tensor,
@@ -58,7 +81,8 @@ def residual_weights(
         fraction = torch.where(guarded, config.precision_min_fraction, fraction)
     weights = (config.residual_scale * fraction).unsqueeze(-1).expand(n, robot.action_dim).clone()
     release = torch.zeros(n, dtype=torch.bool, device=target.device) if release is None else release
-    weights[:, robot.gripper_index] = torch.where(release, config.release_authority, 0.0)
+    g = robot.gripper_index
+    weights[:, g] = gripper_weights(config, release, robot)[:, g]
     return weights
 
 
@@ -172,7 +196,7 @@ class ResidualEnv(EnvWrapper):
         self._elapsed.zero_()
         self._dealt = self._draws.take(self.num_envs)
         self.executor.reset(state)
-        self._base_action = self.executor.act(state)
+        self._base_action = self.executor.act(state)  # a goal residual moves its target later
         self._residual_weight = self._residual_weights(state)
         self._plan_features = self._current_features()
         return torch.cat([obs, self._plan_features], dim=-1), state
@@ -183,7 +207,10 @@ class ResidualEnv(EnvWrapper):
 
     def step_async(self, action: torch.Tensor) -> None:
         residual = action.to(self.device).clamp(-1.0, 1.0)
-        applied = (self._base_action + self._residual_weight * residual).clamp(-1.0, 1.0)
+        base = self._base_action
+        if self.config.mode == "goal":
+            base = self.executor.command(goal_correction(residual, self.config))
+        applied = (base + self._residual_weight * residual).clamp(-1.0, 1.0)
         self.executor.note_applied(applied)
         self._features_before = self._plan_features
         self.inner.step_async(applied)
@@ -239,6 +266,8 @@ class ResidualEnv(EnvWrapper):
 
     def _residual_weights(self, state: TaskState) -> torch.Tensor:
         ex = self.executor
+        if self.config.mode == "goal":
+            return gripper_weights(self.config, ex.policy_release, ex.robot)
         tcp = state.tcp_pose.to(self.device)
         return residual_weights(
             self.config, ex.target, tcp, ex.guarded, ex.policy_release, ex.robot

@@ -7,6 +7,21 @@ policy plus small noise, never uniform random actions (a residual starts from th
 reference's ManiSkill TD3 *(ref)*: discount 0.95, exploration noise 0.2, 10k learning starts,
 500k buffer, batch 256.
 
+Two additions for a residual over a base policy, both off for TD3 from scratch:
+
+- *Held exploration noise* (``episode_noise``): besides the white noise of each step, a noise drawn
+  once per episode and env and held until that env's episode ends, in a share of the episodes. A
+  goal residual needs it: white noise on a target averages out before the hand has moved, so it
+  never explores a target displaced for the whole episode. Temporally correlated exploration
+  noise is DDPG's (Lillicrap et al., 2016, Ornstein-Uhlenbeck noise); holding it for the episode is
+  the limit of that correlation, as in per-episode parameter-space noise (Plappert et al., 2018).
+- *A critic-gated residual* (``gate_residual``): the actor's residual is applied only where the
+  twin critics' pessimistic value min(Q1, Q2) of it beats that of the zero residual, the base
+  policy's own action; elsewhere the residual is 0 (plus the exploration noise in training). The
+  critic decides between the policy and the base action as the Q-filter of Nair et al. (2018,
+  "Overcoming Exploration in RL with Demonstrations") decides between the policy and a
+  demonstration: an actor that has run ahead of its critic does not break a working base policy.
+
 Gradient steps per ``update`` follow the update-to-data accounting of
 :mod:`lgrl.rl.off_policy`. The actor and the target networks are updated every
 ``policy_delay``-th critic update, counted across calls.
@@ -61,6 +76,16 @@ class TD3Config:
     exploration_noise: float = 0.2
     """std of the Gaussian noise added to the residual a_re when acting *(ref)*; the env scales the
     residual by lambda, so the noise on the final action is lambda times this"""
+    episode_noise: float = 0.0
+    """std of a Gaussian noise drawn once per episode and env and added to the residual, with
+    the white ``exploration_noise``, until that env's episode ends (0 = none; see the module
+    docstring)"""
+    episode_noise_fraction: float = 1.0
+    """share of the episodes that draw the held noise (the others hold zero)"""
+    gate_residual: bool = True
+    """apply the actor's residual only where min(Q1, Q2) of it beats that of the zero residual
+    (the base policy's action); False acts with the actor's output everywhere (TD3 from scratch,
+    where a zero action means nothing)"""
     policy_noise: float = 0.2
     """std of the target policy smoothing noise"""
     noise_clip: float = 0.5
@@ -148,14 +173,18 @@ class TD3Agent(OffPolicyAgent):
         free = [d for d in c.unpenalized_dims if d < act_dim]
         self._free_dims = torch.tensor(free, dtype=torch.long, device=self.device)
         self._last_actor_loss = math.nan
+        #: (N, A) the held exploration noise of each env's current episode (made at first use).
+        self._held_noise: Tensor | None = None
 
     # Acting ---------------------------------------------------------------------------------------
 
     @torch.no_grad()
     def act(self, obs: Tensor, deterministic: bool = False) -> Tensor:
-        """Actor output, plus N(0, exploration_noise) unless ``deterministic``; clipped to [-1, 1].
-        Uniform in [-1, 1] before ``learning_starts`` when ``uniform_warmup``."""
-        action = self.actor(self._normalize(self._obs(obs)))
+        """The (gated) actor output, plus N(0, exploration_noise) and the held episode noise
+        unless ``deterministic``; clipped to [-1, 1]. Uniform in [-1, 1] before
+        ``learning_starts`` when ``uniform_warmup``."""
+        x = self._normalize(self._obs(obs))
+        action = self._policy(x)
         if deterministic:
             return action
         if self.config.uniform_warmup and len(self.buffer) < self.config.learning_starts:
@@ -164,13 +193,58 @@ class TD3Agent(OffPolicyAgent):
         noise = torch.randn(action.shape, generator=self._act_generator, device=self.device).mul_(
             self.config.exploration_noise
         )
+        if self.config.episode_noise > 0:
+            noise += self._episode_noise(action.shape)
         return (action + noise).clamp_(-1.0, 1.0)
 
     @torch.no_grad()
     def value(self, obs: Tensor) -> Tensor:
-        """Q1(s, pi(s)) with the deterministic actor (eq. 7)."""
+        """Q1(s, pi(s)) with the deterministic (gated) actor (eq. 7)."""
         x = self._normalize(self._obs(obs))
-        return self.critic.q1_value(x, self.actor(x))
+        return self.critic.q1_value(x, self._policy(x))
+
+    def _policy(self, x: Tensor) -> Tensor:
+        """The actor's action on normalised observations, zeroed where the critic gate says the
+        base policy's own action (a zero residual) is worth more; see the module docstring."""
+        action = self.actor(x)
+        if not self.config.gate_residual or self.num_actor_updates == 0:
+            return action  # an actor that has not learned yet outputs its initial residual
+        q_policy = torch.minimum(*self.critic(x, action))
+        q_base = torch.minimum(*self.critic(x, torch.zeros_like(action)))
+        return torch.where((q_policy > q_base).unsqueeze(-1), action, torch.zeros_like(action))
+
+    def _episode_noise(self, shape: torch.Size) -> Tensor:
+        """(N, A) the held noise of each env's episode, drawn for all envs at first use (and
+        when the number of envs changes), then per env in :meth:`observe` as episodes end."""
+        if self._held_noise is None or self._held_noise.shape != shape:
+            self._held_noise = self._draw_held_noise(shape[0], shape[1])
+        return self._held_noise
+
+    def _draw_held_noise(self, n: int, act_dim: int) -> Tensor:
+        c = self.config
+        g, d = self._act_generator, self.device
+        noise = torch.randn(n, act_dim, generator=g, device=d).mul_(c.episode_noise)
+        drawn = torch.rand(n, 1, generator=g, device=d) < c.episode_noise_fraction
+        return noise * drawn
+
+    def observe(
+        self,
+        obs: Tensor,
+        action: Tensor,
+        reward: Tensor,
+        next_obs: Tensor,
+        terminated: Tensor,
+        truncated: Tensor,
+    ) -> None:
+        """Store the transitions; envs whose episode ended draw their next held noise."""
+        super().observe(obs, action, reward, next_obs, terminated, truncated)
+        held = self._held_noise
+        if held is None:
+            return
+        ended = (terminated.bool() | truncated.bool()).reshape(-1).to(self.device)
+        if ended.shape[0] == held.shape[0] and ended.any():
+            rows = ended.nonzero().reshape(-1)
+            held[rows] = self._draw_held_noise(len(rows), held.shape[1])
 
     # Learning -------------------------------------------------------------------------------------
 

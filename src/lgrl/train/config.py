@@ -6,7 +6,7 @@ import dataclasses
 from dataclasses import dataclass, field
 from typing import Any, Literal, TypeVar
 
-from lgrl.residual.config import ResidualConfig
+from lgrl.residual.config import ResidualConfig, ResidualMode
 from lgrl.residual.rewards import RewardConfig
 from lgrl.rl.ppo import PPOConfig
 from lgrl.rl.sac import SACConfig
@@ -67,6 +67,10 @@ class TrainConfig:
     residual: ResidualConfig | None = None
     """The residual MDP (λ, rewards, executor); default = the task profile's for LGRL, none for a
     baseline (its policy acts alone). Saved resolved."""
+    residual_mode: ResidualMode | None = None
+    """LGRL's residual: ``goal`` (a bounded correction of the target the base controller
+    tracks) or ``action`` (the paper's a = a_p + λ·a_re); default: the task profile's (goal).
+    Resolved into ``residual.mode``."""
     selector: SelectorConfig = field(default_factory=SelectorConfig)
     normalize_obs: bool | None = None
     """Normalise observations by running mean/std; default: the learner's own (PPO on, TD3 and
@@ -98,6 +102,12 @@ class TrainConfig:
             residual = profile.residual
             if not algorithm.off_policy:
                 residual = dataclasses.replace(residual, reward=on_policy_reward(residual.reward))
+        if self.residual_mode is not None:
+            if residual is None:
+                raise InvalidOptionError(
+                    f"--residual sets LGRL's residual; --method {self.method} has none: drop it"
+                )
+            residual = dataclasses.replace(residual, mode=self.residual_mode)
         discount = self.discount if self.discount is not None else profile.discount
         if discount is not None and not 0.0 < discount < 1.0:
             raise InvalidOptionError(f"discount must be in (0, 1), got {discount}")
@@ -126,16 +136,32 @@ class TrainConfig:
             residual=residual,
             episode_steps=self.episode_steps or profile.episode_steps,
             discount=discount,
-            td3=tuned("td3", self.td3),
+            td3=residual_exploration(residual, tuned("td3", self.td3)),
             ppo=tuned("ppo", self.ppo),
             sac=tuned("sac", self.sac),
             utd_ratio=utd,
+            residual_mode=residual.mode if residual is not None else None,
         )
 
     def algo_config(self) -> TD3Config | PPOConfig | SACConfig:
         """The settings of the learner this run trains with (``td3``, ``ppo`` or ``sac``)."""
         config: TD3Config | PPOConfig | SACConfig = getattr(self, self.algo)
         return config
+
+
+def residual_exploration(residual: ResidualConfig | None, td3: TD3Config) -> TD3Config:
+    """TD3's exploration noise for the residual's mode: a goal residual's own white and held
+    noise (``ResidualConfig.goal_noise`` and ``goal_episode_noise*``, in units of its reach);
+    the action residual keeps TD3's (the reference's white 0.2). PPO and SAC explore with their
+    own stochastic policies; a baseline (no residual) keeps its own."""
+    if residual is None or residual.mode != "goal":
+        return td3
+    return dataclasses.replace(
+        td3,
+        exploration_noise=residual.goal_noise,
+        episode_noise=residual.goal_episode_noise,
+        episode_noise_fraction=residual.goal_episode_noise_fraction,
+    )
 
 
 def on_policy_reward(reward: RewardConfig) -> RewardConfig:
@@ -151,4 +177,8 @@ def config_from_dict(data: dict[str, Any]) -> TrainConfig:
     """Rebuild a saved config (JSON lists become tuples where the dataclass says so)."""
     import dacite
 
+    residual = data.get("residual")
+    if isinstance(residual, dict) and "mode" not in residual:
+        # Runs saved before the goal residual existed trained the action residual.
+        data = {**data, "residual": {**residual, "mode": "action"}}
     return dacite.from_dict(TrainConfig, data, config=dacite.Config(cast=[tuple], strict=True))

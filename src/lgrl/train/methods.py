@@ -140,7 +140,7 @@ FROM_SCRATCH: Settings = _frozen(
         # TD3, Fujimoto et al. (2018), the authors' implementation: PyTorch's default
         # initialisation, uniform random actions for the first ``learning_starts`` steps
         # (``start_timesteps``), the plain -Q actor loss, actor learning rate 3e-4; no residual
-        # penalty, no actor warm-up.
+        # penalty, no actor warm-up, no gate against a base action, white exploration noise only.
         "td3": {
             "zero_init_actor": False,
             "uniform_warmup": True,
@@ -148,6 +148,8 @@ FROM_SCRATCH: Settings = _frozen(
             "residual_penalty": 0.0,
             "actor_warmup_updates": 0,
             "actor_lr": 3e-4,
+            "gate_residual": False,
+            "episode_noise": 0.0,
         },
         # SAC, Haarnoja et al. (2018) as CleanRL's sac_continuous_action runs it: default
         # initialisation of the mean head, uniform random actions before ``learning_starts``,
