@@ -94,3 +94,34 @@ def test_a_0_1_task_file_loads_runs_and_warns_once_per_renamed_name(tmp_path: Pa
         for old in expected:
             (line,) = [line for line in lines if old in line]
             assert RENAMED[old] in line and str(TASK_FILE.name) in line
+
+
+def broken_copy(tmp_path: Path, old: str, new: str) -> Path:
+    """The 0.1 task file under its own ids, its shipped plan the touch plan, with ``old``
+    replaced by ``new`` (an API break)."""
+    text = TASK_FILE.read_text(encoding="utf-8")
+    assert old in text
+    plan = {**TOUCH_PLAN, "task": "LgrlBrokenPad-v1", "primitives": [{**TOUCH_PLAN["primitives"][0], "name": "brokentouch"}]}  # fmt: skip
+    text = text.replace(old, new).replace(TASK_ID, "LgrlBrokenPad-v1")
+    text = text.replace('"touch"', '"brokentouch"') + f"\n\nPLAN = {plan!r}\n"
+    path = tmp_path / "broken_task.py"
+    path.write_text(text, encoding="utf-8")
+    return path
+
+
+@pytest.mark.parametrize(
+    ("old", "new", "part"),
+    [
+        ("self.object_frame(", "self.object_framez(", "its frames() fail"),
+        ("Phase.GRIP:", "Phase.GRASP:", "fails to give the phase table of brokentouch(Pad)"),
+    ],
+)
+def test_tasks_exercises_a_plug_in_so_a_break_is_one_line_naming_its_file(
+    tmp_path: Path, old: str, new: str, part: str
+) -> None:
+    path = broken_copy(tmp_path, old, new)
+    proc = run_lgrl("tasks", "--refresh", "--task-module", str(path))
+    assert proc.returncode == 2, proc.stderr[-3000:]
+    errors = [line for line in proc.stderr.splitlines() if "error:" in line]
+    assert len(errors) == 1 and "Traceback" not in proc.stderr, proc.stderr[-3000:]
+    assert part in errors[0] and str(path) in errors[0], errors[0]

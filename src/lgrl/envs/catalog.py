@@ -64,12 +64,15 @@ def fingerprint(task_modules: list[str]) -> str:
 
 
 def build_entries() -> list[dict[str, Any]]:
-    """Every registered task as a JSON-ready dict (imports the task modules)."""
+    """Every registered task as a JSON-ready dict (imports the task modules), each task's
+    frames and phase tables run once first (:func:`lgrl.envs.plugin_check.check_task`)."""
+    from lgrl.envs.plugin_check import check_task
     from lgrl.envs.registry import get_adapter, task_ids
 
     entries = []
     for task_id in task_ids():
         adapter = get_adapter(task_id)
+        check_task(adapter)
         entry = adapter.scene().to_dict()
         entry["maniskill_id"] = adapter.maniskill_id
         entry["maniskill_episode_steps"] = adapter.default_episode_steps
