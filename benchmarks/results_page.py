@@ -191,6 +191,9 @@ def fig3_section() -> list[str]:
         "learners need on these tasks (ManiSkill's own SAC baseline trains PickCube for 1M env "
         "steps), so their zeros say that they have not learned yet, not that they cannot: see "
         "the longer PickCube budget below, where SAC and RLPD do learn.",
+        "- **LGRL's settings:** every LGRL-TD3 row was trained with the paper's action residual "
+        "and affordance-selection rule (`--residual action --selector-rule paper`), the only "
+        "ones before 2789415 made the goal residual and the outcomes rule the defaults.",
         "",
         "![Fig. 3 at the CPU budgets](img/fig3.png)",
         "",
@@ -395,6 +398,60 @@ def throughput_section() -> list[str]:
     return lines
 
 
+GLANCE_START = "<!-- results at a glance: written by benchmarks/results_page.py from the rows -->"
+GLANCE_END = "<!-- end of results at a glance -->"
+README = ROOT / "README.md"
+
+
+def glance() -> str:
+    """The README's short table: per Fig. 3 task with the GPT-4o plan, LLM-only, LGRL-TD3 and
+    the best baseline without a plan at the budget; ExploRLLM's SH-NO beside the paper's."""
+    records = read_rows(RESULTS / "fig3")
+    lines = [
+        "| task (GPT-4o plan, budget) | LLM-only | LGRL-TD3 (3 seeds) | best baseline without a "
+        "plan |",
+        "|---|---|---|---|",
+    ]
+    for task in ("StackCube-v1", "PegInsertionSide-v1", "PickCube-v1"):
+        mine = [r for r in records if r.task == task]
+        budget = min(r.budget for r in mine)
+        planned = [r for r in mine if r.plan_set == "gpt4o"]
+        lgrl = [r for r in planned if r.method == "lgrl-td3"]
+        scores = {
+            m: cell[0]
+            for m in {r.method for r in mine if r.plan_set == NO_PLAN}
+            if (cell := success_at([r for r in mine if r.method == m], budget)) is not None
+        }
+        best = max(scores, key=lambda m: (scores[m], -list(METHODS).index(m)), default=None)
+        if best is None:
+            baseline = "not run (they need about 1M env steps here)"
+        elif scores[best] == 0:
+            baseline = f"all {rate(0.0)}"
+        else:
+            baseline = f"{METHODS[best][0]}: {rate(scores[best])}"
+        lines.append(
+            f"| {task} ({steps_label(budget)}) | {rate(llm_only(planned))} | "
+            f"{interval(success_at(lgrl, budget))} | {baseline} |"
+        )
+    rows = explorllm_rows()
+    ours, plain = rows["SH-NO-eps0.2-s0"], rows["SH-NO-eps0-s0"]
+    lines += [
+        "",
+        f"ExploRLLM on its tabletop (SH-NO, 1 seed): {ours['success_rate']:.2f} against plain SAC "
+        f"{plain['success_rate']:.2f} (the paper: 0.86 and 0.56).",
+    ]
+    return "\n".join(lines)
+
+
+def with_glance(readme: str) -> str:
+    """``readme`` with the text between the glance markers replaced by :func:`glance`."""
+    head, start, rest = readme.partition(GLANCE_START)
+    _, end, tail = rest.partition(GLANCE_END)
+    if not start or not end:
+        raise SystemExit(f"{README} lacks the markers {GLANCE_START!r} ... {GLANCE_END!r}")
+    return f"{head}{start}\n{glance()}\n{end}{tail}"
+
+
 def render() -> str:
     lines = [
         "# Results",
@@ -417,15 +474,19 @@ def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--check", action="store_true", help="compare, do not write")
     parser.add_argument("--out", type=Path, default=PAGE, help="the page (default: %(default)s)")
+    parser.add_argument(
+        "--readme", type=Path, default=README, help="its results block (default: %(default)s)"
+    )
     args = parser.parse_args(argv)
-    text = render()
+    readme = args.readme.read_text(encoding="utf-8")
+    pages = {args.out: render(), args.readme: with_glance(readme)}
     if args.check:
-        current = args.out.read_text(encoding="utf-8") if args.out.exists() else ""
-        if current != text:
-            print(f"{args.out} differs from the recorded rows: run benchmarks/results_page.py")
-            return 1
-        return 0
-    args.out.write_text(text, encoding="utf-8")
+        stale = [p for p, text in pages.items() if not p.exists() or p.read_text("utf-8") != text]
+        for path in stale:
+            print(f"{path} differs from the recorded rows: run benchmarks/results_page.py")
+        return 1 if stale else 0
+    for path, text in pages.items():
+        path.write_text(text, encoding="utf-8")
     return 0
 
 

@@ -29,6 +29,15 @@ def test_the_results_page_matches_the_recorded_rows() -> None:
     )
 
 
+def test_the_readme_shows_the_figure_and_the_rows_short_table() -> None:
+    readme = (ROOT / "README.md").read_text(encoding="utf-8")
+    assert results_page().with_glance(readme) == readme, (
+        "README.md's results block differs from benchmarks/results/: run "
+        ".venv/bin/python benchmarks/results_page.py"
+    )
+    assert "docs/img/fig3.png" in readme and "docs/results.md" in readme
+
+
 def test_every_table_has_its_command_hardware_and_commits() -> None:
     text = PAGE.read_text(encoding="utf-8")
     sections = re.split(r"^## ", text, flags=re.MULTILINE)[1:]
@@ -54,6 +63,10 @@ def test_check_mode_reports_a_stale_page(tmp_path: Path) -> None:
     module = results_page()
     stale = tmp_path / "results.md"
     stale.write_text("# Results\n", encoding="utf-8")
-    assert module.main(["--check", "--out", str(stale)]) == 1
-    assert module.main(["--out", str(stale)]) == 0
-    assert module.main(["--check", "--out", str(stale)]) == 0
+    readme = tmp_path / "README.md"
+    readme.write_text(f"# x\n{module.GLANCE_START}\nold\n{module.GLANCE_END}\n", encoding="utf-8")
+    files = ["--out", str(stale), "--readme", str(readme)]
+    assert module.main(["--check", *files]) == 1
+    assert module.main(files) == 0
+    assert module.main(["--check", *files]) == 0
+    assert "old" not in readme.read_text(encoding="utf-8")
