@@ -161,6 +161,23 @@ class BenchSpec:
     method_settings: dict[str, dict[str, Any]] = dataclasses.field(default_factory=dict)
     #: Simulator backend of every run: ``cpu`` (a worker process per env) or ``gpu``.
     backend: str = "cpu"
+    #: Plans of the benchmark's own, by task: name -> plan file relative to the benchmark folder
+    #: (``plan-errors``' derived plans). Each is a plan set of that task only, run like a shipped
+    #: one by every method that uses a plan.
+    plans: dict[str, dict[str, str]] = dataclasses.field(default_factory=dict)
+    #: Which experiment the benchmark is (``bench.json`` records it; the report and figure
+    #: follow it).
+    experiment: str = EXPERIMENT
+
+    def task_plan_sets(self, task: str) -> list[str]:
+        """The plan sets ``task`` runs with: the shipped ones, then the benchmark's own."""
+        return [*self.plan_sets, *self.plans.get(task, {})]
+
+    def plan_file(self, root: Path, task: str, plan_set: str) -> Path | None:
+        """The file of one of the benchmark's own plans under the folder ``root``; None for a
+        shipped plan set."""
+        name = self.plans.get(task, {}).get(plan_set)
+        return None if name is None else root / name
 
     def horizon(self, task: str) -> int:
         """Control steps per episode of ``task`` in every run (its profile's when not set)."""
@@ -184,10 +201,12 @@ class BenchSpec:
         starts, and a method using no plan runs once per task, under :data:`NO_PLAN`."""
         planned = [m for m in self.trained_methods if m.uses_plan]
         plan_free = [m for m in self.trained_methods if not m.uses_plan]
-        order = [(p, m) for p in self.plan_sets for m in planned] + [
-            (NO_PLAN, m) for m in plan_free
-        ]
-        return [(t, p, m, s) for t in self.tasks for p, m in order for s in self.seeds]
+        runs = []
+        for t in self.tasks:
+            order = [(p, m) for p in self.task_plan_sets(t) for m in planned]
+            order += [(NO_PLAN, m) for m in plan_free]
+            runs += [(t, p, m, s) for p, m in order for s in self.seeds]
+        return runs
 
     def to_dict(self) -> dict[str, Any]:
         return dataclasses.asdict(self)
@@ -416,7 +435,7 @@ def record_or_check(bench: BenchDir, spec: BenchSpec) -> None:
         from lgrl import provenance
 
         started = provenance.collect()
-        record = {"experiment": EXPERIMENT, "settings": spec.to_dict(), "started": started}
+        record = {"experiment": spec.experiment, "settings": spec.to_dict(), "started": started}
         atomic_write_text(bench.settings, json.dumps(record, indent=2, default=str) + "\n")
 
 
@@ -439,10 +458,12 @@ def train_config(
     demos: Path | None = None,
     task_modules: Sequence[str] = (),
     torch_threads: int = 1,
+    plan_file: Path | None = None,
 ) -> TrainConfig:
     """The run's config: the benchmark's budget and evaluation schedule, a checkpoint at every
     evaluation (an interrupted run loses at most one interval), no video (the figure needs none),
-    and its stored experience checkpointed too; its learner on ``torch_threads`` threads."""
+    and its stored experience checkpointed too; its learner on ``torch_threads`` threads; the
+    plan from ``plan_file`` for one of the benchmark's own plans (:meth:`BenchSpec.plan_file`)."""
     if not method.trained or method.algo not in _ALGOS:
         raise ValueError(f"{method.label} is not trained")
     if method.demos is not None and demos is None:
@@ -455,7 +476,8 @@ def train_config(
         total_steps=spec.steps[task],
         num_envs=spec.num_envs,
         seed=seed,
-        plan_set=DEFAULT_PLAN_SET if plan_set == NO_PLAN else plan_set,
+        plan=str(plan_file.resolve()) if plan_file is not None else None,
+        plan_set=DEFAULT_PLAN_SET if plan_set == NO_PLAN or plan_file is not None else plan_set,
         episode_steps=spec.episode_steps.get(task),
         backend=cast(Literal["cpu", "gpu"], spec.backend),
         eval_every=every,
