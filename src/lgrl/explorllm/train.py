@@ -28,7 +28,6 @@ import gymnasium as gym
 import numpy as np
 import torch
 from torch.utils.tensorboard import SummaryWriter
-from tqdm import tqdm
 
 from lgrl.envs.batched import quiet_maniskill_logs
 from lgrl.errors import InvalidOptionError
@@ -46,6 +45,7 @@ from lgrl.fileio import atomic_torch_save
 from lgrl.report.plots import plot_success
 from lgrl.rl.off_policy import earn_credit, spend_credit
 from lgrl.rl.seeding import EVAL_SEED_BASE, SHOWCASE_SEED_BASE
+from lgrl.train.progress import Progress
 from lgrl.train.rundir import ResumePoint, RunDir
 from lgrl.train.scalars import log_eval_row
 from lgrl.train.stopping import RunStopped, stop_requests
@@ -344,7 +344,7 @@ class ExplorllmTrainer:
         obs, _ = self.env.reset(seed=cfg.seed)
         progress = _Progress(self.builder.perceive(obs))
         started, first_step = time.perf_counter(), self.step
-        bar = tqdm(total=cfg.total_steps, initial=self.step, desc=f"{cfg.task} ExploRLLM")
+        bar = Progress(cfg.total_steps, self.step, f"{cfg.task} ExploRLLM")  # lines in a log
         if self.step == 0:
             self._log_eval()
         with stop_requests() as stop:
@@ -359,7 +359,7 @@ class ExplorllmTrainer:
                     rate = (self.step - first_step) / max(time.perf_counter() - started, 1e-9)
                     extra = {**progress.since_last_eval(), "steps_per_s": rate, **metrics}
                     result = self._log_eval(extra)
-                    bar.set_postfix(eval=f"{result.success_rate:.2f}")
+                    bar.report(eval=f"{result.success_rate:.2f}", sps=f"{rate:.1f}")
         bar.close()
         return self._finish()
 

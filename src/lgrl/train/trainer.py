@@ -48,6 +48,7 @@ from lgrl.train.bounds import LEAST_COUNTS
 from lgrl.train.config import TrainConfig, config_from_dict
 from lgrl.train.evaluate import evaluate, make_eval_env
 from lgrl.train.methods import RunContext, get_method
+from lgrl.train.progress import Progress
 from lgrl.train.rundir import ResumePoint, RunDir, RunDirError
 from lgrl.train.scalars import log_eval_row, log_train_metrics
 from lgrl.train.stopping import RunStopped, StopRequest, stop_requests
@@ -264,13 +265,8 @@ class Trainer:
             else start_step + cfg.eval_every - start_step % cfg.eval_every
         )
         next_ckpt = start_step + cfg.checkpoint_every
-        bar = tqdm(
-            total=cfg.total_steps,
-            initial=start_step,
-            unit="step",
-            desc=f"{cfg.task} {self.method.run_label(cfg.algo)}",
-            dynamic_ncols=True,
-        )
+        # A bar on a terminal, one line per evaluation in a log (lgrl.train.progress).
+        bar = Progress(cfg.total_steps, start_step, f"{cfg.task} {self.method.run_label(cfg.algo)}")
         train_metrics: dict[str, float] = {}
         off_policy = get_algorithm(cfg.algo).off_policy
         try:  # closed on any error too, so its message starts on a line of its own
@@ -280,7 +276,7 @@ class Trainer:
                     sps = (progress.step - start_step) / max(time.perf_counter() - start_wall, 1e-9)
                     row = self._evaluate(eval_env, agent, selector, progress, recent, sps, final)
                     log_eval_row(writer, row)
-                    bar.set_postfix(
+                    bar.report(
                         eval=f"{row['success_rate']:.2f}",
                         llm_only=f"{progress.llm_only:.2f}",
                         sps=f"{sps:.0f}",
