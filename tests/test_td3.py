@@ -259,3 +259,13 @@ def test_the_critic_gate_keeps_the_base_action_where_the_residual_is_worth_less(
     assert torch.equal(gated, torch.zeros(1, ACT)) if gate else torch.allclose(gated, residual)
     agent.critic = _Critic(torch.tensor([1.0, 1.0]))  # type: ignore[assignment]
     torch.testing.assert_close(agent.act(obs, deterministic=True), residual.expand(1, ACT))
+
+
+def test_held_noise_is_drawn_again_where_the_segment_changes() -> None:
+    agent = TD3Agent(OBS, ACT, small_config(exploration_noise=0.0, episode_noise=0.3))
+    agent.segment_of = lambda obs: obs[:, 0].long()
+    obs = torch.zeros(2, OBS)
+    first = agent.act(obs)
+    obs[1, 0] = 1.0  # env 1 moved on to the next plan step
+    after = agent.act(obs)
+    assert torch.equal(after[0], first[0]) and not torch.equal(after[1], first[1])

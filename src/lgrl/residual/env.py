@@ -155,6 +155,12 @@ class ResidualEnv(EnvWrapper):
         ph = torch.nn.functional.one_hot(phase.clamp(max=NUM_PHASES - 1), NUM_PHASES).to(goal.dtype)
         return torch.cat([goal, prim, ph, gripper.reshape(-1, 1).to(goal.dtype)], dim=-1)
 
+    def plan_step_of(self, obs: torch.Tensor) -> torch.Tensor:
+        """(N,) the plan step each observation's env is in (the number of steps once the plan
+        has finished), read off its one-hot part: what an agent's held exploration follows."""
+        start = self.inner.obs_dim + 7
+        return obs[:, start : start + self.num_primitives + 1].argmax(dim=-1)
+
     def _current_features(self) -> torch.Tensor:
         ex = self.executor
         return self._features(ex.goal, ex.primitive, ex.phase, ex.gripper_goal)

@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import dataclasses
 from abc import ABC, abstractmethod
+from collections.abc import Callable
 from typing import TYPE_CHECKING, Any
 
 import torch
@@ -28,6 +29,10 @@ class Agent(ABC):
     act_dim: int
     device: torch.device
     obs_norm: RunningNorm | None
+    #: Observations (N, obs_dim) -> the segment (N,) of its episode each env is in, e.g. the plan
+    #: step (:meth:`lgrl.residual.env.ResidualEnv.plan_step_of`); an agent whose exploration is
+    #: held for a while draws it again where the segment changes. None: episodes only.
+    segment_of: Callable[[Tensor], Tensor] | None = None
 
     @abstractmethod
     def act(self, obs: Tensor, deterministic: bool = False) -> Tensor:

@@ -175,6 +175,7 @@ class TD3Agent(OffPolicyAgent):
         self._last_actor_loss = math.nan
         #: (N, A) the held exploration noise of each env's current episode (made at first use).
         self._held_noise: Tensor | None = None
+        self._segment: Tensor | None = None  # each env's segment when its noise was held
 
     # Acting ---------------------------------------------------------------------------------------
 
@@ -194,7 +195,7 @@ class TD3Agent(OffPolicyAgent):
             self.config.exploration_noise
         )
         if self.config.episode_noise > 0:
-            noise += self._episode_noise(action.shape)
+            noise += self._episode_noise(action.shape, obs)
         return (action + noise).clamp_(-1.0, 1.0)
 
     @torch.no_grad()
@@ -213,11 +214,19 @@ class TD3Agent(OffPolicyAgent):
         q_base = torch.minimum(*self.critic(x, torch.zeros_like(action)))
         return torch.where((q_policy > q_base).unsqueeze(-1), action, torch.zeros_like(action))
 
-    def _episode_noise(self, shape: torch.Size) -> Tensor:
-        """(N, A) the held noise of each env's episode, drawn for all envs at first use (and
-        when the number of envs changes), then per env in :meth:`observe` as episodes end."""
+    def _episode_noise(self, shape: torch.Size, obs: Tensor) -> Tensor:
+        """(N, A) the held noise of each env's episode segment: drawn for all envs at first use
+        (and when the number of envs changes), then per env where its segment changes
+        (``segment_of``: a goal residual's plan step, whose target is another) and in
+        :meth:`observe` as episodes end."""
+        segment = None if self.segment_of is None else self.segment_of(obs).to(self.device)
         if self._held_noise is None or self._held_noise.shape != shape:
             self._held_noise = self._draw_held_noise(shape[0], shape[1])
+        elif segment is not None and self._segment is not None:
+            moved = (segment != self._segment).nonzero().reshape(-1)
+            if len(moved):
+                self._held_noise[moved] = self._draw_held_noise(len(moved), shape[1])
+        self._segment = segment
         return self._held_noise
 
     def _draw_held_noise(self, n: int, act_dim: int) -> Tensor:
