@@ -14,7 +14,15 @@ from matplotlib.axes import Axes  # noqa: E402
 from matplotlib.figure import Figure  # noqa: E402
 from matplotlib.ticker import FuncFormatter, MaxNLocator  # noqa: E402
 
-_SELECTOR_KEY = re.compile(r"^selector/([pvc])(\d+)_(\d+)$")
+_SELECTOR_KEY = re.compile(r"^selector/(p|v|c|chosen|success)(\d+)_(\d+)$")
+#: The selector's curves, in the figure's column order, with their axis labels.
+_SELECTOR_PANELS = {
+    "p": "selection probability p",
+    "v": "critic value V (mean over selections)",
+    "c": "uncertainty c",
+    "chosen": "share of the training episodes",
+    "success": "training success (recent episodes)",
+}
 
 
 def plot_success(
@@ -57,7 +65,8 @@ def plot_selector(
     title: str,
     names: list[tuple[str, list[str]]] | None = None,
 ) -> Path | None:
-    """Per-alternative selection probability p, value V and uncertainty c over training (Fig. 5).
+    """Per-alternative selection probability p, value V and uncertainty c over training (Fig. 5),
+    and the outcomes: each alternative's share of the training episodes and their success.
 
     ``names``: per primitive, its call (``pick(Peg)``) and its alternatives' descriptions, which
     title the rows and label the curves. Only primitives with more than one alternative are drawn;
@@ -73,22 +82,18 @@ def plot_selector(
     primitives = sorted({j for (j, _), alts in series.items() if len(alts) > 1})
     if not primitives:
         return None
+    kinds = list(_SELECTOR_PANELS)
     fig, axes = plt.subplots(
-        len(primitives), 3, figsize=(13, 3.4 * len(primitives) + 0.6), squeeze=False
+        len(primitives), len(kinds), figsize=(21, 3.4 * len(primitives) + 0.6), squeeze=False
     )
-    labels = {
-        "p": "selection probability p",
-        "v": "critic value V (mean over selections)",
-        "c": "uncertainty c",
-    }
     for row_axes, j in zip(axes, primitives, strict=True):
         call, descriptions = names[j] if names and j < len(names) else (f"primitive {j}", [])
-        for ax, kind in zip(row_axes, "pvc", strict=True):
+        for ax, kind in zip(row_axes, kinds, strict=True):
             for i, points in sorted(series.get((j, kind), {}).items()):
                 label = _wrap(descriptions[i]) if i < len(descriptions) else f"alternative {i}"
                 ax.plot([s for s, _ in points], [v for _, v in points], label=label)
-            ax.set(xlabel="environment steps", ylabel=labels[kind])
-            if kind == "p":
+            ax.set(xlabel="environment steps", ylabel=_SELECTOR_PANELS[kind])
+            if kind in ("p", "chosen", "success"):
                 ax.set_ylim(-0.02, 1.02)
             ax.grid(alpha=0.3)
             steps_axis(ax)
