@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import io
 import os
+import stat
 import tempfile
 from pathlib import Path
 from typing import Any
@@ -39,6 +40,19 @@ def file_in_the_way(folder: Path) -> Path | None:
     return None
 
 
+def folder_entries(folder: Path, besides: tuple[str, ...] = ()) -> list[str]:
+    """The names in ``folder`` but ``besides``, sorted; none when it is no folder. A new run or
+    benchmark starts only where this is empty: it would write among, or over, the user's files."""
+    if not folder.is_dir():
+        return []
+    return sorted(p.name for p in folder.iterdir() if p.name not in besides)
+
+
+def some_names(names: list[str], most: int = 3) -> str:
+    """The first ``most`` of ``names``, for a message (``a, b, c, ...`` when there are more)."""
+    return ", ".join(names[:most]) + (", ..." if len(names) > most else "")
+
+
 def cannot_write_into(folder: Path) -> str | None:
     """Why nothing could be written into ``folder`` (made if need be), checked before any work
     by creating a nameless temporary file in its nearest existing folder: None when it can.
@@ -67,7 +81,17 @@ def atomic_torch_save(path: str | os.PathLike[str], obj: dict[str, Any]) -> Path
     return atomic_write_bytes(path, buffer.getvalue())
 
 
-class TextTooLongError(ValueError):
+#: The most characters read of a JSON or CSV file lgrl writes for itself (a run's config,
+#: result, provenance and metrics, benchmark rows, caches): each is kilobytes to a few megabytes;
+#: the limit keeps a huge file put in its place from being read whole before it is refused.
+OWN_FILE_LIMIT_CHARS = 64_000_000
+
+
+class FileTooLargeError(ValueError):
+    """A file larger than its reader takes."""
+
+
+class TextTooLongError(FileTooLargeError):
     """A text file longer than its reader takes."""
 
 
@@ -75,7 +99,29 @@ def read_text_at_most(path: str | os.PathLike[str], limit_chars: int) -> str:
     """The file's text, refused past ``limit_chars``: read no further than that, so a device
     (``/dev/zero``) or a huge file named by mistake costs no memory before the refusal."""
     with open(path, encoding="utf-8") as file:
+        # A character takes at most 4 bytes: a regular file past that is refused unread.
+        if _size(file.fileno()) > 4 * limit_chars:
+            raise TextTooLongError(f"{path} is longer than {limit_chars:,} characters")
         text = file.read(limit_chars + 1)
     if len(text) > limit_chars:
-        raise TextTooLongError(f"{path} is longer than {limit_chars} characters")
+        raise TextTooLongError(f"{path} is longer than {limit_chars:,} characters")
     return text
+
+
+def read_bytes_at_most(path: str | os.PathLike[str], limit_bytes: int) -> bytes:
+    """The file's bytes, refused past ``limit_bytes`` (read no further, as
+    :func:`read_text_at_most`)."""
+    with open(path, "rb") as file:
+        if _size(file.fileno()) > limit_bytes:
+            raise FileTooLargeError(f"{path} is larger than {limit_bytes:,} bytes")
+        data = file.read(limit_bytes + 1)
+    if len(data) > limit_bytes:
+        raise FileTooLargeError(f"{path} is larger than {limit_bytes:,} bytes")
+    return data
+
+
+def _size(fd: int) -> int:
+    """A regular file's size in bytes; 0 for what has none to tell (a device, a pipe), which
+    is then read up to the limit and no further."""
+    status = os.fstat(fd)
+    return status.st_size if stat.S_ISREG(status.st_mode) else 0

@@ -19,7 +19,7 @@ from lgrl.bench.plot import plot_sample_efficiency
 from lgrl.bench.results import Panel, RunRecord, collect, curves_csv, summary, table_markdown
 from lgrl.bench.spec import NO_PLAN, BenchSpec
 from lgrl.errors import InvalidOptionError
-from lgrl.fileio import atomic_write_text
+from lgrl.fileio import OWN_FILE_LIMIT_CHARS, atomic_write_text, read_text_at_most
 from lgrl.provenance import code_tree
 
 ROW_SUFFIX = ".json"
@@ -35,19 +35,35 @@ def record_rows(records: Sequence[RunRecord], root: Path) -> None:
     for record in records:
         path = row_path(root, record)
         text = json.dumps(record.to_dict(), indent=1) + "\n"
-        if not path.exists() or path.read_text(encoding="utf-8") != text:
+        data = text.encode("utf-8")
+        # Read only a file of the row's own size: whatever is there, it is no bigger.
+        same = path.is_file() and path.stat().st_size == len(data) and path.read_bytes() == data
+        if not same:
             atomic_write_text(path, text)
 
 
 def read_rows(root: Path) -> list[RunRecord]:
-    """Every row under ``root``; a file that is not a row is a one-line error naming it."""
+    """Every row under ``root``; a file that is not a row, or a second row of one run (a copied
+    file: it would count one seed twice in the mean and its interval), is a one-line error
+    naming it."""
     records = []
+    where: dict[tuple[str, str, str, int], Path] = {}
     for path in sorted(root.glob(f"*/*/*/s*{ROW_SUFFIX}")):
         try:
-            records.append(RunRecord.from_dict(json.loads(path.read_text(encoding="utf-8"))))
+            text = read_text_at_most(path, OWN_FILE_LIMIT_CHARS)
+            record = RunRecord.from_dict(json.loads(text))
         except (OSError, UnicodeDecodeError, TypeError, ValueError) as err:  # JSON's too
             why = err.strerror if isinstance(err, OSError) and err.strerror else err
             raise InvalidOptionError(f"{path} is not a benchmark row ({why}); remove it") from None
+        run = (record.task, record.plan_set, record.method, record.seed)
+        if run in where:
+            raise InvalidOptionError(
+                f"{where[run]} and {path} are rows of one run ({record.task}, "
+                f"{record.plan_set} plans, {record.method}, seed {record.seed}); remove the one "
+                f"that is a copy (the run's own is {row_path(root, record)})"
+            )
+        where[run] = path
+        records.append(record)
     return records
 
 

@@ -93,10 +93,12 @@ def _plans(plan_set: str) -> str:
 
 
 def train_run(config: TrainConfig, run_dir: RunDir, resume: bool) -> None:
-    """One run with the trainer (the benchmark's only access to training; tests replace it)."""
+    """One run with the trainer (the benchmark's only access to training; tests replace it).
+    A run folder without a checkpoint is the benchmark's own and starts over (``overwrite``):
+    what a start killed before its first checkpoint left there is removed first."""
     from lgrl.train.trainer import Trainer
 
-    Trainer(config, run_dir, resume=resume).run()
+    Trainer(config, run_dir, resume=resume, overwrite=True).run()
 
 
 def _train_job(config: TrainConfig, path: Path, resume: bool) -> None:

@@ -66,6 +66,21 @@ def positive_float(text: str) -> float:
     return value
 
 
+def positive_float_at_most(maximum: float) -> Callable[[str], float]:
+    """A :func:`positive_float` <= ``maximum``."""
+
+    def check(text: str) -> float:
+        value = positive_float(text)
+        if value > maximum:
+            raise argparse.ArgumentTypeError(
+                f"{value:g} is above {maximum:g}; give {maximum:g} or less"
+            )
+        return value
+
+    check.__name__ = f"number in (0, {maximum:g}]"
+    return check
+
+
 def plain_name(text: str) -> str:
     """A non-blank name on one line (a model name goes into file headers and requests, where a
     newline or escape would break out of its line)."""

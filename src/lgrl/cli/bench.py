@@ -7,9 +7,16 @@ import sys
 from pathlib import Path
 
 from lgrl.bench.executor_options import add_executor_options, make_executor
-from lgrl.cli._args import output_dir, output_file_ending, positive_float, positive_int, seed
+from lgrl.cli._args import (
+    output_dir,
+    output_file_ending,
+    positive_float_at_most,
+    positive_int,
+    seed,
+)
 from lgrl.cli.main import subcommand_task_module_option
 from lgrl.planning.plan_sets import DEFAULT_PLAN_SET, PLAN_SETS
+from lgrl.train.bounds import MOST_RATIOS
 
 #: The options that make up a benchmark's settings (compared with DIR/bench.json).
 SETTINGS = (
@@ -128,7 +135,7 @@ def register(
     )
     se.add_argument(
         "--utd",
-        type=positive_float,
+        type=positive_float_at_most(MOST_RATIOS["utd_ratio"]),
         metavar="U",
         help="RLPD's update-to-data ratio (default: 4, lgrl.train.methods.RLPD_UTD; the paper's "
         "is 20); the other methods keep their learner's own (1)",

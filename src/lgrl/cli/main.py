@@ -4,8 +4,9 @@ Each command lives in its own module of this package exposing ``register(subpars
 which adds its parser (with the ``common`` options every command takes) and sets ``func``; a new
 command is a new module, found here by listing the package. Command modules import
 nothing heavy at module level, so ``--help`` answers at once. Errors derived from
-:class:`lgrl.errors.LgrlError` are printed as one line and exit non-zero; anything else is a bug
-and keeps its traceback.
+:class:`lgrl.errors.LgrlError` are printed as one line and exit non-zero, and so are exceptions
+raised in a user's task module (:mod:`lgrl.usercode`); anything else is a bug and keeps its
+traceback. Output into a pipe whose reader has gone ends quietly, as Unix tools do.
 """
 
 from __future__ import annotations
@@ -57,6 +58,11 @@ def common_options() -> argparse.ArgumentParser:
         help="a Python file (or module name) defining a task: its ManiSkill env, adapter and plan; "
         "repeatable. Installed packages can also declare tasks in the 'lgrl.tasks' entry-point "
         "group (see docs/adding-a-task.md)",
+    )
+    common.add_argument(
+        "--debug",
+        action="store_true",
+        help="print the traceback of an error as well as its one line (also: LGRL_DEBUG=1)",
     )
     return common
 
@@ -135,16 +141,69 @@ def main(argv: list[str] | None = None) -> int:
 
             for source in args.task_module:
                 load_task_module(source)
-        return int(args.func(args) or 0)
+        status = int(args.func(args) or 0)
+        sys.stdout.flush()  # here, where a reader that went away is answered (not at exit)
+        return status
+    except BrokenPipeError:
+        if not _stdout_closed():
+            raise
+        return _quiet_after_closed_stdout()
     except LgrlError as err:
-        message = str(err)
-        if isinstance(err, UnknownTaskError):
-            message = unknown_task_message(err, bool(args.task_module))
-        print(f"{args.prog}: error: {message}", file=sys.stderr)
-        return err.exit_code
+        return _one_line(args, err)
     except KeyboardInterrupt:
         print(f"{args.prog}: interrupted", file=sys.stderr)
         return 130
+    except Exception as err:
+        from lgrl.usercode import user_code_error
+
+        found = user_code_error(err)
+        if found is None:  # lgrl's own fault, or a library's: the traceback is the report
+            raise
+        return _one_line(args, found)
+
+
+def _one_line(args: argparse.Namespace, err: LgrlError) -> int:
+    """Print ``err`` as the command's one error line (after its traceback when debugging)."""
+    from lgrl.usercode import debugging
+
+    if getattr(args, "debug", False) or debugging():
+        import traceback
+
+        traceback.print_exception(getattr(err, "error", err), file=sys.stderr)
+    message = str(err)
+    if isinstance(err, UnknownTaskError):
+        message = unknown_task_message(err, bool(args.task_module))
+    print(f"{args.prog}: error: {message}", file=sys.stderr)
+    return err.exit_code
+
+
+#: What a shell reports for a Unix tool ended by writing into a closed pipe (128 + SIGPIPE).
+CLOSED_PIPE_STATUS = 141
+
+
+def _stdout_closed() -> bool:
+    """Whether standard output is a pipe whose reader has gone (``lgrl tasks | head -1``); a
+    broken pipe elsewhere (a socket) is no reason to end quietly."""
+    import select
+
+    try:
+        poller = select.poll()
+        poller.register(sys.stdout.fileno(), select.POLLOUT)
+        return any(events & select.POLLERR for _, events in poller.poll(0))
+    except (OSError, ValueError, AttributeError):  # no file descriptor (a test's capture)
+        return False
+
+
+def _quiet_after_closed_stdout() -> int:
+    """End as a Unix tool does when its reader has gone: no message, nothing more written.
+    Standard output is pointed at /dev/null, so the interpreter's final flush of what is still
+    buffered fails no more."""
+    import os
+
+    devnull = os.open(os.devnull, os.O_WRONLY)
+    os.dup2(devnull, sys.stdout.fileno())
+    os.close(devnull)
+    return CLOSED_PIPE_STATUS
 
 
 if __name__ == "__main__":

@@ -11,12 +11,12 @@ from typing import TYPE_CHECKING, Literal, cast
 
 from lgrl.algorithms import ALGORITHMS
 from lgrl.cli import _explorllm
-from lgrl.cli._args import at_least, non_negative_int, output_dir, positive_float, seed
+from lgrl.cli._args import at_least, non_negative_int, output_dir, positive_float_at_most, seed
 from lgrl.cli._dry_run import print_config
 from lgrl.cli._explorllm import add_train_options
 from lgrl.cli.plan import add_llm_options, add_plan_set_option
 from lgrl.planning.plan_sets import DEFAULT_PLAN_SET
-from lgrl.train.bounds import LEAST_COUNTS
+from lgrl.train.bounds import LEAST_COUNTS, MOST_RATIOS
 from lgrl.train.methods import METHODS
 
 if TYPE_CHECKING:
@@ -102,7 +102,7 @@ def register(
     )
     p.add_argument(
         "--utd",
-        type=positive_float,
+        type=positive_float_at_most(MOST_RATIOS["utd_ratio"]),
         default=None,
         help="off-policy critic updates per collected transition (default: 1; rlpd: 4)",
     )
@@ -128,6 +128,12 @@ def register(
     )
     p.add_argument(
         "--resume", action="store_true", help="continue the run in --out from its checkpoint"
+    )
+    p.add_argument(
+        "--overwrite",
+        action="store_true",
+        help="start a new run in --out although it holds files (another run, or files that are "
+        "no run): a run's own files there are removed first, nothing else",
     )
     p.add_argument("--json", action="store_true", help="print the result as one JSON object")
     p.add_argument(
@@ -207,6 +213,10 @@ def run(args: argparse.Namespace) -> int:
     name = algo if method.residual else f"{args.method}-{algo}"
     out = Path(args.out or f"runs/{args.task}-{name}-s{args.seed}")
     run_dir = RunDir(out)
+    if args.resume and args.overwrite:
+        raise InvalidOptionError(
+            "--resume goes on with the run in --out, --overwrite replaces it: give one of them"
+        )
     if args.resume:
         config = read_run_config(run_dir)
         if config.task != args.task:
@@ -252,7 +262,7 @@ def run(args: argparse.Namespace) -> int:
             config.sac.learning_starts = args.learning_starts
     if args.dry_run:
         return _print_resolved(config, args.json)
-    result = Trainer(config, run_dir, resume=args.resume).run()
+    result = Trainer(config, run_dir, resume=args.resume, overwrite=args.overwrite).run()
     if args.json:
         print(json.dumps(result.to_dict()))
     else:

@@ -30,7 +30,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from lgrl.errors import LgrlError
-from lgrl.fileio import atomic_write_bytes
+from lgrl.fileio import FileTooLargeError, atomic_write_bytes, read_bytes_at_most
 
 FORMAT = "lgrl-demos"
 FORMAT_VERSION = 1
@@ -46,6 +46,10 @@ ARRAY_NAMES = (
 )
 _META_KEY = "meta"
 _FILE_DIGEST_LEN = 64  # hex sha256, the archive comment that ends the file
+#: The most bytes of a demo file, and of its arrays once decompressed, that are read: a thousand
+#: demonstrations of a few hundred steps are tens of megabytes; past this, a file named by
+#: mistake (or an archive that inflates without end) is refused before it is loaded.
+MAX_DEMO_BYTES = 1_000_000_000
 _DTYPES: dict[str, type[np.generic]] = {
     "obs": np.float32,
     "action": np.float32,
@@ -152,6 +156,16 @@ def _file_digest(data: bytes) -> bytes:
     return hashlib.sha256(data).hexdigest().encode()
 
 
+def _inflated_size(data: bytes) -> int:
+    """The bytes an archive's members take once decompressed, as its directory says (0 for
+    what is no zip archive: loading it says what is wrong)."""
+    try:
+        with zipfile.ZipFile(io.BytesIO(data)) as archive:
+            return sum(member.file_size for member in archive.infolist())
+    except (zipfile.BadZipFile, OSError, ValueError):
+        return 0
+
+
 def _regenerate_hint(path: Path, task: str | None) -> str:
     return f"regenerate it with `lgrl demos {task or 'TASK'} --n N --out {path}`"
 
@@ -175,7 +189,18 @@ def load_demos(
         raise DemoFileError(
             f"no demo file at {p}; make one with `lgrl demos {task or 'TASK'} --n N --out {p}`"
         )
-    data = p.read_bytes()
+    try:
+        data = read_bytes_at_most(p, MAX_DEMO_BYTES)
+    except (FileTooLargeError, OSError) as err:
+        raise DemoFileError(
+            f"{p} is not a demo file ({_one_line(err)}); " + _regenerate_hint(p, task)
+        ) from None
+    inflated = _inflated_size(data)
+    if inflated > MAX_DEMO_BYTES:
+        raise DemoFileError(
+            f"{p} is not a demo file (its arrays would take {inflated:,} bytes, more than "
+            f"{MAX_DEMO_BYTES:,}); " + _regenerate_hint(p, task)
+        )
     try:
         with np.load(io.BytesIO(data), allow_pickle=False) as z:
             raw = {name: z[name] for name in z.files}

@@ -22,7 +22,7 @@ from pathlib import Path
 from typing import Any
 
 from lgrl.caches import cache_dir
-from lgrl.fileio import atomic_write_text
+from lgrl.fileio import OWN_FILE_LIMIT_CHARS, atomic_write_text, read_text_at_most
 
 _PACKAGE_DIR = Path(__file__).resolve().parent.parent
 CATALOG_FORMAT = 1
@@ -96,7 +96,7 @@ def task_entries(task_modules: list[str], refresh: bool = False) -> list[dict[st
     path = cache_dir("tasks") / f"{fingerprint(task_modules)}.json"
     if not refresh:
         try:
-            cached = json.loads(path.read_text(encoding="utf-8"))
+            cached = json.loads(read_text_at_most(path, OWN_FILE_LIMIT_CHARS))
             if isinstance(cached, list):
                 return cached
         except (OSError, ValueError):

@@ -268,10 +268,13 @@ class ExplorllmTrainer:
         self.run = RunDir(out)
         # The run directory's rules are every method's: a run is never overwritten, and each
         # start or resume records its code version (provenance.json). Nothing is written before
-        # every input (checkpoint, code policy) has been read and checked.
-        self.run.check_start(resume)
+        # every input (checkpoint, code policy) has been read and checked. The folder is
+        # claimed while this trainer writes it (a second process is refused).
         # What is built is closed again if a later input is refused.
         with ExitStack() as built:
+            self._claim = self.run.claim()
+            built.callback(self._claim.release)
+            self.run.check_start(resume)
             self.env = make_tabletop(cfg.task, cfg.layout, cfg.split)
             built.callback(self.env.close)
             self.builder = ObservationBuilder(
@@ -448,6 +451,7 @@ class ExplorllmTrainer:
         self.code.close()
         self.env.close()
         self.eval_env.close()
+        self._claim.release()
 
 
 def config_from_dict(data: dict[str, Any]) -> ExplorllmConfig:

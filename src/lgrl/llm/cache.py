@@ -17,7 +17,7 @@ from enum import Enum
 from pathlib import Path
 
 from lgrl.caches import cache_dir
-from lgrl.fileio import atomic_write_text
+from lgrl.fileio import OWN_FILE_LIMIT_CHARS, atomic_write_text, read_text_at_most
 from lgrl.llm.client import ChatBackend, ChatRequest, Usage
 from lgrl.llm.errors import LLMCacheMissError, LLMConfigError
 
@@ -62,7 +62,7 @@ class DiskCache:
         """The cached reply text, or None; an unreadable entry counts as a miss (and is logged)."""
         path = self.path(key)
         try:
-            record = json.loads(path.read_text(encoding="utf-8"))
+            record = json.loads(read_text_at_most(path, OWN_FILE_LIMIT_CHARS))
         except FileNotFoundError:
             return None
         except (OSError, ValueError, RecursionError) as err:  # RecursionError: nested too deeply

@@ -18,11 +18,12 @@ import re
 import threading
 import time
 import urllib.parse
-from collections.abc import Callable, Sequence
+from collections.abc import Callable, Iterator, Sequence
 from dataclasses import dataclass, field
 from datetime import UTC, datetime
 from typing import Any, Protocol, TypeVar, cast
 
+import httpx
 import openai
 from openai.types.chat import (
     ChatCompletionAssistantMessageParam,
@@ -56,6 +57,50 @@ API_KEY_ENV_VARS: tuple[str, ...] = ("LGRL_LLM_API_KEY", "OPENAI_API_KEY")
 _TRANSIENT_STATUS = frozenset({408, 409, 429})
 #: Time left before a deadline below which no request is worth sending (nor retrying).
 _TOO_LATE_S = 0.05
+#: The most bytes of a server's reply that are read: an answer (a plan, a reward function, a
+#: code policy) is a few kilobytes; a bigger reply is refused before it is parsed (a 50 MB one
+#: took a gigabyte to parse). Replies are asked for uncompressed, so bytes read are bytes parsed.
+MAX_REPLY_BYTES = 4_000_000
+
+
+class _ReplyTooLarge(Exception):
+    """A reply past :data:`MAX_REPLY_BYTES` (raised inside the HTTP client, found by
+    :meth:`OpenAIChatBackend._create` as the cause of the SDK's connection error)."""
+
+    def __init__(self, what: str) -> None:
+        super().__init__(what)
+        self.what = what
+
+
+class _BoundedBody(httpx.SyncByteStream):
+    """A response body that raises :class:`_ReplyTooLarge` past ``limit`` bytes, as they come."""
+
+    def __init__(self, inner: httpx.SyncByteStream, limit: int) -> None:
+        self._inner, self._limit = inner, limit
+
+    def __iter__(self) -> Iterator[bytes]:
+        seen = 0
+        for chunk in self._inner:
+            seen += len(chunk)
+            if seen > self._limit:
+                raise _ReplyTooLarge(f"a reply of more than {self._limit:,} bytes")
+            yield chunk
+
+    def close(self) -> None:
+        self._inner.close()
+
+
+def _bound_reply(response: httpx.Response) -> None:
+    """httpx's response hook (run before the body is read): refuse a reply whose declared
+    length or encoding is past what is read, and read the rest no further than the limit."""
+    length = response.headers.get("content-length", "")
+    if length.isdigit() and int(length) > MAX_REPLY_BYTES:
+        raise _ReplyTooLarge(f"a reply of {int(length):,} bytes (at most {MAX_REPLY_BYTES:,})")
+    encoding = response.headers.get("content-encoding", "identity").strip().lower()
+    if encoding not in ("", "identity"):  # its size once decoded is not bounded by its bytes
+        raise _ReplyTooLarge(f"a {encoding}-compressed reply, though asked for none")
+    if isinstance(response.stream, httpx.SyncByteStream):
+        response.stream = _BoundedBody(response.stream, MAX_REPLY_BYTES)
 
 
 @dataclass(frozen=True)
@@ -182,8 +227,15 @@ class OpenAIChatBackend:
             raise LLMConfigError(f"empty API key; set {' or '.join(API_KEY_ENV_VARS)}")
         if self.base_url is not None:
             check_base_url(self.base_url)
+        http_client = openai.DefaultHttpxClient(
+            headers={"Accept-Encoding": "identity"}, event_hooks={"response": [_bound_reply]}
+        )
         self._client = openai.OpenAI(
-            api_key=self.api_key, base_url=self.base_url, timeout=self.timeout_s, max_retries=0
+            api_key=self.api_key,
+            base_url=self.base_url,
+            timeout=self.timeout_s,
+            max_retries=0,
+            http_client=http_client,
         )
         self.server = str(self._client.base_url).rstrip("/")
 
@@ -283,6 +335,11 @@ class OpenAIChatBackend:
         except (openai.APITimeoutError, TimeoutError):
             raise _Transient(f"no answer within {timeout:.3g} s") from None
         except openai.APIConnectionError as err:
+            if isinstance(err.__cause__, _ReplyTooLarge):  # the same again if asked again
+                raise LLMResponseError(
+                    f"LLM server {self.server} sent {err.__cause__.what}, which is refused "
+                    "unread: lower the request's max_tokens, or use a server that keeps to it"
+                ) from None
             raise _Transient(f"connection error: {self._scrub(_root_cause(err))}") from None
         except openai.APIStatusError as err:
             reason = f"HTTP {err.status_code}: {self._scrub(_one_line(err.message))}"

@@ -10,10 +10,11 @@ import re
 from collections.abc import Callable, Iterator
 from typing import Any, TypeVar
 
-from lgrl.jsontext import undecodable
+from lgrl.jsontext import undecodable, unique_keys
 
 _FENCE = re.compile(r"```[ \t]*([A-Za-z0-9_-]*)[ \t]*\r?\n(.*?)```", re.DOTALL)
-_DECODER = json.JSONDecoder()
+#: An object with a key twice is refused (re-asked), not read with the last value winning.
+_DECODER = json.JSONDecoder(object_pairs_hook=unique_keys)
 T = TypeVar("T")
 
 
@@ -33,7 +34,7 @@ def extract_json(text: str) -> Any:
     first_error: json.JSONDecodeError | None = None
     for candidate in _candidates(stripped):
         try:
-            return _into_python(json.loads, candidate)
+            return _into_python(_DECODER.decode, candidate)
         except json.JSONDecodeError as err:
             first_error = first_error or err
     embedded = _embedded(stripped)

@@ -17,7 +17,7 @@ from pydantic import ValidationError
 from lgrl.envs.scene import SceneDescription
 from lgrl.errors import LgrlError
 from lgrl.fileio import TextTooLongError, atomic_write_text, read_text_at_most
-from lgrl.jsontext import undecodable
+from lgrl.jsontext import DuplicateKeyError, undecodable, unique_keys
 from lgrl.planning.plan import Plan, plan_problems
 from lgrl.planning.plan_sets import DEFAULT_PLAN_SET, PLAN_SETS
 from lgrl.planning.schemas import describe_validation_error
@@ -136,10 +136,22 @@ def _read_plan_file(path: Path) -> Any:
         raise PlanFileError(
             f"plan file {path} is longer than {MAX_PLAN_FILE_CHARS} characters: not a plan"
         ) from None
-    except (OSError, UnicodeDecodeError) as err:
+    except UnicodeDecodeError as err:
+        raise PlanFileError(
+            f"plan file {path} is not UTF-8 text (it holds the byte 0x{err.object[err.start]:02x}"
+            f"); save it as UTF-8, e.g. `iconv -f latin1 -t utf-8 {path} > NEW.json`"
+        ) from None
+    except OSError as err:
         raise PlanFileError(f"cannot read plan file {path}: {err}") from None
+    if text.startswith("\ufeff"):
+        raise PlanFileError(
+            f"plan file {path} starts with a byte-order mark (U+FEFF), which JSON does not "
+            f"take; save it as UTF-8 without one, e.g. `sed -i '1s/^\\xEF\\xBB\\xBF//' {path}`"
+        )
     try:
-        return json.loads(text)
+        return json.loads(text, object_pairs_hook=unique_keys)
+    except DuplicateKeyError as err:
+        raise PlanFileError(f"plan file {path} is ambiguous: {err}") from None
     except json.JSONDecodeError as err:
         raise PlanFileError(f"plan file {path} is not JSON: {err}") from None
     except (RecursionError, ValueError) as err:

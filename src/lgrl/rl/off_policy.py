@@ -2,8 +2,8 @@
 update-to-data accounting that decides how many gradient steps an ``update`` call takes.
 
 ``observe`` adds ``utd_ratio`` update credits per transition once the buffer holds
-``learning_starts`` transitions; ``update`` takes ``max(1, floor(credit))`` steps and keeps the
-fractional rest for the next call. With N envs and ``utd_ratio`` 1 that is N critic updates per
+``learning_starts`` transitions; ``update`` takes ``max(1, floor(credit))`` steps (at most
+``max_updates_per_call`` where set) and keeps the rest for the next call. With N envs and ``utd_ratio`` 1 that is N critic updates per
 env step; ``utd_ratio = 1 / N`` gives one per env step.
 """
 
@@ -61,6 +61,11 @@ class OffPolicyAgent(Agent):
     buffer: ReplayBuffer
     num_transitions: int
     _update_credit: float
+    #: The most gradient steps one ``update`` call takes (None: all that are due). A caller that
+    #: must answer between gradient steps (a stop signal: the trainer) sets it and calls
+    #: ``update`` again while ``ready_to_update``; the steps it did not take stay in the credit,
+    #: which the agent's checkpoint keeps. The gradient steps and their order are the same.
+    max_updates_per_call: int | None = None
 
     def holds_experience(self) -> bool:
         return len(self.buffer) > 0
@@ -96,4 +101,8 @@ class OffPolicyAgent(Agent):
         if len(self.buffer) == 0:
             raise RuntimeError(f"{self.algo}.update() needs at least one observed transition")
         steps, self._update_credit = spend_credit(self._update_credit, at_least=1)
+        most = self.max_updates_per_call
+        if most is not None and steps > most:
+            self._update_credit += steps - most
+            steps = most
         return steps

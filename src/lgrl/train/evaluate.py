@@ -11,6 +11,7 @@ from lgrl.residual.env import ResidualEnv
 from lgrl.rl.base import Agent
 from lgrl.rollout import RolloutResult, run_episodes
 from lgrl.selector import AffordanceSelector
+from lgrl.train.stopping import StopRequest
 
 
 def make_eval_env(
@@ -49,14 +50,22 @@ def attach_agent(
 
 
 def evaluate(
-    env: BatchedEnv, agent: Agent | None, episodes: int, seed: int, record_frames: bool = False
+    env: BatchedEnv,
+    agent: Agent | None,
+    episodes: int,
+    seed: int,
+    record_frames: bool = False,
+    stop: StopRequest | None = None,
 ) -> RolloutResult:
     """Run ``episodes`` deterministic episodes; zero residual when ``agent`` is None (on the
-    residual env: the LLM-only policy)."""
+    residual env: the LLM-only policy). With ``stop``, a stop signal ends it at the next step
+    (:class:`~lgrl.train.stopping.StopAsked`): fifty episodes take minutes."""
     if isinstance(env, ResidualEnv):
         env.restart_draws()
 
     def policy(obs: torch.Tensor, state: object) -> torch.Tensor:
+        if stop is not None:
+            stop.check()
         if agent is None:
             return torch.zeros(obs.shape[0], env.action_dim, device=obs.device)
         with torch.no_grad():

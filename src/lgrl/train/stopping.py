@@ -5,6 +5,11 @@ they kill a job. Without this the work since the last periodic checkpoint, up to
 ``checkpoint_every`` env steps, would be lost. The handler only sets a flag that the training loop
 reads between env steps; the loop then writes its checkpoint and raises :class:`RunStopped`.
 A second signal gets the handler that was there before (Ctrl-C twice stops at once).
+
+The flag is answered within a bound wherever the time goes: the learner's updates due at one
+env step are taken a few gradient steps at a time, with the flag read in between
+(:func:`lgrl.train.trainer.learn_due_updates`), and work of many env steps (an evaluation, the
+final video) reads it at every step through :meth:`StopRequest.check`.
 """
 
 from __future__ import annotations
@@ -23,11 +28,26 @@ from lgrl.stop_signals import STOP_SIGNALS
 RESUME_WITH_TRAIN = "go on with the same command and --resume"
 
 
+class StopAsked(Exception):
+    """Raised by :meth:`StopRequest.check` inside work that a stop signal cuts short; the
+    training loop catches it, checkpoints and stops (it never reaches the user)."""
+
+    def __init__(self, signum: int) -> None:
+        super().__init__(f"stop asked by signal {signum}")
+        self.signum = signum
+
+
 @dataclass
 class StopRequest:
     """Set by the first stop signal: its number, else None."""
 
     signum: int | None = None
+
+    def check(self) -> None:
+        """Raise :class:`StopAsked` once a stop signal came: called at every step of work that
+        would otherwise keep the signal waiting until it ends."""
+        if self.signum is not None:
+            raise StopAsked(self.signum)
 
 
 class RunStopped(LgrlError):

@@ -17,6 +17,7 @@ import sys
 import time
 from collections import deque
 from dataclasses import dataclass, field
+from pathlib import Path
 from typing import Any
 
 import torch
@@ -25,7 +26,7 @@ from tqdm import tqdm
 
 from lgrl.algorithms import get_algorithm
 from lgrl.envs.batched import BatchedEnv, StepResult, make_env
-from lgrl.envs.registry import get_adapter, load_task_module
+from lgrl.envs.registry import TaskModuleError, get_adapter, load_task_module, task_ids
 from lgrl.errors import InvalidOptionError, LgrlError
 from lgrl.fileio import atomic_torch_save, atomic_write_text
 from lgrl.planning.plan import Plan
@@ -36,6 +37,7 @@ from lgrl.residual.config import ResidualConfig
 from lgrl.residual.env import ResidualEnv
 from lgrl.rl import make_agent
 from lgrl.rl.base import Agent
+from lgrl.rl.off_policy import OffPolicyAgent
 from lgrl.rl.seeding import (
     EVAL_SEED_BASE,
     SHOWCASE_SEED_BASE,
@@ -44,14 +46,15 @@ from lgrl.rl.seeding import (
     seed_everything,
 )
 from lgrl.selector import AffordanceSelector
-from lgrl.train.bounds import LEAST_COUNTS
+from lgrl.train.bounds import LEAST_COUNTS, MOST_RATIOS
 from lgrl.train.config import TrainConfig, config_from_dict
 from lgrl.train.evaluate import evaluate, make_eval_env
 from lgrl.train.methods import RunContext, get_method
 from lgrl.train.progress import Progress
 from lgrl.train.rundir import ResumePoint, RunDir, RunDirError
 from lgrl.train.scalars import log_eval_row, log_train_metrics
-from lgrl.train.stopping import RunStopped, StopRequest, stop_requests
+from lgrl.train.stopping import RunStopped, StopAsked, StopRequest, stop_requests
+from lgrl.usercode import user_code_error
 
 
 def validate(config: TrainConfig) -> None:
@@ -65,6 +68,10 @@ def validate(config: TrainConfig) -> None:
         value = getattr(config, name)
         if value is not None and value < least:  # None: the default (episode_steps)
             raise InvalidOptionError(f"{name.replace('_', '-')} must be >= {least}, got {value}")
+    for name, most in MOST_RATIOS.items():
+        ratio = getattr(config, name)
+        if ratio is not None and not ratio <= most:  # NaN too
+            raise InvalidOptionError(f"{name.replace('_', '-')} must be <= {most:g}, got {ratio}")
 
 
 def read_run_config(run_dir: RunDir) -> TrainConfig:
@@ -76,13 +83,30 @@ def read_run_config(run_dir: RunDir) -> TrainConfig:
         config = config_from_dict(data)
     except Exception as err:  # dacite's: a missing field, a wrong type, an unknown key
         raise _not_a_run_config(run_dir, err) from None
-    for source in config.task_modules:  # a broken task module is its own one-line error
-        load_task_module(source)
+    config.task_modules = _load_run_task_modules(run_dir, config)
     try:
         validate(config)
     except LgrlError as err:  # a count below its least, an unknown task, method or algorithm
         raise _not_a_run_config(run_dir, err) from None
     return config
+
+
+def _load_run_task_modules(run_dir: RunDir, config: TrainConfig) -> list[str]:
+    """Load the task modules a run recorded (a broken one is its own one-line error) and return
+    those it still needs: a file that is gone is passed over when its task is registered
+    already (``--task-module`` named its new place), else refused with that way out."""
+    kept = []
+    for source in config.task_modules:
+        if source.endswith(".py") and not Path(source).exists():
+            if config.task in task_ids():
+                continue
+            raise TaskModuleError(
+                f"{run_dir.root} was trained with the task module {source}, which is gone: put "
+                "it back there, or give its new place with --task-module FILE"
+            )
+        load_task_module(source)
+        kept.append(source)
+    return kept
 
 
 def _not_a_run_config(run_dir: RunDir, err: Exception) -> RunDirError:
@@ -104,11 +128,34 @@ def check_run_files(config: TrainConfig) -> None:
 def build_agent(config: TrainConfig, obs_dim: int, act_dim: int, device: torch.device) -> Agent:
     """The configured learner, seeded by the run's seed."""
     seeded = dataclasses.replace(config.algo_config(), seed=config.seed)
-    return make_agent(config.algo, obs_dim, act_dim, seeded, device)
+    agent = make_agent(config.algo, obs_dim, act_dim, seeded, device)
+    if isinstance(agent, OffPolicyAgent):  # a stop signal waits for this many at most
+        agent.max_updates_per_call = UPDATES_PER_CALL
+    return agent
+
+
+#: Gradient steps per ``update`` call of an off-policy learner in training: a stop signal is
+#: read between calls, so it waits for at most this many (a fraction of a second), however many
+#: are due at one env step (``--utd``).
+UPDATES_PER_CALL = 16
+
+
+def learn_due_updates(agent: Agent, stop: StopRequest | None = None) -> dict[str, float]:
+    """The updates due now, a call at a time until none is due or a stop signal came (the rest
+    then stays due: the agent counts it, and its checkpoint keeps the count); the last call's
+    metrics."""
+    metrics = agent.update()
+    while agent.ready_to_update() and (stop is None or stop.signum is None):
+        metrics = agent.update()
+    return metrics
 
 
 def training_step(
-    env: BatchedEnv, agent: Agent, obs: torch.Tensor, off_policy: bool
+    env: BatchedEnv,
+    agent: Agent,
+    obs: torch.Tensor,
+    off_policy: bool,
+    stop: StopRequest | None = None,
 ) -> tuple[StepResult, dict[str, float] | None]:
     """One env step of the loop: act, step, observe, and learn when the agent is ready.
 
@@ -119,7 +166,8 @@ def training_step(
     """
     action = agent.act(obs)
     env.step_async(action)
-    metrics = agent.update() if off_policy and agent.ready_to_update() else None
+    learn = off_policy and agent.ready_to_update()
+    metrics = learn_due_updates(agent, stop) if learn else None
     out = env.step_wait()
     agent.observe(obs, action, out.reward, out.final_obs, out.terminated, out.truncated)
     if not off_policy and agent.ready_to_update():
@@ -149,28 +197,46 @@ class _Progress:
     episodes: int = 0
     rows: list[dict[str, float]] = field(default_factory=list)
     llm_only: float | None = None
+    #: The evaluation of ``step`` was cut short by a stop signal: the resume runs it first.
+    eval_due: bool = False
 
 
 class Trainer:
-    def __init__(self, config: TrainConfig, run_dir: RunDir, resume: bool = False):
+    def __init__(
+        self, config: TrainConfig, run_dir: RunDir, resume: bool = False, overwrite: bool = False
+    ):
         for source in config.task_modules:
             load_task_module(source)
         validate(config)
         self.config = config.resolved()
         self.run_dir = run_dir
-        self.resume = resume
+        self.resume, self.overwrite = resume, overwrite
         self.adapter = get_adapter(config.task)
         self.episode_steps: int = self.config.episode_steps or self.adapter.profile().episode_steps
         self.residual: ResidualConfig = self.config.residual or self.adapter.profile().residual
         self.method = get_method(self.config.method)
+        #: The stop request of the running loop, which evaluations read at every step.
+        self._stop: StopRequest | None = None
 
     # ------------------------------------------------------------------ setup
     def run(self) -> TrainResult:
         """Check every input (run folder, plan, env, demonstrations, reward code) and build the
         run, then write its folder and train: a run refused for a bad input writes nothing (no
-        half-made folder with a config but no run)."""
+        half-made folder with a config but no run). The folder is claimed for the whole run: a
+        second process writing it is refused (:meth:`RunDir.claim`)."""
+        with self.run_dir.claimed():
+            return self._run()
+
+    def _run(self) -> TrainResult:
         cfg = self.config
-        self.run_dir.check_start(self.resume)
+        self.run_dir.check_start(self.resume, self.overwrite)
+        if cfg.total_steps % cfg.num_envs:
+            tqdm.write(
+                f"note: env steps are counted {cfg.num_envs} at a time (one per env), so the run "
+                f"trains {-(-cfg.total_steps // cfg.num_envs) * cfg.num_envs} env steps, not "
+                f"{cfg.total_steps}: give a multiple of --num-envs for the exact count",
+                file=sys.stderr,
+            )
         torch.set_num_threads(cfg.torch_threads)
         seed_everything(cfg.seed)
         plan = load_plan(plan_source(cfg.task, cfg.plan, cfg.plan_set), expected_task=cfg.task)
@@ -202,11 +268,20 @@ class Trainer:
             progress, resumed = (
                 self._restore(agent, selector) if self.resume else (_Progress(), None)
             )
-            self.run_dir.start(cfg.to_dict(), resumed)
+            self.run_dir.start(cfg.to_dict(), resumed, self.overwrite)
             if resumed is None:
                 atomic_write_text(self.run_dir.plan, plan_to_json(plan))
             with stop_requests() as stop:
-                return self._loop(env, eval_env, agent, selector, plan, progress, stop)
+                self._stop = stop
+                try:
+                    return self._loop(env, eval_env, agent, selector, plan, progress, stop)
+                except StopAsked as asked:  # an evaluation (or the video) cut short
+                    self._checkpoint(agent, selector, progress, eval_due=True)
+                    raise RunStopped(asked.signum, progress.step, self.run_dir.root) from None
+                except Exception as err:
+                    if user_code_error(err) is not None:  # resumable once the user fixed it
+                        self._checkpoint(agent, selector, progress)
+                    raise
         finally:
             env.close()  # the task env too, also when a wrapper or the agent failed to build
             if eval_env is not None:
@@ -261,7 +336,7 @@ class Trainer:
         obs, _ = env.reset(seed=cfg.seed + progress.step)
         next_eval = (
             start_step
-            if start_step == 0
+            if start_step == 0 or progress.eval_due
             else start_step + cfg.eval_every - start_step % cfg.eval_every
         )
         next_ckpt = start_step + cfg.checkpoint_every
@@ -286,12 +361,11 @@ class Trainer:
                         break
                 if stop.signum is not None:
                     self._checkpoint(agent, selector, progress)
-                    writer.close()
                     raise RunStopped(stop.signum, progress.step, self.run_dir.root)
                 if progress.step >= next_ckpt:
                     self._checkpoint(agent, selector, progress)
                     next_ckpt = progress.step + cfg.checkpoint_every
-                out, metrics = training_step(env, agent, obs, off_policy)
+                out, metrics = training_step(env, agent, obs, off_policy, stop)
                 train_metrics = metrics or train_metrics
                 ever = out.episode_success  # the residual env records the selector's outcomes
                 done = out.done.cpu()
@@ -305,8 +379,8 @@ class Trainer:
                     writer.add_scalar("train/success", _mean(recent), progress.step)
         finally:
             bar.close()
+            writer.close()  # its events so far kept, also when a stop or an error ends the run
         self._checkpoint(agent, selector, progress)
-        writer.close()
         return self._finish(selector, agent, plan, progress, time.perf_counter() - start_wall)
 
     def _restore(
@@ -320,6 +394,7 @@ class Trainer:
             selector.load_state_dict(ckpt["selector"])
         restore_rng_state(ckpt["rng"])
         progress = _Progress(ckpt["step"], ckpt["episodes"], ckpt["rows"], ckpt["llm_only"])
+        progress.eval_due = bool(ckpt.get("eval_due", False))  # absent from older checkpoints
         tqdm.write(
             f"resuming {self.run_dir.root} from its checkpoint at step {progress.step}",
             file=sys.stderr,
@@ -344,7 +419,8 @@ class Trainer:
         with make_eval_env(
             cfg.task, plan, self.episode_steps, self.residual, None, seed=cfg.seed
         ) as base_env:
-            return evaluate(base_env, None, cfg.eval_episodes, seed=self._eval_seed).success_rate
+            result = evaluate(base_env, None, cfg.eval_episodes, self._eval_seed, stop=self._stop)
+            return result.success_rate
 
     @property
     def _eval_seed(self) -> int:
@@ -364,7 +440,7 @@ class Trainer:
         """One deterministic evaluation, appended to the rows and to metrics.csv."""
         cfg = self.config
         episodes = cfg.final_eval_episodes if final else cfg.eval_episodes
-        result = evaluate(eval_env, agent, episodes, seed=self._eval_seed)
+        result = evaluate(eval_env, agent, episodes, seed=self._eval_seed, stop=self._stop)
         row = {
             "step": progress.step,
             "success_rate": result.success_rate,
@@ -379,7 +455,11 @@ class Trainer:
         return row
 
     def _checkpoint(
-        self, agent: Agent, selector: AffordanceSelector | None, progress: _Progress
+        self,
+        agent: Agent,
+        selector: AffordanceSelector | None,
+        progress: _Progress,
+        eval_due: bool = False,
     ) -> None:
         atomic_torch_save(
             self.run_dir.checkpoint,
@@ -393,6 +473,7 @@ class Trainer:
                 "rng": capture_rng_state(),
                 "rows": progress.rows,
                 "llm_only": progress.llm_only,
+                "eval_due": eval_due,
             },
         )
 
@@ -422,6 +503,7 @@ class Trainer:
                     cfg.video_episodes,
                     seed=SHOWCASE_SEED_BASE,
                     record_frames=True,
+                    stop=self._stop,
                 ).frames
             write_mp4(frames, rd.videos / "final.mp4", fps=int(round(1 / video_env.control_dt)))
         result = TrainResult(
