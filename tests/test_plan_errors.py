@@ -96,3 +96,11 @@ def test_the_benchmark_trains_each_derived_plan_and_draws_success_against_size(
     trained.clear()
     assert main(argv) == 0
     assert trained == {}
+
+
+def test_the_grid_keeps_the_kinds_axes_and_steps_asked_for() -> None:
+    from lgrl.bench.plan_error_bench import ErrorGrid, derived_plans
+
+    grid = ErrorGrid(kinds=("shift",), axes=("x", "y"), shifts=(0.04,), in_steps=(2,))
+    names = sorted(derived_plans(load_plan(PICK), grid))
+    assert names == ["exact", "s2-shift-x+0.04", "s2-shift-y+0.04"]

@@ -49,10 +49,18 @@ class ErrorGrid:
     shifts: Sequence[float] = DEFAULT_SHIFTS
     turns: Sequence[float] = DEFAULT_TURNS
     releases: Sequence[float] = DEFAULT_RELEASES
+    #: Plan steps (counted from 1, as the names' ``s2``) that carry errors; None: every step.
+    in_steps: Sequence[int] | None = None
 
     def select(self, plan: Plan) -> list[PlanError]:
         found = plan_errors(plan, self.shifts, self.turns, self.releases)
-        return [e for e in found if e.kind in self.kinds and (not e.axis or e.axis in self.axes)]
+        return [
+            e
+            for e in found
+            if e.kind in self.kinds
+            and (not e.axis or e.axis in self.axes)
+            and (self.in_steps is None or e.step + 1 in self.in_steps)
+        ]
 
 
 def source_plan(task: str, plan_set: str, plan_file: str | None) -> Plan:

@@ -33,6 +33,7 @@ SETTINGS = (
     "shifts",
     "turns",
     "releases",
+    "in_steps",
 )
 
 
@@ -89,6 +90,13 @@ def register(
     )
     pe.add_argument("--turns", nargs="+", type=float, metavar="DEG", help="default: 10 20 30")
     pe.add_argument("--releases", nargs="+", type=float, metavar="M", help="default: 0.02 0.04")
+    pe.add_argument(
+        "--in-steps",
+        nargs="+",
+        type=int,
+        metavar="J",
+        help="plan steps (from 1) whose alternatives get the errors (default: every step)",
+    )
     pe.set_defaults(func=run)
 
 
@@ -118,6 +126,7 @@ def run(args: argparse.Namespace) -> int:
             shifts=tuple(args.shifts or DEFAULT_SHIFTS),
             turns=tuple(args.turns or DEFAULT_TURNS),
             releases=tuple(args.releases or DEFAULT_RELEASES),
+            in_steps=tuple(args.in_steps) if args.in_steps else None,
         )
         spec, plans = build_plan_error_spec(
             tasks=tasks,
