@@ -452,6 +452,18 @@ def with_glance(readme: str) -> str:
     return f"{head}{start}\n{glance()}\n{end}{tail}"
 
 
+#: What the page cannot show yet: no recorded row holds it.
+NOT_RECORDED = [
+    "## Not in a recorded row yet",
+    "",
+    "- LGRL with the `goal` residual and the `outcomes` selection rule, today's defaults (every "
+    "LGRL row above ran the `action` residual and the `paper` rule).",
+    "- The plan-error figure (`lgrl bench plan-errors`).",
+    "- Fig. 3 at the GPU budgets (`benchmarks/specs/fig3_gpu.sh`).",
+    "",
+]
+
+
 def render() -> str:
     lines = [
         "# Results",
@@ -466,7 +478,7 @@ def render() -> str:
         "",
     ]
     lines += fig3_section() + long_section() + explorllm_section()
-    lines += real_llm_section() + throughput_section()
+    lines += real_llm_section() + throughput_section() + NOT_RECORDED
     return "\n".join(lines).rstrip() + "\n"
 
 

@@ -42,11 +42,12 @@ def test_every_table_has_its_command_hardware_and_commits() -> None:
     text = PAGE.read_text(encoding="utf-8")
     sections = re.split(r"^## ", text, flags=re.MULTILINE)[1:]
     assert len(sections) >= 4
-    for section in sections:
+    tables = [section for section in sections if "|---" in section]
+    assert len(tables) >= 4
+    for section in tables:
         title = section.splitlines()[0]
         assert "**Command:**" in section, title
         assert "**Hardware:**" in section, title
-        assert "| " in section, title
 
 
 def test_table_one_shows_the_rows_after_the_evaluation_fix() -> None:
