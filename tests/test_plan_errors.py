@@ -70,7 +70,7 @@ def test_an_error_beyond_the_plan_schema_is_refused() -> None:
 
 
 def test_the_benchmark_trains_each_derived_plan_and_draws_success_against_size(
-    tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch, capsys: pytest.CaptureFixture[str]
 ) -> None:
     trained: dict[str, str | None] = {}
 
@@ -96,6 +96,12 @@ def test_the_benchmark_trains_each_derived_plan_and_draws_success_against_size(
     trained.clear()
     assert main(argv) == 0
     assert trained == {}
+    # The rows alone give the table and the success-against-size figure.
+    capsys.readouterr()
+    figure = tmp_path / "from-rows.png"
+    assert main(["bench", "report", str(tmp_path / "rows"), "--plot", str(figure)]) == 0
+    assert capsys.readouterr().out.startswith("# Plan errors")
+    assert figure.stat().st_size > 0
 
 
 def test_the_grid_keeps_the_kinds_axes_and_steps_asked_for() -> None:

@@ -51,6 +51,18 @@ def parse_error(plan_set: str) -> ErrorPoint | None:
     return ErrorPoint(kind, f"step {match['step']}{axis}", magnitude)
 
 
+def plan_error_records(records: Sequence[RunRecord]) -> bool:
+    """Whether ``records`` are runs of a plan-errors benchmark (every plan set is a derived
+    plan's name or ``exact``): their figure is this module's, not the sample-efficiency one."""
+    return bool(records) and all(
+        r.plan_set == EXACT or parse_error(r.plan_set) is not None for r in records
+    )
+
+
+#: The title of a plan-errors benchmark's table.
+TABLE_TITLE = "Plan errors: success on plans with one known error"
+
+
 def _final(record: RunRecord) -> float:
     return float(record.success[-1])
 

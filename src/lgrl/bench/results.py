@@ -433,11 +433,13 @@ def _gain_cell(cell: dict[str, float] | None) -> str:
     return f"{cell['mean']:+.2f} [{cell['low']:+.2f}, {cell['high']:+.2f}]"
 
 
-def table_markdown(rows: Sequence[dict[str, Any]], preamble: str = "") -> str:
+def table_markdown(
+    rows: Sequence[dict[str, Any]], preamble: str = "", title: str = "Sample efficiency (Fig. 3(a))"
+) -> str:
     """Per task and plan set, one row per method (and the LLM-only line): success at the
     budgets with 95 % intervals, the best, env steps to each threshold, seeds, env steps/s."""
     lines = [
-        "# Sample efficiency (Fig. 3(a))",
+        f"# {title}",
         "",
         "Evaluation success rate, mean over seeds [95 % t-interval] at fixed env-step budgets "
         "(each seed's last evaluation at or before the budget); best: the highest mean at any "
