@@ -65,6 +65,11 @@ def test_a_bad_option_raises_the_commands_one_line(options: dict[str, int], mess
         lgrl.evaluate("PickCube-v1", **options)
 
 
+def test_train_refuses_what_it_cannot_return() -> None:
+    with pytest.raises(InvalidOptionError, match="--method explorllm"):
+        lgrl.train("PlaceLetterInBowl-v1", method="explorllm")
+
+
 @pytest.mark.sim
 def test_evaluate_gives_the_command_lines_summary() -> None:
     mine = lgrl.evaluate("PickCube-v1", policy="base", episodes=2, seed=5)

@@ -37,6 +37,11 @@ def train(task: str, **options: Any) -> TrainResult:
 
     if options.get("dry_run"):
         raise InvalidOptionError("lgrl.train: dry_run prints a config; use the command line")
+    if options.get("method") == "explorllm":
+        raise InvalidOptionError(
+            "lgrl.train runs LGRL and the baselines; train ExploRLLM with `lgrl train TASK "
+            "--method explorllm` (its result is the run's result.json)"
+        )
     data = json.loads(_run("train", task, options).strip().splitlines()[-1])
     return TrainResult(**data)
 
