@@ -76,17 +76,27 @@ def write_report(spec: BenchSpec, bench: BenchDir, rows: Path | None = None) -> 
     panels = spec_panels(spec)
     labels = {m.label: m.display for m in spec.trained_methods}
     atomic_write_text(bench.curves, curves_csv(records))
-    table = table_markdown(report_rows(records, spec.num_envs - 1), _preamble(spec))
+    rows_of_table = report_rows(records, spec.num_envs - 1)
+    if spec.experiment == "plan-errors":
+        from lgrl.bench.plan_error_plot import TABLE_TITLE, plot_plan_errors
+
+        table = table_markdown(rows_of_table, _preamble(spec), TABLE_TITLE)
+        plot_plan_errors(records, bench.root / "plan_errors.png")
+    else:
+        table = table_markdown(rows_of_table, _preamble(spec))
+        plot_sample_efficiency(records, bench.plot, panels, labels)
     atomic_write_text(bench.table, table)
-    plot_sample_efficiency(records, bench.plot, panels, labels)
     return records
 
 
 def spec_panels(spec: BenchSpec) -> list[Panel]:
     """The figure's panels: a task's plan sets (``none`` when no method uses a plan)."""
     uses_plan = any(m.uses_plan for m in spec.trained_methods)
-    plan_sets = spec.plan_sets if uses_plan else [NO_PLAN]
-    return [(t, p, spec.horizon(t)) for t in spec.tasks for p in plan_sets]
+    return [
+        (t, p, spec.horizon(t))
+        for t in spec.tasks
+        for p in (spec.task_plan_sets(t) if uses_plan else [NO_PLAN])
+    ]
 
 
 def report_rows(records: Sequence[RunRecord], slack: int = 0) -> list[dict[str, Any]]:

@@ -132,6 +132,7 @@ def bench_jobs(
             demo_file,
             task_modules,
             torch_threads=learner_threads,
+            plan_file=spec.plan_file(bench.root, run.task, run.plan_set),
         )
         label = f"{run.task} {_plans(run.plan_set)} {run.method.label} seed {run.seed}"
         # A CPU run occupies its env workers (one per env, the learner in the first one's

@@ -4,9 +4,9 @@
 from __future__ import annotations
 
 import argparse
-from collections.abc import Callable
 from typing import TYPE_CHECKING, cast
 
+from lgrl.cli._bench_runs import add_run_options, execute
 from lgrl.planning.plan_sets import DEFAULT_PLAN_SET, PLAN_SETS
 
 if TYPE_CHECKING:
@@ -37,12 +37,8 @@ SETTINGS = (
 )
 
 
-def register(
-    experiments: argparse._SubParsersAction[argparse.ArgumentParser],
-    add_run_options: Callable[[argparse.ArgumentParser, str, str], None],
-) -> None:
-    """Add the ``plan-errors`` experiment; ``add_run_options`` is the bench command's adder of
-    the options every training benchmark takes."""
+def register(experiments: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
+    """Add the ``plan-errors`` experiment to ``lgrl bench``."""
     pe = experiments.add_parser(
         "plan-errors",
         help="LLM-only and LGRL on plans with a known error of a known size",
@@ -112,7 +108,6 @@ def run(args: argparse.Namespace) -> int:
     )
     from lgrl.bench.plan_errors import DEFAULT_RELEASES, DEFAULT_SHIFTS, DEFAULT_TURNS
     from lgrl.bench.spec import DEFAULT_TASKS, check_recorded, load_recorded, record_or_check
-    from lgrl.cli.bench import execute
 
     bench = BenchDir(args.out)
     if all(getattr(args, name) is None for name in SETTINGS):

@@ -5,18 +5,21 @@ from __future__ import annotations
 import argparse
 import sys
 from pathlib import Path
+from typing import TYPE_CHECKING
 
-from lgrl.bench.executor_options import add_executor_options, make_executor
+from lgrl.bench.executor_options import make_executor
+from lgrl.cli import _bench_plan_errors
 from lgrl.cli._args import (
-    output_dir,
     output_file_ending,
     positive_float_at_most,
-    positive_int,
-    seed,
 )
-from lgrl.cli.main import subcommand_task_module_option
+from lgrl.cli._bench_runs import add_run_options, execute
 from lgrl.planning.plan_sets import DEFAULT_PLAN_SET, PLAN_SETS
 from lgrl.train.bounds import MOST_RATIOS
+
+if TYPE_CHECKING:
+    from lgrl.bench.executors import LocalExecutor, RayExecutor
+    from lgrl.bench.spec import BenchSpec
 
 #: The options that make up a benchmark's settings (compared with DIR/bench.json).
 SETTINGS = (
@@ -42,7 +45,7 @@ def register(
     p = sub.add_parser(
         "bench",
         parents=[common],
-        help="run a comparison experiment of the paper (sample efficiency, Fig. 3(a))",
+        help="run a comparison experiment (sample efficiency, Fig. 3(a); plan errors)",
         description="Comparison experiments: every (task, method, seed) trains into its own run "
         "directory under --out with the same trainer as 'lgrl train'; an interrupted benchmark "
         "continues when the same command is run again, and the report (CSV, Markdown table, "
@@ -67,24 +70,10 @@ def register(
         "training it); other settings on an existing DIR are refused. With only --out, DIR's "
         "recorded settings are used.",
     )
-    subcommand_task_module_option(se)
-    se.add_argument("--tasks", nargs="+", metavar="TASK", help="default: PickCube-v1 StackCube-v1")
-    se.add_argument(
-        "--methods",
-        nargs="+",
-        metavar="METHOD",
-        help="default: llm-only lgrl-td3 td3-sparse td3-dense text2reward-td3 rlpd-10 rlpd-100",
-    )
-    se.add_argument("--steps", type=int, metavar="N", help="env steps per run (required to start)")
-    se.add_argument(
-        "--steps-per-task",
-        nargs="+",
-        action="extend",
-        metavar="TASK=N",
-        help="env steps per run of TASK instead of --steps; repeatable",
-    )
-    se.add_argument(
-        "--seeds", type=seed, nargs="+", metavar="S", help="seeds of every method (default: 0)"
+    add_run_options(
+        se,
+        "PickCube-v1 StackCube-v1",
+        "llm-only lgrl-td3 td3-sparse td3-dense text2reward-td3 rlpd-10 rlpd-100",
     )
     se.add_argument(
         "--plan-sets",
@@ -94,67 +83,14 @@ def register(
         help="shipped plan sets to run every method with: reference, gpt4o (default: reference)",
     )
     se.add_argument(
-        "--episode-steps",
-        nargs="+",
-        action="extend",
-        metavar="TASK=N",
-        help="control steps per episode of TASK for every method, training and evaluation "
-        "(default: the task profile's); RLPD learns from the demos that fit",
-    )
-    se.add_argument(
-        "--backend",
-        choices=("cpu", "gpu"),
-        help="simulator backend of every run (default: cpu; gpu: ManiSkill's GPU simulation, "
-        "--num-envs envs in one process)",
-    )
-    se.add_argument(
-        "--record",
-        type=output_dir,
-        metavar="ROWS",
-        help="also record every finished run as a row under ROWS (e.g. benchmarks/results/fig3), "
-        "with the commit that made it; 'lgrl bench report ROWS' rebuilds the table from them",
-    )
-    se.add_argument(
-        "--out", type=output_dir, required=True, metavar="DIR", help="the benchmark folder"
-    )
-    add_executor_options(se)
-    se.add_argument(
-        "--eval-every",
-        type=int,
-        metavar="E",
-        help="env steps between evaluations (default: a tenth of the task's steps)",
-    )
-    se.add_argument(
-        "--eval-episodes", type=int, metavar="N", help="episodes per evaluation (default: 20)"
-    )
-    se.add_argument(
-        "--final-eval-episodes",
-        type=int,
-        metavar="N",
-        help="episodes of a run's final evaluation and of its LLM-only figure (default: 50)",
-    )
-    se.add_argument(
         "--utd",
         type=positive_float_at_most(MOST_RATIOS["utd_ratio"]),
         metavar="U",
         help="RLPD's update-to-data ratio (default: 4, lgrl.train.methods.RLPD_UTD; the paper's "
         "is 20); the other methods keep their learner's own (1)",
     )
-    se.add_argument("--num-envs", type=int, metavar="N", help="parallel envs per run (default: 2)")
-    se.add_argument(
-        "--learner-threads",
-        type=positive_int,
-        default=1,
-        metavar="T",
-        help="torch threads of each run's learner (default 1: one run per core); how the runs "
-        "are executed, not a setting of the benchmark: a resumed run takes the number given now",
-    )
-    se.add_argument(
-        "--report-only",
-        action="store_true",
-        help="train nothing: regenerate curves.csv, table.md and the figure from DIR's runs",
-    )
     se.set_defaults(func=run_sample_efficiency)
+    _bench_plan_errors.register(experiments)
     report = experiments.add_parser(
         "report",
         help="print the table of a benchmark folder or of recorded rows",
@@ -170,26 +106,19 @@ def register(
         "--plot",
         type=output_file_ending(".png"),
         metavar="FILE",
-        help="also draw the figure (a panel per task and plan set, 95%% bands) into FILE (.png)",
+        help="also draw the figure into FILE (.png): a panel per task and plan set with 95%% "
+        "bands, or for plan-errors rows success against error size",
     )
     report.set_defaults(func=run_report)
 
 
 def run_sample_efficiency(args: argparse.Namespace) -> int:
     from lgrl.bench.layout import BenchDir
-    from lgrl.bench.report import write_report
-    from lgrl.bench.runner import run_bench
-    from lgrl.bench.spec import (
-        BenchSpec,
-        build_spec,
-        check_recorded,
-        load_recorded,
-        record_or_check,
-    )
-    from lgrl.train.stopping import RunStopped
+    from lgrl.bench.spec import build_spec, check_recorded, load_recorded, record_or_check
 
     bench = BenchDir(args.out)
     spec: BenchSpec
+    executor: LocalExecutor | RayExecutor | None = None
     if all(getattr(args, name) is None for name in SETTINGS):
         spec = load_recorded(bench)  # continue (or report) with the recorded settings
         if not args.report_only:
@@ -217,33 +146,7 @@ def run_sample_efficiency(args: argparse.Namespace) -> int:
         else:
             executor = make_executor(args, spec.backend == "gpu")
             record_or_check(bench, spec)
-    if not args.report_only:
-        task_modules = [
-            str(Path(m).resolve()) if m.endswith(".py") else m for m in args.task_module
-        ]
-        rows = Path(args.record) if args.record else None
-        try:
-            counts = run_bench(
-                spec,
-                bench,
-                task_modules,
-                after_run=lambda: write_report(spec, bench, rows),
-                executor=executor,
-                learner_threads=args.learner_threads,
-            )
-        except RunStopped as stopped:  # a benchmark resumes its unfinished runs itself
-            raise stopped.going_on_with(
-                "run the same lgrl bench command again; it resumes this run from there"
-            ) from None
-        print(
-            f"{sum(counts.values())} runs: {counts['done']} already finished, "
-            f"{counts['resume']} resumed, {counts['start']} started"
-            + (f", {counts['busy']} left to other processes" if counts["busy"] else "")
-        )
-    records = write_report(spec, bench, Path(args.record) if args.record else None)
-    print(bench.table.read_text(encoding="utf-8"), end="")
-    print(f"finished runs: {len(records)}; curves: {bench.curves}; plot: {bench.plot}")
-    return 0
+    return execute(args, spec, bench, executor)
 
 
 def run_report(args: argparse.Namespace) -> int:
@@ -268,13 +171,20 @@ def run_report(args: argparse.Namespace) -> int:
             file=sys.stderr,
         )
         return 0
+    from lgrl.bench.plan_error_plot import TABLE_TITLE, plan_error_records, plot_plan_errors
+
     rows = report_rows(records)
-    if args.plot:
+    plan_errors = plan_error_records(records)
+    if args.plot and plan_errors:
+        plot_plan_errors(records, Path(args.plot))
+    elif args.plot:
         from lgrl.bench.plot import plot_sample_efficiency
 
         plot_sample_efficiency(records, Path(args.plot), list(groups(records)))
     if args.json:
         print(json.dumps(rows, indent=1))
+    elif plan_errors:
+        print(table_markdown(rows, title=TABLE_TITLE), end="")
     else:
         print(table_markdown(rows), end="")
     return 0
