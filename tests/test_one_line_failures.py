@@ -46,6 +46,16 @@ BROKEN_FRAMES = TASK_FILE.replace(TASK_ID, FRAMES_ID).replace(
     "    def profile(self):",
 )
 
+READ_ID = "LgrlTestBrokenRead-v1"
+#: A task whose adapter fails reading the simulator's state the third time, in a worker process.
+BROKEN_READ = TASK_FILE.replace(TASK_ID, READ_ID).replace(
+    '        return {"goal_pos": env.goal_site.pose.p}',
+    "        type(self).reads = getattr(type(self), 'reads', 0) + 1\n"
+    "        if type(self).reads == 3:\n"
+    "            raise RuntimeError('state three is broken')\n"
+    '        return {"goal_pos": env.goal_site.pose.p}',
+)
+
 
 def error_line(capsys: pytest.CaptureFixture[str]) -> str:
     lines = [line for line in capsys.readouterr().err.splitlines() if line.strip()]
@@ -104,10 +114,22 @@ def test_an_error_of_lgrl_itself_keeps_its_traceback(monkeypatch: pytest.MonkeyP
 @pytest.mark.sim
 def test_frames_failing_mid_evaluation_is_one_line(tmp_path: Path) -> None:
     task = written(tmp_path, "broken_frames.py", BROKEN_FRAMES)
-    proc = run_lgrl("eval", FRAMES_ID, "--task-module", str(task), "--episodes", "3")
+    argv = ["eval", FRAMES_ID, "--task-module", str(task), "--policy", "base", "--episodes", "3"]
+    proc = run_lgrl(*argv)
     assert proc.returncode == 2, proc.stderr
     lines = [line for line in proc.stderr.splitlines() if line.strip() and "WARN" not in line]
     assert len(lines) == 1 and "in RaiseCubeAdapter.frames: RuntimeError: frame three" in lines[0]
+
+
+@pytest.mark.sim
+def test_a_task_failing_in_a_worker_process_is_one_line(tmp_path: Path) -> None:
+    task = written(tmp_path, "broken_read.py", BROKEN_READ)
+    proc = run_lgrl("rollout", READ_ID, "--task-module", str(task), "--num-envs", "2")
+    assert proc.returncode == 2, proc.stderr
+    assert "Traceback" not in proc.stderr and "ERROR" not in proc.stderr, proc.stderr
+    last = proc.stderr.strip().splitlines()[-1]  # after the progress bar's
+    assert last.startswith(f"lgrl rollout: error: {task}, line ")
+    assert "in RaiseCubeAdapter.read_extra: RuntimeError: state three is broken" in last
 
 
 @pytest.mark.sim

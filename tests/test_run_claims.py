@@ -129,9 +129,12 @@ def test_utd_has_an_upper_bound(tmp_path: Path, capsys: pytest.CaptureFixture[st
     bench = ["bench", "sample-efficiency", "--out", str(tmp_path / "b"), "--utd", "1e4"]
     assert main([*bench, "--steps", "10"]) == 2
     assert "10000 is above 100" in error_line(capsys)
+    explorllm = ["train", "PlaceLetterInBowl-v1", "--method", "explorllm"]
+    assert main([*explorllm, "--updates-per-step", "500", "--out", str(tmp_path / "e")]) == 2
+    assert "500 is above 100" in error_line(capsys)
     with pytest.raises(InvalidOptionError, match="utd-ratio must be <= 100, got 5000"):
         validate(TrainConfig(task="PickCube-v1", utd_ratio=5000.0))
-    assert not (tmp_path / "r").exists() and not (tmp_path / "b").exists()
+    assert not any(tmp_path.iterdir())
 
 
 def _td3(utd: float, updates_per_call: int | None) -> OffPolicyAgent:

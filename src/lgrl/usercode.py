@@ -15,6 +15,9 @@ from __future__ import annotations
 
 import os
 import sys
+import traceback
+from collections.abc import Iterator
+from contextlib import contextmanager
 from dataclasses import dataclass
 from importlib.metadata import entry_points
 from pathlib import Path
@@ -34,16 +37,23 @@ def debugging() -> bool:
 
 
 class UserCodeError(LgrlError):
-    """An exception raised in a user's file, as one line that names where and what."""
+    """An exception raised in a user's file, as one line that names where and what; ``error``
+    is that exception (None where it crossed from a worker process, which sends the line only:
+    gymnasium raises a worker's error again from its message)."""
 
-    def __init__(self, where: UserFrame, error: BaseException) -> None:
-        self.where, self.error = where, error
+    def __init__(self, message: object, error: BaseException | None = None) -> None:
+        super().__init__(str(message))
+        self.error = error
+
+    @classmethod
+    def of(cls, where: UserFrame, error: BaseException) -> UserCodeError:
         text = str(error).strip().splitlines()[0] if str(error).strip() else ""
         text = text if len(text) <= MESSAGE_CHARS else text[:MESSAGE_CHARS] + "..."
         what = type(error).__name__ + (f": {_printable(text)}" if text else "")
-        super().__init__(
+        return cls(
             f"{where.file}, line {where.line}, in {where.function}: {what} (raised by the task "
-            f"module's own code: fix it there; {DEBUG_VARIABLE}=1 shows the traceback)"
+            f"module's own code: fix it there; {DEBUG_VARIABLE}=1 shows the traceback)",
+            error,
         )
 
 
@@ -111,6 +121,22 @@ def user_code_error(error: BaseException) -> UserCodeError | None:
         seen.add(id(current))
         where = _innermost_user_frame(current.__traceback__, roots)
         if where is not None:
-            return UserCodeError(where, current)
+            return UserCodeError.of(where, current)
         current = current.__cause__ or current.__context__
     return None
+
+
+@contextmanager
+def in_one_line_across_processes() -> Iterator[None]:
+    """In a worker process (a CPU simulator): an exception from user code leaves the body as a
+    :class:`UserCodeError` of its one line, which crosses to the learner's process as it is
+    (a traceback would not, and the learner could no longer tell whose code failed)."""
+    try:
+        yield
+    except Exception as err:
+        found = user_code_error(err)
+        if found is None:
+            raise
+        if debugging():
+            traceback.print_exception(err, file=sys.stderr)
+        raise UserCodeError(str(found)) from None

@@ -14,8 +14,9 @@ from typing import TYPE_CHECKING
 if TYPE_CHECKING:
     from lgrl.explorllm.train import ExplorllmConfig
 
-from lgrl.cli._args import non_negative_int, positive_float, positive_int
+from lgrl.cli._args import non_negative_int, positive_float_at_most, positive_int
 from lgrl.explorllm.tasks import TABLETOP_TASKS
+from lgrl.train.bounds import MOST_RATIOS
 
 #: The tabletop tasks (``lgrl.explorllm.tasks``, which needs no simulator import).
 EXPLORLLM_TASKS = tuple(TABLETOP_TASKS)
@@ -50,7 +51,7 @@ def add_train_options(p: argparse.ArgumentParser) -> None:
     )
     g.add_argument(
         "--updates-per-step",
-        type=positive_float,
+        type=positive_float_at_most(MOST_RATIOS["utd_ratio"]),
         default=None,
         help="SAC updates per RL step (default 1)",
     )

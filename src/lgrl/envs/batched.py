@@ -19,9 +19,12 @@ written against ManiSkill's documented GPU API and cannot be exercised on a mach
 
 from __future__ import annotations
 
+import contextlib
 import functools
 import logging
 from abc import ABC, abstractmethod
+from collections.abc import Iterator
+from contextlib import AbstractContextManager
 from dataclasses import dataclass, field
 from typing import Any, Literal, Self, SupportsFloat, cast
 
@@ -36,6 +39,7 @@ from lgrl.envs.registry import get_adapter, load_task_module, task_module_source
 from lgrl.envs.state import TaskState
 from lgrl.errors import InvalidOptionError
 from lgrl.stop_signals import leave_stop_signals_to_the_parent
+from lgrl.usercode import in_one_line_across_processes
 
 Backend = Literal["cpu", "gpu"]
 STATE_INFO_KEY = "lgrl_state"
@@ -173,9 +177,10 @@ class BatchedEnv(ABC):
 class _StateInInfo(gym.Wrapper[Any, Any, Any, Any]):
     """Worker-side wrapper: adds the packed task state to every ``info`` (reset and step)."""
 
-    def __init__(self, env: gym.Env[Any, Any], adapter: TaskAdapter):
+    def __init__(self, env: gym.Env[Any, Any], adapter: TaskAdapter, in_worker: bool = False):
         super().__init__(env)
         self.adapter = adapter
+        self.in_worker = in_worker
         self.layout = adapter.layout()
         base: Any = env.unwrapped  # ManiSkill's BaseEnv (untyped)
         self.control_dt = 1.0 / float(base.control_freq)
@@ -186,12 +191,35 @@ class _StateInInfo(gym.Wrapper[Any, Any, Any, Any]):
         return info
 
     def reset(self, **kwargs: Any) -> tuple[Any, dict[str, Any]]:
-        obs, info = self.env.reset(**kwargs)
-        return obs, self._with_state(info)
+        with _user_errors_in_one_line(self.in_worker):
+            obs, info = self.env.reset(**kwargs)
+            return obs, self._with_state(info)
 
     def step(self, action: Any) -> tuple[Any, SupportsFloat, bool, bool, dict[str, Any]]:
-        obs, reward, terminated, truncated, info = self.env.step(action)
-        return obs, reward, terminated, truncated, self._with_state(info)
+        with _user_errors_in_one_line(self.in_worker):
+            obs, reward, terminated, truncated, info = self.env.step(action)
+            return obs, reward, terminated, truncated, self._with_state(info)
+
+
+def _user_errors_in_one_line(in_worker: bool) -> AbstractContextManager[None]:
+    """In a worker process, a user's task code failing leaves as its one line
+    (:func:`lgrl.usercode.in_one_line_across_processes`); in the learner's own process the
+    CLI finds its frame in the traceback itself."""
+    return in_one_line_across_processes() if in_worker else contextlib.nullcontext()
+
+
+@contextlib.contextmanager
+def _worker_errors_raised_once() -> Iterator[None]:
+    """gymnasium prints a worker's error as three lines before raising it again here; the
+    error raised says it all, so those lines are left out while the workers are called."""
+    import gymnasium.logger
+
+    level = gymnasium.logger.min_level
+    gymnasium.logger.min_level = gymnasium.logger.DISABLED
+    try:
+        yield
+    finally:
+        gymnasium.logger.min_level = level
 
 
 class EnvWrapper(BatchedEnv):
@@ -238,12 +266,14 @@ def _make_cpu_worker(spec: EnvSpec, own_process: bool) -> gym.Env[Any, Any]:
         torch.set_num_threads(1)
         leave_stop_signals_to_the_parent()
     quiet_maniskill_logs()
-    for source in spec.task_modules:
-        load_task_module(source)
-    adapter = get_adapter(spec.task_id)
-    env = adapter.make_env(num_envs=1, sim_backend="cpu", **spec.gym_kwargs(adapter, cpu=True))
+    with _user_errors_in_one_line(own_process):
+        for source in spec.task_modules:
+            load_task_module(source)
+        adapter = get_adapter(spec.task_id)
+        kwargs = spec.gym_kwargs(adapter, cpu=True)
+        env = adapter.make_env(num_envs=1, sim_backend="cpu", **kwargs)
     env = CPUGymWrapper(env, ignore_terminations=spec.ignore_terminations)
-    return _StateInInfo(env, adapter)
+    return _StateInInfo(env, adapter, in_worker=own_process)
 
 
 class CpuBatchedEnv(BatchedEnv):
@@ -253,16 +283,29 @@ class CpuBatchedEnv(BatchedEnv):
         super().__init__(spec, num_envs, torch.device("cpu"))
         use_async = vectorization == "async" or (vectorization == "auto" and num_envs > 1)
         fns = [functools.partial(_make_cpu_worker, spec, use_async) for _ in range(num_envs)]
-        self._vec = (
-            gym.vector.AsyncVectorEnv(fns, context="forkserver")
-            if use_async
-            else gym.vector.SyncVectorEnv(fns)
-        )
+        with _worker_errors_raised_once():
+            self._vec = (
+                gym.vector.AsyncVectorEnv(fns, context="forkserver")
+                if use_async
+                else gym.vector.SyncVectorEnv(fns)
+            )
+        self._workers_broken = False
         self._layout = self.adapter.layout()
         obs_shape = self._vec.single_observation_space.shape
         assert obs_shape is not None, "ManiSkill's state observation space has a shape"
         self.obs_dim = int(np.prod(obs_shape))
         self.control_dt = float(self._vec.get_attr("control_dt")[0])
+
+    @contextlib.contextmanager
+    def _calling_workers(self) -> Iterator[None]:
+        """A call into the workers. An error raised by one leaves them broken (gymnasium has
+        closed its pipe, and would wait on it in ``close``), so ``close`` then ends them."""
+        try:
+            with _worker_errors_raised_once():
+                yield
+        except BaseException:
+            self._workers_broken = True
+            raise
 
     def _states(self, infos: Any) -> TaskState:
         return self._layout.unpack(torch.as_tensor(np.stack(list(infos)), dtype=torch.float32))
@@ -273,7 +316,8 @@ class CpuBatchedEnv(BatchedEnv):
         # reset keeps PhysX's contact state from earlier episodes, and the same actions from the
         # same initial poses then drift apart at the first contact.
         options = {"reconfigure": True} if seed is not None else None
-        obs, info = self._vec.reset(seed=seeds, options=options)
+        with self._calling_workers():
+            obs, info = self._vec.reset(seed=seeds, options=options)
         state = self._states(info[STATE_INFO_KEY])
         self._episode_success.reset(state)
         return torch.as_tensor(obs, dtype=torch.float32), state
@@ -286,7 +330,8 @@ class CpuBatchedEnv(BatchedEnv):
         self._vec.step_async(action.detach().cpu().numpy())
 
     def step_wait(self) -> StepResult:
-        obs, reward, terminated, truncated, info = self._vec.step_wait()
+        with self._calling_workers():
+            obs, reward, terminated, truncated, info = self._vec.step_wait()
         obs_t = torch.as_tensor(obs, dtype=torch.float32)
         state = self._states(info[STATE_INFO_KEY])
         final_obs, final_state = obs_t, state
@@ -315,7 +360,8 @@ class CpuBatchedEnv(BatchedEnv):
         return np.stack(self._vec.call("render"))
 
     def close(self) -> None:
-        self._vec.close()  # type: ignore[no-untyped-call]  # gymnasium leaves close() unannotated
+        # gymnasium leaves close() unannotated
+        self._vec.close(terminate=self._workers_broken)  # type: ignore[no-untyped-call]
 
 
 class GpuBatchedEnv(BatchedEnv):

@@ -48,7 +48,7 @@ from lgrl.rl.seeding import EVAL_SEED_BASE, SHOWCASE_SEED_BASE
 from lgrl.train.progress import Progress
 from lgrl.train.rundir import ResumePoint, RunDir
 from lgrl.train.scalars import log_eval_row
-from lgrl.train.stopping import RunStopped, stop_requests
+from lgrl.train.stopping import RunStopped, StopRequest, stop_requests
 
 #: An action source: perception -> (discrete (B,), residual (B, 2), code errors (B,) bool).
 Actor = Callable[[Perceived], tuple[torch.Tensor, torch.Tensor, torch.Tensor]]
@@ -356,7 +356,7 @@ class ExplorllmTrainer:
                     bar.close()
                     self._checkpoint()
                     raise RunStopped(stop.signum, self.step, self.run.root)
-                metrics = self._step(progress)
+                metrics = self._step(progress, stop)
                 bar.update(1)
                 if self.step % cfg.eval_every == 0 or self.step == cfg.total_steps:
                     rate = (self.step - first_step) / max(time.perf_counter() - started, 1e-9)
@@ -366,7 +366,7 @@ class ExplorllmTrainer:
         bar.close()
         return self._finish()
 
-    def _step(self, progress: _Progress) -> dict[str, float]:
+    def _step(self, progress: _Progress, stop: StopRequest | None = None) -> dict[str, float]:
         """One primitive (the code policy's with probability epsilon after the warm-up), stored,
         then the updates it earns; returns the last update's losses (empty if none ran)."""
         cfg, perceived = self.cfg, progress.perceived
@@ -398,7 +398,10 @@ class ExplorllmTrainer:
         # The update-to-data accounting of every off-policy learner (lgrl.rl.off_policy).
         credit = earn_credit(progress.credit, 1, cfg.updates_per_step, self.agent.ready_to_update())
         due, progress.credit = spend_credit(credit)
-        for _ in range(due):
+        for taken in range(due):
+            if stop is not None and stop.signum is not None:  # answered between updates
+                progress.credit += due - taken
+                break
             metrics = self.agent.update()
         return metrics
 
