@@ -132,3 +132,22 @@ def test_a_zero_residual_sends_exactly_the_base_action_in_either_mode(mode: str)
             base.append(env._base_action.clone())
             env.step(torch.zeros(1, 7))
         assert all(torch.equal(a, b.clamp(-1.0, 1.0)) for a, b in zip(sent, base, strict=True))
+
+
+def test_the_gripper_residual_acts_only_where_the_policy_may_release() -> None:
+    from lgrl.primitives.base import Phase
+
+    plan = load_plan("StackCube-v1")  # pick, then transport with PLACE (a guarded descent)
+    with ResidualEnv(make_env("StackCube-v1", 1, max_episode_steps=5), plan) as env:
+        obs, _ = env.reset(seed=0)
+        acting = env.acting_of(obs)
+        assert acting[0, :6].all() and not acting[0, 6]  # the pick's first phase
+        start = env.inner.obs_dim + 7
+        placing = obs.clone()
+        placing[:, start : start + env.num_primitives + 1] = 0.0
+        placing[:, start + 1] = 1.0  # step 2: the transport
+        phases = start + env.num_primitives + 1
+        placing[:, phases : phases + 4] = 0.0
+        placing[:, phases + int(Phase.APPROACH)] = 1.0
+        assert env.acting_of(placing)[0, 6]
+        assert int(env.plan_step_of(placing)[0]) == 1

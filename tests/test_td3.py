@@ -209,7 +209,7 @@ def test_the_residual_penalty_leaves_the_gripper_free(monkeypatch: pytest.Monkey
     monkeypatch.setattr(agent.critic, "q1_value", lambda o, a: torch.zeros(o.shape[0]))
     with torch.no_grad():
         residual = agent.actor(obs)
-    loss = agent._actor_step(obs)
+    loss = agent._actor_step(obs, obs)
     assert torch.isclose(loss, residual[:, :6].pow(2).sum(-1).mean())
 
 
@@ -269,3 +269,11 @@ def test_held_noise_is_drawn_again_where_the_segment_changes() -> None:
     obs[1, 0] = 1.0  # env 1 moved on to the next plan step
     after = agent.act(obs)
     assert torch.equal(after[0], first[0]) and not torch.equal(after[1], first[1])
+
+
+def test_the_penalty_leaves_a_free_entry_free_only_where_it_acts() -> None:
+    agent = TD3Agent(OBS, ACT, small_config(unpenalized_dims=(1,)))
+    obs = torch.tensor([[0.0, 0.0, 0.0], [1.0, 0.0, 0.0]])
+    assert agent._penalty_free(obs).tolist() == [[False, True], [False, True]]
+    agent.acting_of = lambda o: torch.stack([o[:, 0] >= 0, o[:, 0] > 0.5], dim=-1)
+    assert agent._penalty_free(obs).tolist() == [[False, False], [False, True]]

@@ -106,6 +106,22 @@ def register(
         default=None,
         help="off-policy critic updates per collected transition (default: 1; rlpd: 4)",
     )
+    p.add_argument(
+        "--residual",
+        dest="residual_mode",
+        choices=("goal", "action"),  # lgrl.residual.config.RESIDUAL_MODES (torch-free here)
+        default=None,
+        help="lgrl: goal (a bounded correction of the target the base controller tracks; the "
+        "default) or action (the paper's a = a_p + 0.5 a_re)",
+    )
+    p.add_argument(
+        "--selector-rule",
+        choices=("outcomes", "paper"),
+        default=None,
+        help="lgrl: how training chooses among the plan's alternatives: outcomes (eq. 6-8 "
+        "weighed by each alternative's training success, Thompson sampling; the default) or "
+        "paper (eq. 6-8 alone)",
+    )
     p.add_argument("--demos", default=None, help="rlpd: demonstration file from 'lgrl demos'")
     p.add_argument(
         "--reward-file",
@@ -161,7 +177,7 @@ RUN_SETTINGS = {
     "final_eval_episodes": "final_eval_episodes", "checkpoint_every": "checkpoint_every",
     "save_buffer": "save_buffer", "video_episodes": "video_episodes", "gamma": "discount",
     "utd": "utd_ratio", "demos": "demos", "reward_file": "reward_file",
-    "normalize_obs": "normalize_obs",
+    "normalize_obs": "normalize_obs", "residual_mode": "residual_mode",
 }  # fmt: skip
 
 
@@ -188,6 +204,7 @@ def check_resume_options(args: argparse.Namespace, config: TrainConfig, out: Pat
     settings = {dest: getattr(config, field) for dest, field in RUN_SETTINGS.items()}
     if args.learning_starts is not None:  # the learner's own section holds it
         settings["learning_starts"] = getattr(config.algo_config(), "learning_starts", None)
+    settings["selector_rule"] = config.selector.rule
     for dest, own in settings.items():
         given = getattr(args, dest)
         if given != args.run_defaults.get(dest) and given != own:
@@ -205,6 +222,10 @@ def run(args: argparse.Namespace) -> int:
     from lgrl.train.rundir import RunDir
     from lgrl.train.trainer import Trainer, read_run_config
 
+    if args.resume and args.overwrite:
+        raise InvalidOptionError(
+            "--resume goes on with the run in --out, --overwrite replaces it: give one of them"
+        )
     _explorllm.check_method_fits_task(args)
     if args.method == "explorllm":
         return _explorllm.train(args)
@@ -213,10 +234,6 @@ def run(args: argparse.Namespace) -> int:
     name = algo if method.residual else f"{args.method}-{algo}"
     out = Path(args.out or f"runs/{args.task}-{name}-s{args.seed}")
     run_dir = RunDir(out)
-    if args.resume and args.overwrite:
-        raise InvalidOptionError(
-            "--resume goes on with the run in --out, --overwrite replaces it: give one of them"
-        )
     if args.resume:
         config = read_run_config(run_dir)
         if config.task != args.task:
@@ -248,6 +265,7 @@ def run(args: argparse.Namespace) -> int:
             demos=args.demos,
             reward_file=args.reward_file,
             normalize_obs=args.normalize_obs,
+            residual_mode=args.residual_mode,
             task_modules=[
                 str(Path(m).resolve()) if m.endswith(".py") else m for m in args.task_module
             ],
@@ -260,6 +278,10 @@ def run(args: argparse.Namespace) -> int:
                 )
             config.td3.learning_starts = args.learning_starts
             config.sac.learning_starts = args.learning_starts
+        if args.selector_rule is not None:
+            import dataclasses
+
+            config.selector = dataclasses.replace(config.selector, rule=args.selector_rule)
     if args.dry_run:
         return _print_resolved(config, args.json)
     result = Trainer(config, run_dir, resume=args.resume, overwrite=args.overwrite).run()

@@ -122,6 +122,8 @@ class PlanExecutor:
         #: (N, 6) the target correction of the last :meth:`command` (zero: none), against which
         #: the next :meth:`advance` measures whether the target was reached.
         self.correction = torch.zeros(n, 6, device=d)
+        #: (N,) the correction moved less than the settle tolerances in the last command.
+        self.settled = torch.ones(n, dtype=torch.bool, device=d)
         # Filled by advance() for the command() that follows it.
         self._tcp = torch.zeros(n, 7, device=d)
         self._speeds = torch.zeros(n, device=d)
@@ -150,6 +152,7 @@ class PlanExecutor:
         self.primitive[idx] = 0
         self.chosen[idx] = 0
         self.correction[idx] = 0.0
+        self.settled[idx] = True
         self.reach.reset(idx)
         self._start_steps(idx, state)
         self._refresh_targets()
@@ -187,10 +190,15 @@ class PlanExecutor:
     def command(self, correction: torch.Tensor | None = None) -> torch.Tensor:
         """The PD action (N, 7) towards each env's current target, moved by ``correction`` (N, 6;
         :func:`corrected_target`), on the state of the last :meth:`advance`."""
-        if correction is None:
-            self.correction.zero_()
-        else:
-            self.correction = correction.to(self.device)
+        new = (
+            torch.zeros_like(self.correction) if correction is None else correction.to(self.device)
+        )
+        change = new - self.correction
+        tol = self.config.tolerances
+        self.settled = (change[:, :3].norm(dim=-1) < tol.settle_tolerance) & (
+            change[:, 3:].norm(dim=-1) < tol.settle_rotation_tolerance
+        )
+        self.correction = new
         axis = torch.where(
             self.guarded.unsqueeze(-1), self.approach, torch.zeros_like(self.approach)
         )
@@ -213,6 +221,11 @@ class PlanExecutor:
         self._reach_known = flag is not None  # not in a state made without the simulator (tests)
         if flag is not None:
             self.reach.update(flag.reshape(-1).to(self.device) > 0.5)
+
+    @property
+    def release_table(self) -> torch.Tensor:
+        """(P, phases) bool: where each step's phase lets the policy open the gripper."""
+        return self._tables["release"]
 
     def scoring_gripper(self, j: int) -> float:
         """Gripper goal the critic sees when scoring step j's alternatives."""
@@ -255,6 +268,7 @@ class PlanExecutor:
             policy_opened=self.policy_opened,
             approach=self.approach,
             goal=self.goal,
+            settled=self.settled,
             slots=self.slots,
             tolerances=self.config.tolerances,
             robot=self.robot,
@@ -332,8 +346,11 @@ class PlanExecutor:
         self.phase = ctx.next_phase
         self.phase_steps[changed] = 0
         finished_last = done & (self.primitive == self.num_primitives - 1)
-        # Finishing the last step: keep holding its final target (phase unchanged).
+        # Finishing the last step: keep holding its final target (phase unchanged), where a goal
+        # residual had moved it (from then on a correction moves the target held there).
         self.primitive[finished_last] = self.num_primitives
+        held = corrected_target(self.target, self.correction)
+        self.target = torch.where(finished_last.unsqueeze(-1), held, self.target)
         advance = done & ~finished_last
         # Where the object is now, for the next step's "static" test; a step that starts here
         # measures its own object in _start_steps.

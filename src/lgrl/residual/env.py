@@ -161,6 +161,22 @@ class ResidualEnv(EnvWrapper):
         start = self.inner.obs_dim + 7
         return obs[:, start : start + self.num_primitives + 1].argmax(dim=-1)
 
+    def acting_of(self, obs: torch.Tensor) -> torch.Tensor:
+        """(N, A) bool: which residual entries act on the applied action in each observation's
+        state. The arm's always; the gripper's only in a phase that lets the policy release,
+        read off the observation's step and phase one-hots (the executor's phase table)."""
+        start = self.inner.obs_dim + 7
+        step = obs[:, start : start + self.num_primitives + 1].argmax(dim=-1)
+        phase = obs[
+            :, start + self.num_primitives + 1 : start + self.num_primitives + 1 + NUM_PHASES
+        ]
+        release = self.executor.release_table.to(obs.device)
+        running = step < self.num_primitives
+        allowed = release[step.clamp(max=self.num_primitives - 1), phase.argmax(dim=-1)] & running
+        acting = torch.ones(len(obs), self.action_dim, dtype=torch.bool, device=obs.device)
+        acting[:, self.executor.robot.gripper_index] = allowed
+        return acting
+
     def _current_features(self) -> torch.Tensor:
         ex = self.executor
         return self._features(ex.goal, ex.primitive, ex.phase, ex.gripper_goal)

@@ -33,6 +33,10 @@ class Agent(ABC):
     #: step (:meth:`lgrl.residual.env.ResidualEnv.plan_step_of`); an agent whose exploration is
     #: held for a while draws it again where the segment changes. None: episodes only.
     segment_of: Callable[[Tensor], Tensor] | None = None
+    #: Observations (N, obs_dim) -> (N, act_dim) bool: which entries of the residual act on the
+    #: applied action in each env's state (:meth:`lgrl.residual.env.ResidualEnv.acting_of`).
+    #: None: every entry, always.
+    acting_of: Callable[[Tensor], Tensor] | None = None
 
     @abstractmethod
     def act(self, obs: Tensor, deterministic: bool = False) -> Tensor:

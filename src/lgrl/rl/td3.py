@@ -103,10 +103,11 @@ class TD3Config:
     residual a correction of the base policy unless the critic finds a clear gain. 0.1 let the
     first actor updates halve PickCube's success in one of two runs (docs/benchmarks.md)"""
     unpenalized_dims: tuple[int, ...] = (6,)
-    """action dimensions the residual penalty leaves free: the gripper (index 6 of
-    ``pd_ee_delta_pose``), whose residual acts only where the plan lets the policy release
-    (``ResidualConfig.release_authority``). Penalised, a learned release decays back under its
-    threshold (StackCube with the gpt4o plan: 0.75 success at 15k, 0 at 25k)"""
+    """action dimensions the residual penalty leaves free where they act (``Agent.acting_of``):
+    the gripper (index 6 of ``pd_ee_delta_pose``), whose residual acts only where the plan lets
+    the policy release (``ResidualConfig.release_authority``). Penalised there, a learned release
+    decays back under its threshold (StackCube with the gpt4o plan: 0.75 success at 15k, 0 at
+    25k); free where it acts on nothing, it drifts to a release a later phase obeys at once"""
     scale_free_actor_loss: bool = True
     """divide Q by its mean magnitude (above 1) in the actor loss, so ``residual_penalty`` means
     the same at any reward scale; False is TD3's plain -Q loss (Fujimoto et al., 2018)"""
@@ -309,7 +310,7 @@ class TD3Agent(OffPolicyAgent):
         actor_loss = None
         if self.num_critic_updates % c.policy_delay == 0:
             if self.num_critic_updates > c.actor_warmup_updates:
-                actor_loss = self._actor_step(obs)
+                actor_loss = self._actor_step(obs, batch.obs)
             soft_update_(self.actor_target, self.actor, c.tau)
             soft_update_(self.critic_target, self.critic, c.tau)
         return (
@@ -320,7 +321,7 @@ class TD3Agent(OffPolicyAgent):
             actor_loss,
         )
 
-    def _actor_step(self, obs: Tensor) -> Tensor:
+    def _actor_step(self, obs: Tensor, raw_obs: Tensor) -> Tensor:
         """Deterministic policy gradient on Q1, scale-free, with a pull towards zero residual.
 
         Q is divided by its mean magnitude when that exceeds 1 (as in TD3+BC), so
@@ -337,13 +338,25 @@ class TD3Agent(OffPolicyAgent):
         if c.residual_penalty:
             penalised = residual.pow(2)
             if len(self._free_dims):
-                penalised = penalised.index_fill(-1, self._free_dims, 0.0)
+                penalised = torch.where(self._penalty_free(raw_obs), 0.0, penalised)
             loss = loss + c.residual_penalty * penalised.sum(-1).mean()
         self.actor_optimizer.zero_grad(set_to_none=True)
         loss.backward()
         self.actor_optimizer.step()
         self.num_actor_updates += 1
         return loss.detach()
+
+    def _penalty_free(self, raw_obs: Tensor) -> Tensor:
+        """(B, A) the entries the residual penalty leaves free: ``unpenalized_dims``, and of those
+        only where they act on the applied action (``acting_of``, e.g. the gripper only where the
+        phase lets the policy release). Where an entry acts on nothing the critic cannot value it,
+        and unpenalised it drifts (to a saturated release command a later phase then obeys at
+        once: a place released in mid-air)."""
+        free = torch.zeros(raw_obs.shape[0], self.act_dim, dtype=torch.bool, device=self.device)
+        free[:, self._free_dims] = True
+        if self.acting_of is not None:
+            free &= self.acting_of(raw_obs).to(self.device)
+        return free
 
     # Checkpoints ----------------------------------------------------------------------------------
 

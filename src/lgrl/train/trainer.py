@@ -263,6 +263,8 @@ class Trainer:
             agent = build_agent(cfg, env.obs_dim, env.action_dim, env.device)
             if isinstance(env, ResidualEnv):
                 env.value_fn = agent.value
+                agent.segment_of = env.plan_step_of  # held exploration per plan step
+                agent.acting_of = env.acting_of  # the gripper's residual acts in releases only
             self.method.prepare_agent(agent, base, context)
             eval_env = self._eval_env(plan, agent, selector)
             progress, resumed = (
