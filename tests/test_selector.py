@@ -321,3 +321,17 @@ def test_bad_rule_and_floor_are_refused() -> None:
         SelectorConfig(rule="bandit")  # type: ignore[arg-type]
     with pytest.raises(ValueError, match="outcome_floor"):
         SelectorConfig(outcome_floor=0.0)
+
+
+def test_evaluation_trusts_outcomes_that_single_out_the_best_alternative() -> None:
+    # The failing grasp ended only 13 training episodes (the outcome rule starves it), so it
+    # never reaches eval_min_episodes; the outcomes still leave no doubt which grasp is best.
+    outcomes = {0: (0, 13), 1: (10, 20)}
+    assert with_outcomes("outcomes", outcomes).trusted(0)
+    assert not with_outcomes("paper", outcomes).trusted(0)
+    # Two alternatives both working about as well: not singled out, and too few tries of one.
+    assert not with_outcomes("outcomes", {0: (5, 8), 1: (10, 20)}).trusted(0)
+    chosen = with_outcomes("outcomes", outcomes).select_for_evaluation(
+        0, torch.tensor([[5.0, 0.0]]), torch.tensor([0])
+    )
+    assert chosen.tolist() == [1]  # the critic prefers the failing one: outcomes overrule it

@@ -72,6 +72,10 @@ class SelectorConfig:
     is within this of the best alternative's"""
     outcome_window: int = 100
     """recent training success per alternative averages over about this many episodes"""
+    eval_confidence: float = 0.95
+    """under the ``outcomes`` rule, evaluation also trusts the critic once the alternative most
+    likely to be the best has ``eval_min_episodes`` outcomes and at least this probability of
+    being the best (see :meth:`AffordanceSelector.trusted`)"""
     rule: Literal["outcomes", "paper"] = "outcomes"
     """training choice: ``outcomes`` weighs eq. 6-8 by each alternative's probability of being
     the most successful one given its training episodes (see the module docstring); ``paper``
@@ -92,8 +96,8 @@ class SelectorConfig:
             raise ValueError("need eval_min_episodes >= 0, eval_margin >= 0, outcome_window >= 1")
         if self.rule not in ("outcomes", "paper"):
             raise ValueError(f"rule must be 'outcomes' or 'paper', got {self.rule!r}")
-        if not 0.0 < self.outcome_floor <= 1.0:
-            raise ValueError("need 0 < outcome_floor <= 1")
+        if not 0.0 < self.outcome_floor <= 1.0 or not 0.0 < self.eval_confidence <= 1.0:
+            raise ValueError("need 0 < outcome_floor <= 1 and 0 < eval_confidence <= 1")
 
 
 #: Grid points of the numerical integration over a success rate θ in (0, 1).
@@ -272,9 +276,20 @@ class AffordanceSelector:
                 self.outcome_rate[j][i] += step * (s - self.outcome_rate[j][i])
 
     def trusted(self, primitive: int) -> bool:
-        """Whether every alternative of ``primitive`` has enough training outcomes."""
+        """Whether the training outcomes of ``primitive``'s alternatives are enough to trust the
+        critic in evaluation: each has ``eval_min_episodes`` of them, or, under the ``outcomes``
+        rule (which gives an alternative that keeps failing few episodes, so it may never reach
+        that count), the most likely best has that many and a probability of being the best of
+        at least ``eval_confidence``."""
+        cfg = self.config
         counts = self.outcome_count[primitive]
-        return bool((counts >= self.config.eval_min_episodes).all())
+        if bool((counts >= cfg.eval_min_episodes).all()):
+            return True
+        if cfg.rule != "outcomes":
+            return False
+        w = self.outcome_weights(primitive)
+        best = int(w.argmax())
+        return bool(counts[best] >= cfg.eval_min_episodes and w[best] >= cfg.eval_confidence)
 
     def select_for_evaluation(self, primitive: int, values: Tensor, drawn: Tensor) -> Tensor:
         """The evaluation rule, (B,) long; no state changes.
