@@ -15,8 +15,8 @@ import torch
 
 from cli_helpers import LGRL, run_lgrl
 from lgrl.cli.main import main
-from lgrl.demos.storage import MAX_DEMO_BYTES, DemoFileError, load_demos
-from lgrl.llm.client import MAX_REPLY_BYTES, ChatRequest, OpenAIChatBackend
+from lgrl.demos.storage import DemoFileError, load_demos
+from lgrl.llm.client import ChatRequest, OpenAIChatBackend
 from lgrl.llm.errors import LLMResponseError
 from lgrl.planning.store import PlanFileError, load_plan, shipped_plan_path
 from lgrl.train.config import TrainConfig
@@ -205,13 +205,17 @@ def test_run_files_past_their_limit_or_not_text_are_one_line(tmp_path: Path) -> 
 def test_a_huge_demo_file_is_refused_unread(tmp_path: Path) -> None:
     demos = tmp_path / "demos.npz"
     with demos.open("wb") as f:
-        f.truncate(MAX_DEMO_BYTES + 1)
+        f.truncate(2_000_000_000)  # 2 GB (sparse), past any demo file
     with pytest.raises(DemoFileError, match="is not a demo file .* is larger than"):
         load_demos(demos)
 
 
+#: The size of the reply that took a gigabyte of memory to parse.
+FIFTY_MB = 50_000_000
+
+
 def _huge_reply_without_length() -> Reply:
-    body = json.dumps({"choices": [{"message": {"content": "x" * MAX_REPLY_BYTES}}]}).encode()
+    body = json.dumps({"choices": [{"message": {"content": "x" * FIFTY_MB}}]}).encode()
     head = b"HTTP/1.1 200 OK\r\nContent-Type: application/json\r\nConnection: close\r\n\r\n"
     return Reply(raw=head + body)  # read until the server closes: bounded as it comes
 
@@ -219,7 +223,7 @@ def _huge_reply_without_length() -> Reply:
 @pytest.mark.parametrize(
     ("reply", "words"),
     [
-        ("x" * (MAX_REPLY_BYTES + 1), r"sent a reply of [\d,]+ bytes \(at most"),
+        ("x" * FIFTY_MB, r"sent a reply of [\d,]+ bytes \(at most"),
         (_huge_reply_without_length(), r"sent a reply of more than [\d,]+ bytes"),
     ],
     ids=["declared-length", "no-length"],

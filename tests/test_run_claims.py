@@ -20,10 +20,11 @@ from lgrl.cli.main import main
 from lgrl.errors import InvalidOptionError
 from lgrl.rl import TD3Config, make_agent
 from lgrl.rl.off_policy import OffPolicyAgent
+from lgrl.train import rundir, trainer
 from lgrl.train.config import TrainConfig
-from lgrl.train.rundir import LOCK_NAME, RunDir, RunDirError
+from lgrl.train.rundir import RunDir, RunDirError
 from lgrl.train.stopping import StopRequest
-from lgrl.train.trainer import UPDATES_PER_CALL, learn_due_updates, validate
+from lgrl.train.trainer import validate
 
 QUICK = ["--steps", "20", "--eval-episodes", "1", "--final-eval-episodes", "1"]
 
@@ -96,7 +97,7 @@ def test_a_second_training_into_a_claimed_folder_is_refused_naming_the_holder(
         assert main(["train", "PickCube-v1", *QUICK, "--out", str(out)]) == 2
         line = error_line(capsys)
         assert f"{out} is being written by another process (pid {holder.pid})" in line, line
-        assert sorted(p.name for p in out.iterdir()) == [LOCK_NAME], "nothing else written"
+        assert sorted(p.name for p in out.iterdir()) == [rundir.LOCK_NAME], "nothing else written"
     finally:
         holder.kill()  # SIGKILL: the kernel drops the lock all the same
         holder.wait()
@@ -160,12 +161,12 @@ def _td3(utd: float, updates_per_call: int | None) -> OffPolicyAgent:
 def test_a_stop_signal_ends_the_learners_updates_within_a_bound() -> None:
     """With --utd 5000 one env step owes 40,000 gradient steps (minutes); a stop signal is
     answered between calls of UPDATES_PER_CALL of them, and the rest stays owed."""
-    agent = _td3(utd=5000.0, updates_per_call=UPDATES_PER_CALL)
+    agent = _td3(utd=5000.0, updates_per_call=trainer.UPDATES_PER_CALL)
     stop = StopRequest()
     timer = threading.Timer(0.5, lambda: setattr(stop, "signum", signal.SIGTERM))
     started = time.monotonic()
     timer.start()
-    learn_due_updates(agent, stop)
+    trainer.learn_due_updates(agent, stop)
     took = time.monotonic() - started
     assert took < 5.0, f"the stop waited {took:.1f} s for the learner"
     assert agent.ready_to_update(), "the updates not taken are still due"
@@ -175,7 +176,7 @@ def test_a_stop_signal_ends_the_learners_updates_within_a_bound() -> None:
 def test_updates_taken_a_few_per_call_are_the_updates_taken_at_once() -> None:
     whole, chunked = _td3(utd=5.0, updates_per_call=None), _td3(utd=5.0, updates_per_call=16)
     whole.update()
-    learn_due_updates(chunked)
+    trainer.learn_due_updates(chunked)
     assert whole.num_critic_updates == chunked.num_critic_updates == 40  # type: ignore[attr-defined]
     for a, b in zip(whole.actor.parameters(), chunked.actor.parameters(), strict=True):  # type: ignore[attr-defined]
         assert torch.equal(a, b)

@@ -100,6 +100,7 @@ def check_method_fits_task(args: argparse.Namespace) -> None:
 def train(args: argparse.Namespace) -> int:
     from lgrl.errors import InvalidOptionError
     from lgrl.explorllm.train import ExplorllmConfig, ExplorllmTrainer
+    from lgrl.train.rundir import RunDir
 
     lgrl_only = {
         "--algo": args.algo, "--plan": args.plan, "--plan-set": args.plan_set,
@@ -149,9 +150,12 @@ def train(args: argparse.Namespace) -> int:
 
         cfg.check()
         return print_config(asdict(cfg), args.json)
-    if not args.resume and args.llm != "replay":
+    generate = not args.resume and args.llm != "replay"
+    if generate:
+        RunDir(out).check_start(False, args.overwrite)  # before the LLM's code goes into it
         _generate_code(args, cfg, out)
-    trainer = ExplorllmTrainer(cfg, out, resume=args.resume)
+    # Once the code is written, the folder holds it and was found fit for a start just before.
+    trainer = ExplorllmTrainer(cfg, out, resume=args.resume, overwrite=args.overwrite or generate)
     try:
         result = trainer.train()
     finally:

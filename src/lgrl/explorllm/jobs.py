@@ -30,7 +30,7 @@ def train_row(cfg: ExplorllmConfig, out: Path, resume_unfinished: bool, resume: 
         print(f"{out}: unfinished, starts over (the old run is in {aside})", flush=True)
         resume = False
     started = time.perf_counter()
-    trainer = ExplorllmTrainer(cfg, out, resume=resume)
+    trainer = ExplorllmTrainer(cfg, out, resume=resume, overwrite=True)  # the job's own folder
     try:
         result = trainer.train()
     finally:

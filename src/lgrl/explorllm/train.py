@@ -262,19 +262,22 @@ class _Progress:
 class ExplorllmTrainer:
     """One run; see the module docstring."""
 
-    def __init__(self, cfg: ExplorllmConfig, out: str | Path, resume: bool = False):
+    def __init__(
+        self, cfg: ExplorllmConfig, out: str | Path, resume: bool = False, overwrite: bool = False
+    ):
         cfg.check()
         self.cfg = cfg
         self.run = RunDir(out)
-        # The run directory's rules are every method's: a run is never overwritten, and each
-        # start or resume records its code version (provenance.json). Nothing is written before
-        # every input (checkpoint, code policy) has been read and checked. The folder is
-        # claimed while this trainer writes it (a second process is refused).
+        # The run directory's rules are every method's: a run is never overwritten (unless
+        # ``overwrite``: its files are removed, its code/ policy kept), and each start or
+        # resume records its code version (provenance.json). Nothing is written before every
+        # input (checkpoint, code policy) has been read and checked. The folder is claimed
+        # while this trainer writes it (a second process is refused).
         # What is built is closed again if a later input is refused.
         with ExitStack() as built:
             self._claim = self.run.claim()
             built.callback(self._claim.release)
-            self.run.check_start(resume)
+            self.run.check_start(resume, overwrite)
             self.env = make_tabletop(cfg.task, cfg.layout, cfg.split)
             built.callback(self.env.close)
             self.builder = ObservationBuilder(
@@ -316,9 +319,8 @@ class ExplorllmTrainer:
                 EVAL_SEED_BASE + cfg.seed,
             )
             # The checkpoint holds no replay buffer (HybridSACAgent.state_dict's default).
-            self.run.start(
-                asdict(cfg), None if self.resumed_at is None else ResumePoint(self.step, False)
-            )
+            resumed = None if self.resumed_at is None else ResumePoint(self.step, False)
+            self.run.start(asdict(cfg), resumed, overwrite)
             built.pop_all()  # built and started: close() owns them from here
         self.writer = SummaryWriter(str(self.run.tensorboard))
 

@@ -133,10 +133,11 @@ class RunDir:
 
     @property
     def layout(self) -> tuple[Path, ...]:
-        """Every file and folder a run writes here (what ``--overwrite`` removes)."""
+        """Every file and folder a run writes here (what ``--overwrite`` removes), but an
+        ExploRLLM run's ``code/``: its LLM-written code policy, written before the run starts."""
         return (
             self.config, self.plan, self.metrics, self.result, self.checkpoint.parent,
-            self.tensorboard, self.plots, self.videos, self.provenance, self.root / "code",
+            self.tensorboard, self.plots, self.videos, self.provenance,
         )  # fmt: skip
 
     def clear(self) -> None:
