@@ -136,14 +136,21 @@ def test_a_task_failing_in_a_worker_process_is_one_line(tmp_path: Path) -> None:
 def test_frames_failing_mid_training_leaves_a_resumable_run(tmp_path: Path) -> None:
     task = written(tmp_path, "broken_frames.py", BROKEN_FRAMES)
     out = tmp_path / "run"
-    args = ["--task-module", str(task), "--num-envs", "1", "--eval-episodes", "3"]
-    proc = run_lgrl("train", FRAMES_ID, *args, "--video-episodes", "0", "--out", str(out))
+    args = [
+        "--task-module", str(task), "--num-envs", "1", "--steps", "2", "--eval-episodes", "3",
+        "--final-eval-episodes", "1", "--video-episodes", "0", "--out", str(out),
+    ]  # fmt: skip
+    proc = run_lgrl("train", FRAMES_ID, *args)
     assert proc.returncode == 2, proc.stderr
     assert "in RaiseCubeAdapter.frames: RuntimeError: frame three is broken" in proc.stderr
     assert "Traceback" not in proc.stderr
-    checkpoint = torch.load(RunDir(out).checkpoint, weights_only=True)
-    assert checkpoint["step"] == 0
-    RunDir(out).check_start(resume=True)  # a --resume goes on from it once the file is fixed
+    assert torch.load(RunDir(out).checkpoint, weights_only=True)["step"] == 0
+    # The user fixes the file; the run goes on from its checkpoint.
+    task.write_text(TASK_FILE.replace(TASK_ID, FRAMES_ID), encoding="utf-8")
+    resumed = run_lgrl("train", FRAMES_ID, "--resume", "--out", str(out), "--json")
+    assert resumed.returncode == 0, resumed.stderr
+    assert "from its checkpoint at step 0" in resumed.stderr
+    assert json.loads(resumed.stdout.strip().splitlines()[-1])["steps"] == 2
 
 
 # ------------------------------------------------------------------ 5: a copied row
