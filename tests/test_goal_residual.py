@@ -119,3 +119,16 @@ def test_a_target_still_moving_is_not_reached() -> None:
     ex.command(moving)
     ex.advance(pick_cube_state(pre + torch.tensor([0.01, 0.0, 0.0]), cube))
     assert (ex.phase == Phase.APPROACH).all()
+
+
+def test_a_run_saved_before_the_goal_residual_keeps_the_action_residual() -> None:
+    import dataclasses
+
+    from lgrl.train.config import TrainConfig, config_from_dict
+
+    saved = TrainConfig().resolved().to_dict()
+    assert saved["residual"]["mode"] == "goal" and saved["td3"]["episode_noise"] > 0
+    del saved["residual"]["mode"]  # what config.json held before the mode existed
+    assert config_from_dict(saved).residual.mode == "action"  # type: ignore[union-attr]
+    action = dataclasses.replace(TrainConfig(), residual_mode="action").resolved()
+    assert action.td3.exploration_noise == 0.2 and action.td3.episode_noise == 0.0
