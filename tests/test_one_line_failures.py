@@ -89,14 +89,21 @@ def test_a_profile_with_episodes_of_no_step_is_one_line_naming_the_file(
 
 
 @pytest.mark.usefixtures("isolated_tasks")
+@pytest.mark.parametrize("how", ["variable", "option"])
 def test_debug_shows_the_traceback_of_a_user_code_error(
-    tmp_path: Path, capsys: pytest.CaptureFixture[str], monkeypatch: pytest.MonkeyPatch
+    tmp_path: Path,
+    capsys: pytest.CaptureFixture[str],
+    monkeypatch: pytest.MonkeyPatch,
+    how: str,
 ) -> None:
-    task, _ = zero_steps_task(tmp_path, "debug")
-    monkeypatch.setenv("LGRL_DEBUG", "1")
-    assert main(["tasks", "--task-module", str(task)]) == 2
+    task, _ = zero_steps_task(tmp_path, f"debug{how}")
+    if how == "variable":
+        monkeypatch.setenv("LGRL_DEBUG", "1")
+    debug = ["--debug"] if how == "option" else []
+    assert main(["tasks", *debug, "--task-module", str(task)]) == 2
     err = capsys.readouterr().err
-    assert err.startswith("Traceback (most recent call last):") and "def profile" not in err
+    assert err.startswith("Traceback (most recent call last):")
+    assert f'File "{task}", line ' in err and "profile_with(0," in err
     assert err.strip().splitlines()[-1].startswith("lgrl tasks: error: ")
 
 
