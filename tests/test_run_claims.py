@@ -106,6 +106,38 @@ def test_a_second_training_into_a_claimed_folder_is_refused_naming_the_holder(
     assert list(out.iterdir()) == [], "a released claim leaves no lock file"
 
 
+@pytest.mark.sim
+def test_two_trainings_into_one_folder_the_second_is_refused(tmp_path: Path) -> None:
+    out = tmp_path / "run"
+    args = ["train", "PickCube-v1", *QUICK, "--num-envs", "1", "--video-episodes", "0"]
+    first = subprocess.Popen(
+        [str(LGRL), *args, "--out", str(out), "--json"],
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        text=True,
+    )
+    try:
+        deadline = time.monotonic() + 120
+        while not (out / rundir.LOCK_NAME).exists():
+            assert first.poll() is None and time.monotonic() < deadline, "the first never started"
+            time.sleep(0.1)
+        second = subprocess.run(
+            [str(LGRL), *args, "--out", str(out)], capture_output=True, text=True, timeout=120
+        )
+        _, stderr = first.communicate(timeout=300)
+    finally:
+        if first.poll() is None:
+            first.kill()
+            first.wait()
+    assert second.returncode == 2
+    assert f"{out} is being written by another process (pid {first.pid})" in second.stderr
+    assert first.returncode == 0, stderr
+    starts = json.loads((out / "provenance.json").read_text())
+    assert len(starts) == 1, "one start recorded: the refused one wrote nothing"
+    assert len(list((out / "tb").iterdir())) == 1, "one TensorBoard event file"
+    assert not (out / rundir.LOCK_NAME).exists(), "the claim is given up at the end"
+
+
 def test_a_claim_gives_up_the_folders_it_made_when_nothing_was_written(tmp_path: Path) -> None:
     run = RunDir(tmp_path / "runs" / "r")
     run.claim().release()
