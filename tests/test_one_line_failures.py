@@ -239,8 +239,12 @@ def _huge_reply_without_length() -> Reply:
     [
         ("x" * FIFTY_MB, r"sent a reply of [\d,]+ bytes \(at most"),
         (_huge_reply_without_length(), r"sent a reply of more than [\d,]+ bytes"),
+        (
+            Reply(content="{}", headers={"Content-Encoding": "gzip"}),
+            r"sent a gzip-compressed reply, though asked for none, .* answers uncompressed",
+        ),
     ],
-    ids=["declared-length", "no-length"],
+    ids=["declared-length", "no-length", "compressed"],
 )
 def test_an_llm_reply_past_its_limit_is_refused_before_it_is_parsed(
     reply: str | Reply, words: str
@@ -251,6 +255,15 @@ def test_an_llm_reply_past_its_limit_is_refused_before_it_is_parsed(
         with pytest.raises(LLMResponseError, match=words):
             backend.complete(request)
         assert server.count == 1, "refused at once, not retried"
+
+
+def test_an_llm_reply_within_its_limit_is_read_as_before() -> None:
+    with FakeLLMServer(["fine"]) as server:
+        backend = OpenAIChatBackend(api_key="test", base_url=server.base_url)
+        request = ChatRequest.build("fake-model", [{"role": "user", "content": "plan"}])
+        assert backend.complete(request) == "fine"
+    headers = {k.lower(): v for k, v in server.requests[0].headers.items()}
+    assert headers["accept-encoding"] == "identity"  # so bytes read are bytes parsed
 
 
 # ------------------------------------------------------------------ 8: smaller ones

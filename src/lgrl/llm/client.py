@@ -67,9 +67,13 @@ class _ReplyTooLarge(Exception):
     """A reply past :data:`MAX_REPLY_BYTES` (raised inside the HTTP client, found by
     :meth:`OpenAIChatBackend._create` as the cause of the SDK's connection error)."""
 
-    def __init__(self, what: str) -> None:
+    def __init__(
+        self,
+        what: str,
+        fix: str = "lower the request's max_tokens, or use a server that keeps to it",
+    ) -> None:
         super().__init__(what)
-        self.what = what
+        self.what, self.fix = what, fix
 
 
 class _BoundedBody(httpx.SyncByteStream):
@@ -98,7 +102,10 @@ def _bound_reply(response: httpx.Response) -> None:
         raise _ReplyTooLarge(f"a reply of {int(length):,} bytes (at most {MAX_REPLY_BYTES:,})")
     encoding = response.headers.get("content-encoding", "identity").strip().lower()
     if encoding not in ("", "identity"):  # its size once decoded is not bounded by its bytes
-        raise _ReplyTooLarge(f"a {encoding}-compressed reply, though asked for none")
+        raise _ReplyTooLarge(
+            f"a {encoding}-compressed reply, though asked for none",
+            "use a server (or proxy) that answers uncompressed when asked to",
+        )
     if isinstance(response.stream, httpx.SyncByteStream):
         response.stream = _BoundedBody(response.stream, MAX_REPLY_BYTES)
 
@@ -336,9 +343,10 @@ class OpenAIChatBackend:
             raise _Transient(f"no answer within {timeout:.3g} s") from None
         except openai.APIConnectionError as err:
             if isinstance(err.__cause__, _ReplyTooLarge):  # the same again if asked again
+                too_large = err.__cause__
                 raise LLMResponseError(
-                    f"LLM server {self.server} sent {err.__cause__.what}, which is refused "
-                    "unread: lower the request's max_tokens, or use a server that keeps to it"
+                    f"LLM server {self.server} sent {too_large.what}, which is refused unread: "
+                    f"{too_large.fix}"
                 ) from None
             raise _Transient(f"connection error: {self._scrub(_root_cause(err))}") from None
         except openai.APIStatusError as err:
