@@ -133,7 +133,8 @@ def test_a_task_failing_in_a_worker_process_is_one_line(tmp_path: Path) -> None:
     task = written(tmp_path, "broken_read.py", BROKEN_READ)
     proc = run_lgrl("rollout", READ_ID, "--task-module", str(task), "--num-envs", "2")
     assert proc.returncode == 2, proc.stderr
-    assert "Traceback" not in proc.stderr and "ERROR" not in proc.stderr, proc.stderr
+    for word in ("Traceback", "ERROR", "WARN"):  # nor gymnasium's lines about the workers
+        assert word not in proc.stderr, proc.stderr
     last = proc.stderr.strip().splitlines()[-1]  # after the progress bar's
     assert last.startswith(f"lgrl rollout: error: {task}, line ")
     assert "in RaiseCubeAdapter.read_extra: RuntimeError: state three is broken" in last

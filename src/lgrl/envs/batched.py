@@ -360,8 +360,11 @@ class CpuBatchedEnv(BatchedEnv):
         return np.stack(self._vec.call("render"))
 
     def close(self) -> None:
-        # gymnasium leaves close() unannotated
-        self._vec.close(terminate=self._workers_broken)  # type: ignore[no-untyped-call]
+        # Workers an error broke are ended, not waited on; gymnasium would warn of the step
+        # they left pending, which the error itself has reported already.
+        with _worker_errors_raised_once() if self._workers_broken else contextlib.nullcontext():
+            # gymnasium leaves close() unannotated
+            self._vec.close(terminate=self._workers_broken)  # type: ignore[no-untyped-call]
 
 
 class GpuBatchedEnv(BatchedEnv):
