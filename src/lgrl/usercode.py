@@ -47,7 +47,11 @@ class UserCodeError(LgrlError):
 
     @classmethod
     def of(cls, where: UserFrame, error: BaseException) -> UserCodeError:
-        text = str(error).strip().splitlines()[0] if str(error).strip() else ""
+        try:
+            said = str(error).strip()
+        except Exception:  # a user's exception whose __str__ fails in turn
+            said = ""
+        text = said.splitlines()[0] if said else ""
         text = text if len(text) <= MESSAGE_CHARS else text[:MESSAGE_CHARS] + "..."
         what = type(error).__name__ + (f": {_printable(text)}" if text else "")
         return cls(

@@ -105,7 +105,8 @@ class RunDir:
                 fcntl.flock(handle, fcntl.LOCK_EX | fcntl.LOCK_NB)
             except OSError as err:
                 handle.seek(0)
-                holder = handle.read(32).strip() or "unknown"
+                holder = handle.read(32).strip()
+                holder = holder if holder.isdigit() else "unknown"  # a pid, not what was put there
                 handle.close()
                 if err.errno not in (errno.EAGAIN, errno.EACCES):
                     raise
