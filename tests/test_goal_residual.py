@@ -103,24 +103,6 @@ def test_bad_residual_settings_are_refused() -> None:
         ResidualConfig(goal_reach=-0.1)
 
 
-def test_a_target_still_moving_is_not_reached() -> None:
-    ex, _ = make_executor()
-    cube = torch.tensor([[0.0, 0.0, 0.02]]).expand(N, 3).clone()
-    far = torch.tensor([[0.05, 0.0, 0.3]]).expand(N, 3).clone()
-    ex.reset(pick_cube_state(far, cube))
-    ex.advance(pick_cube_state(far, cube))
-    pre = ex.target[:, :3].clone()
-    ex.command(torch.zeros(N, 6))
-    moving = torch.zeros(N, 6)
-    moving[:, 0] = 0.01  # the correction jumped 1 cm in the last step
-    ex.command(moving)
-    ex.advance(pick_cube_state(pre + torch.tensor([0.01, 0.0, 0.0]), cube))
-    assert (ex.phase == Phase.PRE).all()  # at the moved target, but it has not settled
-    ex.command(moving)
-    ex.advance(pick_cube_state(pre + torch.tensor([0.01, 0.0, 0.0]), cube))
-    assert (ex.phase == Phase.APPROACH).all()
-
-
 def test_a_run_saved_before_the_goal_residual_keeps_the_action_residual() -> None:
     import dataclasses
 

@@ -137,9 +137,6 @@ class StepContext:
     policy_opened: Tensor
     approach: Tensor  # (N, 3) approach direction of the current step
     goal: Tensor  # (N, 7) EE goal of the current step
-    #: (N,) the target correction of a goal residual held still over the last step (always
-    #: True without one): a target still moving is not reached yet.
-    settled: Tensor
     slots: dict[str, Tensor]  # the executor's per-env slots (writable)
     tolerances: Tolerances
     robot: RobotDescription
@@ -162,8 +159,7 @@ class StepContext:
         self.distance, self.angle = self.error[0].norm(dim=-1), self.error[1].norm(dim=-1)
 
     def reached(self, position: float, rotation: float) -> Tensor:
-        """(N,) the TCP is this close to its (corrected) target, and that target has settled."""
-        return (self.distance < position) & (self.angle < rotation) & self.settled
+        return (self.distance < position) & (self.angle < rotation)
 
     def holding(self) -> Tensor:
         """(N,) the fingers are closed on something (not on nothing)."""
@@ -194,10 +190,6 @@ class Tolerances:
     static_tolerance: float = 0.003
     #: Gripper opening (m) below which closed fingers hold nothing.
     empty_grip_opening: float = 0.004
-    #: A goal residual's target correction counts as settled when it moved less than this over
-    #: the last control step (m, rad): a phase does not end on a target the policy is still moving.
-    settle_tolerance: float = 0.002
-    settle_rotation_tolerance: float = 0.02
 
 
 SpecT = TypeVar("SpecT", bound=BaseModel)

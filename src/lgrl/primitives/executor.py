@@ -122,8 +122,6 @@ class PlanExecutor:
         #: (N, 6) the target correction of the last :meth:`command` (zero: none), against which
         #: the next :meth:`advance` measures whether the target was reached.
         self.correction = torch.zeros(n, 6, device=d)
-        #: (N,) the correction moved less than the settle tolerances in the last command.
-        self.settled = torch.ones(n, dtype=torch.bool, device=d)
         # Filled by advance() for the command() that follows it.
         self._tcp = torch.zeros(n, 7, device=d)
         self._speeds = torch.zeros(n, device=d)
@@ -152,7 +150,6 @@ class PlanExecutor:
         self.primitive[idx] = 0
         self.chosen[idx] = 0
         self.correction[idx] = 0.0
-        self.settled[idx] = True
         self.reach.reset(idx)
         self._start_steps(idx, state)
         self._refresh_targets()
@@ -190,15 +187,10 @@ class PlanExecutor:
     def command(self, correction: torch.Tensor | None = None) -> torch.Tensor:
         """The PD action (N, 7) towards each env's current target, moved by ``correction`` (N, 6;
         :func:`corrected_target`), on the state of the last :meth:`advance`."""
-        new = (
-            torch.zeros_like(self.correction) if correction is None else correction.to(self.device)
-        )
-        change = new - self.correction
-        tol = self.config.tolerances
-        self.settled = (change[:, :3].norm(dim=-1) < tol.settle_tolerance) & (
-            change[:, 3:].norm(dim=-1) < tol.settle_rotation_tolerance
-        )
-        self.correction = new
+        if correction is None:
+            self.correction.zero_()
+        else:
+            self.correction = correction.to(self.device)
         axis = torch.where(
             self.guarded.unsqueeze(-1), self.approach, torch.zeros_like(self.approach)
         )
@@ -268,7 +260,6 @@ class PlanExecutor:
             policy_opened=self.policy_opened,
             approach=self.approach,
             goal=self.goal,
-            settled=self.settled,
             slots=self.slots,
             tolerances=self.config.tolerances,
             robot=self.robot,
