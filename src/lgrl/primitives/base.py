@@ -99,7 +99,8 @@ class PhaseRow:
     distance: float
     gripper: float
     speed: Speed = "free"
-    #: The policy may open the gripper here: the residual's gripper weight becomes
+    #: The policy may open the gripper here, once the held object is blocked (``Tolerances.
+    #: stall_tolerance``): the residual's gripper weight becomes
     #: ``ResidualConfig.release_authority``, enough to override the closed command, and an
     #: opening the policy commands ends the phase as a release. The plan's goal may be out of
     #: reach (a cube placed "centroid on centroid" cannot get there); LLM-TALE's place hands the
@@ -188,6 +189,11 @@ class Tolerances:
     pre_rotation_tolerance: float = 0.4
     #: Object displacement per step below which it counts as static.
     static_tolerance: float = 0.003
+    #: A held object counts as blocked (in contact) in a guarded descent once it moves less than
+    #: this per control step after ``stall_steps`` steps of the phase: only then may the policy
+    #: release it (``PhaseRow.policy_release``). Free, the descent moves it about 3 mm a step.
+    stall_tolerance: float = 0.001
+    stall_steps: int = 2
     #: Gripper opening (m) below which closed fingers hold nothing.
     empty_grip_opening: float = 0.004
 

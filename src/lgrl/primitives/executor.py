@@ -173,7 +173,13 @@ class PlanExecutor:
         speed_class = torch.where(self.finished, 0, self._tables["speed"][current, self.phase])
         self.guarded = speed_class > 0
         release = self._tables["release"][current, self.phase]
-        self.policy_release = release & ~self.finished
+        # The policy may release once the held object is blocked (in contact) while the descent
+        # goes on: stalled for a step, not just arrived at the phase's start (an early release
+        # drops the object from the pre-place pose, which a critic that has rarely seen one
+        # cannot know).
+        tol = self.config.tolerances
+        blocked = (self.phase_steps >= tol.stall_steps) & (ctx.object_speed < tol.stall_tolerance)
+        self.policy_release = release & blocked & ~self.finished
         self.policy_opened = torch.zeros_like(self.policy_opened)  # read by this step only
         self._speeds = self._speed_values()[speed_class]
         self._tcp = ctx.tcp

@@ -321,7 +321,7 @@ class TD3Agent(OffPolicyAgent):
             actor_loss,
         )
 
-    def _actor_step(self, obs: Tensor, raw_obs: Tensor) -> Tensor:
+    def _actor_step(self, obs: Tensor, raw_obs: Tensor | None = None) -> Tensor:
         """Deterministic policy gradient on Q1, scale-free, with a pull towards zero residual.
 
         Q is divided by its mean magnitude when that exceeds 1 (as in TD3+BC), so
@@ -338,7 +338,8 @@ class TD3Agent(OffPolicyAgent):
         if c.residual_penalty:
             penalised = residual.pow(2)
             if len(self._free_dims):
-                penalised = torch.where(self._penalty_free(raw_obs), 0.0, penalised)
+                free = self._penalty_free(obs if raw_obs is None else raw_obs)
+                penalised = torch.where(free, 0.0, penalised)
             loss = loss + c.residual_penalty * penalised.sum(-1).mean()
         self.actor_optimizer.zero_grad(set_to_none=True)
         loss.backward()
