@@ -43,13 +43,16 @@ class ResidualConfig:
     goal_reach: float = 0.10
     goal_turn: float = 0.6
     #: Goal residual, TD3's exploration (units of the residual): white noise of this std each
-    #: step, plus, in ``goal_episode_noise_fraction`` of the training episodes, a noise of std
-    #: ``goal_episode_noise`` drawn once per episode and held (a persistent correction, which
-    #: white noise averages away before the hand moves). The other episodes explore near the
-    #: plan, so its alternatives' outcomes stay visible to the selector.
+    #: step, plus, in ``goal_episode_noise_fraction`` of the plan steps, a noise of std
+    #: ``goal_episode_noise`` drawn once for the plan step and held (a persistent correction,
+    #: which white noise averages away before the hand moves). The other plan steps explore near
+    #: the policy, so that whole episodes still succeed in training (each step explored with
+    #: probability 0.5 left an episode of three steps quiet one time in eight, and training
+    #: success near 0 while evaluation rose) and the alternatives' outcomes stay visible to the
+    #: selector.
     goal_noise: float = 0.05
     goal_episode_noise: float = 0.25
-    goal_episode_noise_fraction: float = 0.5
+    goal_episode_noise_fraction: float = 0.2
     #: Action residual: λ, its weight against the base action (the reference's 0.5).
     residual_scale: float = 0.5
     #: Action residual: within this distance (m) of its current target the base policy is placing
