@@ -323,3 +323,18 @@ def test_steps_that_are_no_multiple_of_the_envs_say_how_they_round(tmp_path: Pat
     assert proc.returncode == 0, proc.stderr
     assert "the run trains 2 env steps, not 1: give a multiple of --num-envs" in proc.stderr
     assert json.loads(proc.stdout.strip().splitlines()[-1])["steps"] == 2
+
+
+def test_a_huge_bench_json_is_refused_unread(tmp_path: Path) -> None:
+    import os
+
+    from lgrl.bench.layout import BenchDir
+    from lgrl.bench.spec import load_recorded
+    from lgrl.errors import InvalidOptionError
+
+    bench = BenchDir(tmp_path)
+    with open(bench.settings, "wb") as file:  # sparse: 300 MB that take no disk
+        file.truncate(300_000_000)
+    assert os.path.getsize(bench.settings) == 300_000_000
+    with pytest.raises(InvalidOptionError, match="corrupt"):
+        load_recorded(bench)

@@ -25,7 +25,7 @@ from typing import Any, Literal, cast
 
 from lgrl.bench.layout import BenchDir
 from lgrl.errors import InvalidOptionError, UnknownTaskError
-from lgrl.fileio import atomic_write_text
+from lgrl.fileio import OWN_FILE_LIMIT_CHARS, atomic_write_text, read_text_at_most
 from lgrl.planning.plan_sets import DEFAULT_PLAN_SET, PLAN_SETS
 from lgrl.train.config import TrainConfig
 
@@ -380,9 +380,9 @@ def load_recorded(bench: BenchDir) -> BenchSpec:
             "start one with --tasks/--methods/--steps/--seeds"
         )
     try:
-        data = json.loads(bench.settings.read_text(encoding="utf-8"))
+        data = json.loads(read_text_at_most(bench.settings, OWN_FILE_LIMIT_CHARS))
         return BenchSpec.from_dict(data["settings"])
-    except (OSError, UnicodeDecodeError, json.JSONDecodeError, KeyError, TypeError) as err:
+    except (OSError, UnicodeDecodeError, ValueError, KeyError, TypeError) as err:  # JSON's too
         raise InvalidOptionError(
             f"{bench.settings} is corrupt ({type(err).__name__}); delete it to start over"
         ) from None
