@@ -159,3 +159,50 @@ def check_overwrite(path: Path, overwrite: bool) -> None:
     LLM's answer) unless ``--overwrite`` says so."""
     if path.exists() and not overwrite:
         raise InvalidOptionError(f"{path} exists; give another --out, or --overwrite to replace it")
+
+
+class HelpFormatter(argparse.HelpFormatter):
+    """The help layout of every ``lgrl`` command: helps start in a column wide enough for most
+    flags (one line each), an option's value is named by its kind (N: a count, X: a number, FILE,
+    DIR; a command names others: S for seconds, URL, TASK), and each option's default is shown
+    where its help does not state it already."""
+
+    def __init__(
+        self,
+        prog: str,
+        indent_increment: int = 2,
+        max_help_position: int = 28,
+        width: int | None = None,
+    ) -> None:
+        super().__init__(prog, indent_increment, max_help_position, width)
+
+    def _get_help_string(self, action: argparse.Action) -> str | None:
+        text = action.help or ""
+        if not action.option_strings or "default" in text or not shows_default(action):
+            return text
+        return f"{text} (default: %(default)s)"
+
+    def _get_default_metavar_for_optional(self, action: argparse.Action) -> str:
+        return value_kind(action)
+
+
+def shows_default(action: argparse.Action) -> bool:
+    """Whether an option's default is a value worth printing (a flag's False, an unset None or
+    an empty list is not: its help says what leaving it out means)."""
+    unset = action.default is None or action.default is False or action.default == []
+    return not unset and action.default != argparse.SUPPRESS and action.nargs != 0
+
+
+def value_kind(action: argparse.Action) -> str:
+    """The metavar an option's value gets from its type: N, X, FILE, DIR (else its name)."""
+    kind = action.type
+    name = getattr(kind, "__name__", "")
+    if kind is int or kind is seed or name.startswith("integer"):
+        return "N"
+    if kind is float or kind is positive_float or name.startswith("number"):
+        return "X"
+    if kind is output_dir:
+        return "DIR"
+    if kind in (output_file, output_file_or_stdout) or name.endswith("file"):
+        return "FILE"
+    return action.dest.upper()

@@ -9,7 +9,7 @@ from typing import TYPE_CHECKING
 
 from lgrl.bench.executor_options import add_executor_options
 from lgrl.cli._args import output_dir, positive_int, seed
-from lgrl.cli.main import subcommand_task_module_option
+from lgrl.cli.main import METHOD_NAMES, subcommand_task_module_option
 
 if TYPE_CHECKING:
     from lgrl.bench.executors import LocalExecutor, RayExecutor
@@ -20,6 +20,7 @@ if TYPE_CHECKING:
 def add_run_options(se: argparse.ArgumentParser, default_tasks: str, default_methods: str) -> None:
     """The options of every benchmark that trains runs: what it runs, its budgets and
     schedule, where it goes, and how the runs execute."""
+    se.epilog = METHOD_NAMES
     subcommand_task_module_option(se)
     se.add_argument("--tasks", nargs="+", metavar="TASK", help=f"default: {default_tasks}")
     se.add_argument("--methods", nargs="+", metavar="METHOD", help=f"default: {default_methods}")
@@ -32,7 +33,7 @@ def add_run_options(se: argparse.ArgumentParser, default_tasks: str, default_met
         help="env steps per run of TASK instead of --steps; repeatable",
     )
     se.add_argument(
-        "--seeds", type=seed, nargs="+", metavar="S", help="seeds of every method (default: 0)"
+        "--seeds", type=seed, nargs="+", metavar="N", help="seeds of every method (default: 0)"
     )
     se.add_argument(
         "--episode-steps",
@@ -62,7 +63,7 @@ def add_run_options(se: argparse.ArgumentParser, default_tasks: str, default_met
     se.add_argument(
         "--eval-every",
         type=int,
-        metavar="E",
+        metavar="N",
         help="env steps between evaluations (default: a tenth of the task's steps)",
     )
     se.add_argument(
@@ -79,8 +80,8 @@ def add_run_options(se: argparse.ArgumentParser, default_tasks: str, default_met
         "--learner-threads",
         type=positive_int,
         default=1,
-        metavar="T",
-        help="torch threads of each run's learner (default 1: one run per core); how the runs "
+        metavar="N",
+        help="torch threads of each run's learner (default: 1, one run per core); how the runs "
         "are executed, not a setting of the benchmark: a resumed run takes the number given now",
     )
     se.add_argument(

@@ -1,4 +1,5 @@
-"""What ``lgrl train --dry-run`` prints, for every method (ExploRLLM's config too)."""
+"""What ``lgrl train --dry-run`` prints, for every method (ExploRLLM's config too): the resolved
+config, with the section of the learner that runs and no other learner's."""
 
 from __future__ import annotations
 

@@ -30,42 +30,47 @@ def add_train_options(p: argparse.ArgumentParser) -> None:
         "--epsilon",
         type=float,
         default=None,
-        help="probability of the LLM code policy's action after the warm-up (default 0.2; "
-        "0 = plain SAC)",
+        help="chance of the code policy's action (default: 0.2)",
     )
     g.add_argument(
         "--warmup-steps",
         type=non_negative_int,
         default=None,
-        help="plain-SAC steps first (default 20000)",
+        help="plain-SAC steps first (default: 20000)",
     )
-    g.add_argument("--layout", choices=("NO", "AO"), default=None, help="default NO")
     g.add_argument(
-        "--high-level", default=None, help="high-level code file (default: the shipped one)"
+        "--layout", choices=("NO", "AO"), default=None, help="table layout (default: NO)"
+    )
+    g.add_argument(
+        "--high-level",
+        default=None,
+        metavar="FILE",
+        help="high-level code (default: the shipped one)",
     )
     g.add_argument(
         "--low-level",
         action="append",
         default=None,
-        help="low-level code candidate (repeatable; the best on rollouts is kept)",
+        metavar="FILE",
+        help="low-level candidate; repeatable (default: shipped)",
     )
     g.add_argument(
         "--updates-per-step",
         type=positive_float_at_most(MOST_RATIOS["utd_ratio"]),
         default=None,
-        help="SAC updates per RL step (default 1)",
+        help="SAC updates per RL step (default: 1)",
     )
     g.add_argument(
         "--code-candidates",
         type=positive_int,
         default=3,
-        help="with --llm openai or local: low-level candidates to ask the LLM for (default 3)",
+        help="candidates to ask an LLM for",
     )
     g.add_argument(
         "--candidate-episodes",
         type=positive_int,
         default=None,
-        help="rollouts scoring each low-level candidate (default 10)",
+        help="rollouts scoring a candidate (default: 10)",
     )
 
 

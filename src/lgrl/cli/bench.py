@@ -14,6 +14,7 @@ from lgrl.cli._args import (
     positive_float_at_most,
 )
 from lgrl.cli._bench_runs import add_run_options, execute
+from lgrl.cli.main import METHOD_NAMES
 from lgrl.planning.plan_sets import DEFAULT_PLAN_SET, PLAN_SETS
 from lgrl.train.bounds import MOST_RATIOS
 
@@ -50,6 +51,7 @@ def register(
         "directory under --out with the same trainer as 'lgrl train'; an interrupted benchmark "
         "continues when the same command is run again, and the report (CSV, Markdown table, "
         "figure) is regenerated from the run directories.",
+        epilog=METHOD_NAMES,
     )
     experiments = p.add_subparsers(dest="experiment", metavar="EXPERIMENT", required=True)
     se = experiments.add_parser(
@@ -85,7 +87,7 @@ def register(
     se.add_argument(
         "--utd",
         type=positive_float_at_most(MOST_RATIOS["utd_ratio"]),
-        metavar="U",
+        metavar="X",
         help="RLPD's update-to-data ratio (default: 4, lgrl.train.methods.RLPD_UTD; the paper's "
         "is 20); the other methods keep their learner's own (1)",
     )

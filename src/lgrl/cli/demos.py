@@ -33,7 +33,7 @@ def register(
     p.add_argument(
         "--n", type=positive_int, required=True, metavar="N", help="demonstrations to keep"
     )
-    p.add_argument("--seed", type=seed, default=0, metavar="S", help="first episode seed")
+    p.add_argument("--seed", type=seed, default=0, help="first episode seed")
     p.add_argument(
         "--out",
         type=output_file_ending(".npz"),
@@ -44,14 +44,14 @@ def register(
     p.add_argument(
         "--max-attempts",
         type=positive_int,
-        metavar="M",
-        help="seeds to try at most before giving up (default: 4 N + 10)",
+        metavar="N",
+        help="seeds to try at most before giving up (default: 4 times --n, plus 10)",
     )
     p.add_argument(
         "--max-steps",
         type=positive_int,
-        metavar="T",
-        help="keep only demos of at most T control steps: the episode length of the runs they "
+        metavar="N",
+        help="keep only demos of at most N control steps: the episode length of the runs they "
         "are for (default: any length)",
     )
     p.set_defaults(func=run)

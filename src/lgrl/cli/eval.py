@@ -49,8 +49,8 @@ def register(
         "same code run open loop, as a Code-as-Policies program: one pick and one place per "
         "commanded move) or a run directory",
     )
-    p.add_argument("--episodes", type=positive_int, default=50)
-    p.add_argument("--seed", type=seed, default=0)
+    p.add_argument("--episodes", type=positive_int, default=50, help="episodes to run")
+    p.add_argument("--seed", type=seed, default=0, help="first episode seed")
     p.add_argument(
         "--episode-steps",
         type=positive_int,
@@ -60,6 +60,7 @@ def register(
     p.add_argument(
         "--plan",
         default=None,
+        metavar="FILE",
         help="plan JSON for --policy base (default: the task's plan in --plan-set)",
     )
     add_plan_set_option(p)

@@ -19,6 +19,7 @@ import time
 from pathlib import Path
 from typing import NoReturn
 
+from lgrl.cli._args import HelpFormatter
 from lgrl.errors import LgrlError, UnknownTaskError
 
 #: When the console script's process imported this module (``time.monotonic()``).
@@ -34,6 +35,12 @@ def command_start() -> float:
     first, _first_call = _first_call, False
     return _IMPORTED if first else time.monotonic()
 
+
+#: How a ``lgrl bench`` method label names a ``lgrl train`` run, under both commands' ``--help``.
+METHOD_NAMES = (
+    "bench methods: lgrl-td3 is --method lgrl --algo td3, td3-sparse is --method sparse --algo "
+    "td3, rlpd-10 is --method rlpd (10 demos)"
+)
 
 #: The order ``--help`` lists commands in; commands not named here follow alphabetically.
 HELP_ORDER = ("doctor", "tasks", "rollout", "plan", "train", "eval")
@@ -55,14 +62,12 @@ def common_options() -> argparse.ArgumentParser:
         action="append",
         default=[],
         metavar="FILE",
-        help="a Python file (or module name) defining a task: its ManiSkill env, adapter and plan; "
-        "repeatable. Installed packages can also declare tasks in the 'lgrl.tasks' entry-point "
-        "group (see docs/adding-a-task.md)",
+        help="task file or module; repeatable (default: none)",
     )
     common.add_argument(
         "--debug",
         action="store_true",
-        help="print the traceback of an error as well as its one line (also: LGRL_DEBUG=1)",
+        help="print an error's traceback (also: LGRL_DEBUG=1)",
     )
     return common
 
@@ -78,7 +83,7 @@ def subcommand_task_module_option(p: argparse.ArgumentParser) -> None:
         action="append",
         default=argparse.SUPPRESS,
         metavar="FILE",
-        help="a Python file (or module name) defining a task; repeatable ",
+        help="a Python file (or module) defining a task; repeatable",
     )
 
 
@@ -105,7 +110,9 @@ def build_parser() -> argparse.ArgumentParser:
 
 def _name_each_command(parser: argparse.ArgumentParser) -> None:
     """Give every (sub-)command its full name (``lgrl reward generate``) as ``args.prog``, so a
-    run-time error is prefixed exactly as argparse prefixes that command's usage errors."""
+    run-time error is prefixed exactly as argparse prefixes that command's usage errors, and the
+    help layout every command shares (:class:`lgrl.cli._args.HelpFormatter`)."""
+    parser.formatter_class = HelpFormatter
     for action in parser._actions:
         if isinstance(action, argparse._SubParsersAction):
             for command in action.choices.values():

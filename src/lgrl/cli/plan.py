@@ -46,10 +46,16 @@ def add_plan_set_option(p: argparse._ActionsContainer) -> None:
         "--plan-set",
         choices=PLAN_SETS,
         default=None,
-        help="shipped plans to use: reference (the lgrl developers', every task; default) or "
-        "gpt4o (the GPT-4o answers the LGRL paper trained on, from LLM-TALE's repository, "
-        "translated; six tasks)",
+        metavar="SET",
+        help="shipped plans: reference or gpt4o (default: reference)",
     )
+
+
+#: What ``--llm local`` is, in the ``--llm`` help of a command that has the room to say it.
+LOCAL_LLM_HELP = (
+    "; local: the same with a GGUF model run in this process by llama.cpp (no server, no key; "
+    "the embedded SmolLM2-135M unless --model FILE.gguf)"
+)
 
 
 def add_llm_options(p: argparse._ActionsContainer, llm_help: str, deadline_covers: str) -> None:
@@ -60,50 +66,50 @@ def add_llm_options(p: argparse._ActionsContainer, llm_help: str, deadline_cover
         "--llm",
         choices=("replay", "openai", "local"),
         default="replay",
-        help=f"{llm_help}; local: the same with a GGUF model run in this process by llama.cpp "
-        "(no server, no key; the embedded SmolLM2-135M unless --model FILE.gguf)",
+        help=llm_help,
     )
     p.add_argument(
         "--base-url",
         default=os.environ.get("LGRL_LLM_BASE_URL"),
-        help="server URL, e.g. http://localhost:11434/v1 (default: $LGRL_LLM_BASE_URL, else OpenAI)",
+        metavar="URL",
+        help="server (default: $LGRL_LLM_BASE_URL, else OpenAI)",
     )
     p.add_argument(
         "--model",
         type=plain_name,
-        help=f"--llm openai: the model's name (default: $LGRL_LLM_MODEL, else {DEFAULT_MODEL}); "
-        "--llm local: a GGUF model file (default: the embedded SmolLM2-135M-Instruct)",
+        metavar="NAME",
+        help=f"name or .gguf (default: $LGRL_LLM_MODEL, else {DEFAULT_MODEL})",
     )
     p.add_argument(
         "--cache",
         choices=CACHE_MODES,
         default="use",
-        help="use: serve cached answers (default); refresh: ask again; off; replay: offline, cache only",
+        help="refresh: ask again; replay: offline (default: use)",
     )
     p.add_argument("--refresh", action="store_true", help="same as --cache refresh")
     p.add_argument(
         "--cache-dir",
         type=output_dir,
-        help="cache folder (default: llm under $LGRL_CACHE_DIR, else ~/.cache/lgrl/llm)",
+        help="LLM cache (default: $LGRL_CACHE_DIR/llm, else ~/.cache/lgrl/llm)",
     )
     p.add_argument(
         "--timeout",
         type=positive_float,
         default=120.0,
-        help="seconds per LLM request (default 120)",
+        metavar="S",
+        help="seconds per LLM request",
     )
     p.add_argument(
         "--max-retries",
         type=at_least(0, MAX_RETRIES),
         default=3,
-        help=f"retries of a failed request (default 3, at most {MAX_RETRIES})",
+        help=f"retries per request, at most {MAX_RETRIES}",
     )
     p.add_argument(
         "--deadline",
         type=positive_float,
         metavar="S",
-        help=f"with --llm openai or local: seconds {deadline_covers} may take in all (every call, "
-        "re-ask and retry; default: no limit beyond --timeout and --max-retries)",
+        help=f"seconds {deadline_covers} may take (default: no limit)",
     )
 
 
@@ -178,7 +184,7 @@ def register(
     add_llm_options(
         p,
         "replay: the stored plan, no LLM call (default); openai: plan with an "
-        "OpenAI-compatible server",
+        "OpenAI-compatible server" + LOCAL_LLM_HELP,
         "the planning of a task",
     )
     p.add_argument(

@@ -26,6 +26,7 @@ from lgrl.cli._args import (
 from lgrl.cli.main import subcommand_task_module_option
 from lgrl.cli.plan import (
     API_KEY_ENV_VARS,
+    LOCAL_LLM_HELP,
     add_llm_options,
     build_chat,
     refuse_llm_options_on_replay,
@@ -66,13 +67,13 @@ def _register_check(
     p.add_argument("task", help="task id (see `lgrl tasks`)")
     p.add_argument("file", nargs="?", type=Path, help="reward file (default: the shipped one)")
     p.add_argument("--episodes", type=positive_int, default=2, help="episodes to run (default 2)")
-    p.add_argument("--policy", choices=("random", "zero"), default="random")
+    p.add_argument("--policy", choices=("random", "zero"), default="random", help="actions to take")
     p.add_argument(
         "--max-steps",
         type=positive_int,
         help="steps per episode (default: the task profile's episode length)",
     )
-    p.add_argument("--seed", type=seed, default=0)
+    p.add_argument("--seed", type=seed, default=0, help="first episode seed")
     p.add_argument("--json", action="store_true", help="print one JSON object")
     p.set_defaults(func=run_check)
     return p
@@ -95,7 +96,7 @@ def _register_generate(
     add_llm_options(
         p,
         "replay: the shipped reward, no LLM call (default); openai: ask an OpenAI-compatible "
-        "server",
+        "server" + LOCAL_LLM_HELP,
         "the reward's generation",
     )
     p.add_argument(

@@ -18,10 +18,10 @@ def register(
         description="Run episodes of TASK under a simple policy and print the success rate.",
     )
     p.add_argument("task", help="task id (see 'lgrl tasks')")
-    p.add_argument("--policy", choices=("zero", "random"), default="random")
-    p.add_argument("--episodes", type=positive_int, default=4)
-    p.add_argument("--num-envs", type=positive_int, default=1)
-    p.add_argument("--seed", type=seed, default=0)
+    p.add_argument("--policy", choices=("zero", "random"), default="random", help="actions to take")
+    p.add_argument("--episodes", type=positive_int, default=4, help="episodes to run")
+    p.add_argument("--num-envs", type=positive_int, default=1, help="parallel envs")
+    p.add_argument("--seed", type=seed, default=0, help="first episode seed")
     p.add_argument("--json", action="store_true", help="print one JSON object")
     p.set_defaults(func=run)
 

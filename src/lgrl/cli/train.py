@@ -14,6 +14,7 @@ from lgrl.cli import _explorllm
 from lgrl.cli._args import at_least, non_negative_int, output_dir, positive_float_at_most, seed
 from lgrl.cli._dry_run import print_config
 from lgrl.cli._explorllm import add_train_options
+from lgrl.cli.main import METHOD_NAMES
 from lgrl.cli.plan import add_llm_options, add_plan_set_option
 from lgrl.planning.plan_sets import DEFAULT_PLAN_SET
 from lgrl.train.bounds import LEAST_COUNTS, MOST_RATIOS
@@ -36,134 +37,142 @@ def register(
     p = sub.add_parser(
         "train",
         parents=[common],
+        usage="%(prog)s TASK [options]",
         help="train an LGRL agent (or a baseline) on a task",
-        description="Train a residual TD3/PPO/SAC agent over the LLM plan's base policy (--method "
-        "lgrl), or a baseline's policy acting alone: sparse (the success reward only), dense "
-        "(ManiSkill's normalized dense reward, the 'oracle'), text2reward (an LLM-written reward "
-        "run in the sandbox), rlpd (SAC with 10 LayerNorm critics and half of every batch from "
-        "demonstrations). The run directory receives config, plan, metrics (CSV + TensorBoard), "
-        "checkpoints, plots and a video; every method's plot shows the LLM-only line.",
+        description="Train a residual TD3/PPO/SAC agent over the LLM plan's base policy (lgrl), "
+        "or a baseline alone (sparse, dense, text2reward, rlpd), into a run directory: config, "
+        "plan, metrics, checkpoints, plots, video.",
+        epilog=METHOD_NAMES,
     )
-    p.add_argument("task", help="task id (see 'lgrl tasks')")
+    p.add_argument("task", metavar="TASK", help="task id (see 'lgrl tasks')")
     p.add_argument(
         "--method",
         choices=(*METHODS, "explorllm"),
         default="lgrl",
-        help="LGRL or a baseline (default: lgrl); explorllm for the letters-and-bowls tasks",
+        metavar="METHOD",
+        help=", ".join((*METHODS, "explorllm")),
     )
     p.add_argument(
         "--algo",
         choices=tuple(ALGORITHMS),
         default=None,
-        help="learner (default: the method's first: "
-        + "; ".join(f"{m.name} {m.algos[0]}" for m in METHODS.values())
-        + ")",
+        help="learner (default: "
+        + "".join(f"{m.name} {m.algos[0]}, " for m in METHODS.values() if m.algos[0] != "td3")
+        + "else td3)",
     )
     p.add_argument(
         "--steps",
         type=count("total_steps"),
         default=None,
-        help="env steps to train (default: 15000; with --resume: the run's own, or a new total); "
-        "explorllm too: total RL steps, warm-up included (default 45000: 20000 + 25000)",
+        help="env steps (default: 15000; explorllm 45000)",
     )
-    p.add_argument("--seed", type=seed, default=0)
-    p.add_argument(
-        "--num-envs",
-        type=count("num_envs"),
-        default=2,
-        help="parallel envs (CPU: worker processes)",
-    )
-    p.add_argument("--backend", choices=("cpu", "gpu"), default="cpu")
+    p.add_argument("--seed", type=seed, default=0, help="run seed")
+    p.add_argument("--num-envs", type=count("num_envs"), default=2, help="parallel envs")
+    p.add_argument("--backend", choices=("cpu", "gpu"), default="cpu", help="simulator backend")
     p.add_argument(
         "--episode-steps",
         type=count("episode_steps"),
         default=None,
-        help="default: the task profile's length",
+        help="episode length (default: the task's)",
     )
     p.add_argument(
-        "--plan", default=None, help="plan JSON (default: the task's plan in --plan-set)"
+        "--plan", default=None, metavar="FILE", help="plan JSON (default: from --plan-set)"
     )
     add_plan_set_option(p)
-    p.add_argument("--eval-every", type=count("eval_every"), default=2_500)
-    p.add_argument("--eval-episodes", type=count("eval_episodes"), default=20)
-    p.add_argument("--final-eval-episodes", type=count("final_eval_episodes"), default=50)
-    p.add_argument("--checkpoint-every", type=count("checkpoint_every"), default=2_500)
     p.add_argument(
-        "--learning-starts",
-        type=non_negative_int,
-        default=None,
-        help="TD3/SAC: transitions stored before the first update",
+        "--eval-every", type=count("eval_every"), default=2_500, help="env steps between evals"
     )
     p.add_argument(
-        "--gamma",
-        type=float,
-        default=None,
-        help="discount (default: the task profile's, else TD3 0.95 / PPO 0.99 / SAC 0.99)",
+        "--eval-episodes", type=count("eval_episodes"), default=20, help="episodes per eval"
     )
     p.add_argument(
-        "--utd",
-        type=positive_float_at_most(MOST_RATIOS["utd_ratio"]),
-        default=None,
-        help="off-policy critic updates per collected transition (default: 1; rlpd: 4)",
+        "--final-eval-episodes",
+        type=count("final_eval_episodes"),
+        default=50,
+        help="episodes of the last eval",
     )
     p.add_argument(
-        "--residual",
-        dest="residual_mode",
-        choices=("goal", "action"),  # lgrl.residual.config.RESIDUAL_MODES (torch-free here)
-        default=None,
-        help="lgrl: goal (a bounded correction of the target the base controller tracks; the "
-        "default) or action (the paper's a = a_p + 0.5 a_re)",
+        "--checkpoint-every",
+        type=count("checkpoint_every"),
+        default=2_500,
+        help="env steps between checkpoints",
     )
     p.add_argument(
-        "--selector-rule",
-        choices=("outcomes", "paper"),
-        default=None,
-        help="lgrl: how training chooses among the plan's alternatives: outcomes (eq. 6-8 "
-        "weighed by each alternative's training success, Thompson sampling; the default) or "
-        "paper (eq. 6-8 alone)",
-    )
-    p.add_argument("--demos", default=None, help="rlpd: demonstration file from 'lgrl demos'")
-    p.add_argument(
-        "--reward-file",
-        default=None,
-        help="text2reward: reward code file (default: the task's shipped reference reward)",
-    )
-    p.add_argument(
-        "--normalize-obs",
-        action=argparse.BooleanOptionalAction,
-        default=None,
-        help="normalise observations by running mean/std (default: the learner's own, PPO on)",
+        "--video-episodes", type=count("video_episodes"), default=1, help="episodes in the video"
     )
     p.add_argument("--save-buffer", action="store_true", help="checkpoint the replay buffer too")
-    p.add_argument("--video-episodes", type=count("video_episodes"), default=1)
     p.add_argument(
         "--out",
         type=output_dir,
         default=None,
-        help="run directory (default: runs/TASK-ALGO-sSEED; a baseline's runs/TASK-METHOD-ALGO-sSEED)",
+        help="run directory (default: runs/TASK-ALGO-sSEED)",
     )
+    p.add_argument("--resume", action="store_true", help="continue the run in --out")
     p.add_argument(
-        "--resume", action="store_true", help="continue the run in --out from its checkpoint"
-    )
-    p.add_argument(
-        "--overwrite",
-        action="store_true",
-        help="start a new run in --out although it holds files (another run, or files that are "
-        "no run): a run's own files there are removed first, nothing else",
+        "--overwrite", action="store_true", help="replace the run in --out (its files only)"
     )
     p.add_argument("--json", action="store_true", help="print the result as one JSON object")
     p.add_argument(
-        "--dry-run",
-        action="store_true",
-        help="print the fully resolved config of the run (with --json: as JSON) and exit "
-        "without training: what the method, the task profile and the options change",
+        "--dry-run", action="store_true", help="print the resolved config and exit (no training)"
+    )
+    learner = p.add_argument_group("learner")
+    learner.add_argument(
+        "--gamma",
+        type=float,
+        default=None,
+        help="discount (default: the task's, else its learner's)",
+    )
+    learner.add_argument(
+        "--utd",
+        type=positive_float_at_most(MOST_RATIOS["utd_ratio"]),
+        default=None,
+        help="critic updates per transition (default: 1; rlpd 4)",
+    )
+    learner.add_argument(
+        "--learning-starts",
+        type=non_negative_int,
+        default=None,
+        help="td3/sac: transitions before updates (default: own)",
+    )
+    learner.add_argument(
+        "--normalize-obs",
+        action=argparse.BooleanOptionalAction,
+        default=None,
+        help="normalise observations (default: ppo only)",
+    )
+    lgrl = p.add_argument_group("LGRL (--method lgrl)")
+    lgrl.add_argument(
+        "--residual",
+        dest="residual_mode",
+        choices=("goal", "action"),  # lgrl.residual.config.RESIDUAL_MODES (torch-free here)
+        default=None,
+        help="correct the base's goal or action (default: goal)",
+    )
+    lgrl.add_argument(
+        "--selector-rule",
+        choices=("outcomes", "paper"),
+        default=None,
+        metavar="RULE",
+        help="outcomes or paper (eq. 6-8) (default: outcomes)",
+    )
+    baselines = p.add_argument_group("baselines")
+    baselines.add_argument(
+        "--demos",
+        default=None,
+        metavar="FILE",
+        help="rlpd: from 'lgrl demos' (default: none)",
+    )
+    baselines.add_argument(
+        "--reward-file",
+        default=None,
+        metavar="FILE",
+        help="text2reward: code (default: the shipped one)",
     )
     add_train_options(p)
     add_llm_options(
         p.add_argument_group("LLM (--method explorllm: who writes the code policy)"),
-        "replay: the shipped code policy (default); openai: ask an OpenAI-compatible server for "
-        "it once, into RUN/code/",
-        "writing the code policy (every function and candidate)",
+        "replay: shipped code; openai, local: ask (default: replay)",
+        "writing code",
     )
     p.set_defaults(func=run, run_defaults={dest: p.get_default(dest) for dest in RUN_SETTINGS})
 
@@ -298,7 +307,9 @@ def run(args: argparse.Namespace) -> int:
 
 
 def _print_resolved(config: TrainConfig, as_json: bool) -> int:
-    """``--dry-run``: the config the trainer would save as ``config.json``, nothing trained."""
+    """``--dry-run``: the config the trainer would save as ``config.json``, nothing trained, with
+    the settings of the learner that runs only (a TD3 run's ``ppo`` and ``sac`` sections are
+    left out: they change nothing; a saved config without them reads back the same)."""
     from lgrl.envs.registry import load_task_module
     from lgrl.train.trainer import check_run_files, validate
 
@@ -306,4 +317,7 @@ def _print_resolved(config: TrainConfig, as_json: bool) -> int:
         load_task_module(source)
     validate(config)
     check_run_files(config)
-    return print_config(config.resolved().to_dict(), as_json)
+    resolved = config.resolved().to_dict()
+    for unused in set(ALGORITHMS) - {config.algo}:
+        resolved.pop(unused, None)
+    return print_config(resolved, as_json)
