@@ -2,8 +2,8 @@
 # The main job: set up (idempotent), check the machine, then a short LGRL-TD3 training on
 # PutBoxInCupboard-v1 that ends by printing the evaluation success and the path of the
 # learning-curve plot. Of the plan's 2 grasps x 2 placements only one combination works, so the
-# LLM-only policy (uniform over them) mostly fails; LGRL rises above it once the selector has seen
-# every alternative in training (about 10,000 env steps).
+# LLM-only policy (uniform over them) mostly fails; LGRL rises above it as the selector learns
+# from the training episodes which grasp and which placement succeed (from about 5,000 env steps).
 set -euo pipefail
 cd "$(dirname "$0")/.."
 bash scripts/setup.sh
