@@ -43,14 +43,15 @@ class ResidualConfig:
     goal_reach: float = 0.10
     goal_turn: float = 0.6
     #: Goal residual, TD3's exploration (units of the residual): white noise of this std each
-    #: step, plus, in ``goal_episode_noise_fraction`` of the plan steps, a noise of std
+    #: step (1 mm: 5 mm kept the arm from ever being static, which PickCube's success needs, so
+    #: no training episode succeeded while evaluation did), plus, in ``goal_episode_noise_fraction`` of the plan steps, a noise of std
     #: ``goal_episode_noise`` drawn once for the plan step and held (a persistent correction,
     #: which white noise averages away before the hand moves). The other plan steps explore near
     #: the policy, so that whole episodes still succeed in training (each step explored with
     #: probability 0.5 left an episode of three steps quiet one time in eight, and training
     #: success near 0 while evaluation rose) and the alternatives' outcomes stay visible to the
     #: selector.
-    goal_noise: float = 0.05
+    goal_noise: float = 0.01
     goal_episode_noise: float = 0.25
     goal_episode_noise_fraction: float = 0.2
     #: Action residual: λ, its weight against the base action (the reference's 0.5).
