@@ -26,7 +26,7 @@ from lgrl.bench.plan_errors import (
     single_alternative,
     with_error,
 )
-from lgrl.bench.spec import BenchSpec, build_spec
+from lgrl.bench.spec import BenchSpec
 from lgrl.errors import InvalidOptionError
 from lgrl.fileio import atomic_write_text
 from lgrl.planning.plan import Plan
@@ -96,43 +96,20 @@ def write_plans(bench: BenchDir, plans: Mapping[str, Mapping[str, Plan]]) -> Non
                 atomic_write_text(path, text)
 
 
-def build_plan_error_spec(
-    *,
-    tasks: Sequence[str],
+def plan_error_spec(
+    base: BenchSpec,
     plan_set: str,
     plan_files: Mapping[str, str],
     choices: Mapping[str, Mapping[int, int]],
     grid: ErrorGrid,
-    methods: Sequence[str] | None,
-    steps: int | None,
-    steps_per_task: Sequence[str] = (),
-    seeds: Sequence[int] = (0,),
-    eval_every: int | None = None,
-    eval_episodes: int = 20,
-    final_eval_episodes: int = 50,
-    num_envs: int = 2,
-    episode_steps: Sequence[str] = (),
-    backend: str = "cpu",
 ) -> tuple[BenchSpec, dict[str, dict[str, Plan]]]:
-    """The benchmark's settings and every task's derived plans (name -> plan), to be written
-    with :func:`write_plans` once the settings are recorded."""
+    """The benchmark's settings (``base``'s tasks, methods, budgets and schedule, built by
+    :func:`lgrl.bench.spec.build_spec` with ``plan_sets=(plan_set,)``) with every task's derived
+    plans as plan sets of its own, and those plans (name -> plan), to be written with
+    :func:`write_plans` once the settings are recorded."""
     for task in plan_files:
-        if task not in tasks:
+        if task not in base.tasks:
             raise InvalidOptionError(f"--plan names {task!r}, which is not in --tasks")
-    base = build_spec(
-        tasks=tasks,
-        methods=methods or DEFAULT_METHODS,
-        steps=steps,
-        steps_per_task=steps_per_task,
-        seeds=seeds,
-        eval_every=eval_every,
-        eval_episodes=eval_episodes,
-        final_eval_episodes=final_eval_episodes,
-        num_envs=num_envs,
-        plan_sets=(plan_set,),
-        episode_steps=episode_steps,
-        backend=backend,
-    )
     if any(not m.uses_plan for m in base.trained_methods):
         raise InvalidOptionError(
             "plan-errors compares methods that run the plan (llm-only, lgrl-ALGO); a baseline "

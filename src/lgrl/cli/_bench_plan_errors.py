@@ -6,7 +6,7 @@ from __future__ import annotations
 import argparse
 from typing import TYPE_CHECKING, cast
 
-from lgrl.cli._bench_runs import add_run_options, execute
+from lgrl.cli._bench_runs import RUN_SETTINGS, add_run_options, execute, run_settings
 from lgrl.planning.plan_sets import DEFAULT_PLAN_SET, PLAN_SETS
 
 if TYPE_CHECKING:
@@ -14,17 +14,7 @@ if TYPE_CHECKING:
 
 #: The options whose values make up a plan-errors benchmark (with only --out: the recorded ones).
 SETTINGS = (
-    "tasks",
-    "methods",
-    "steps",
-    "steps_per_task",
-    "seeds",
-    "eval_every",
-    "eval_episodes",
-    "final_eval_episodes",
-    "num_envs",
-    "episode_steps",
-    "backend",
+    *RUN_SETTINGS,
     "plan_set",
     "plan",
     "alternative",
@@ -102,12 +92,18 @@ def run(args: argparse.Namespace) -> int:
     from lgrl.bench.plan_error_bench import (
         DEFAULT_METHODS,
         ErrorGrid,
-        build_plan_error_spec,
         parse_choice,
+        plan_error_spec,
         write_plans,
     )
     from lgrl.bench.plan_errors import DEFAULT_RELEASES, DEFAULT_SHIFTS, DEFAULT_TURNS
-    from lgrl.bench.spec import DEFAULT_TASKS, check_recorded, load_recorded, record_or_check
+    from lgrl.bench.spec import (
+        DEFAULT_TASKS,
+        build_spec,
+        check_recorded,
+        load_recorded,
+        record_or_check,
+    )
 
     bench = BenchDir(args.out)
     if all(getattr(args, name) is None for name in SETTINGS):
@@ -123,25 +119,11 @@ def run(args: argparse.Namespace) -> int:
             releases=tuple(args.releases or DEFAULT_RELEASES),
             in_steps=tuple(args.in_steps) if args.in_steps else None,
         )
-        spec, plans = build_plan_error_spec(
-            tasks=tasks,
-            plan_set=args.plan_set or DEFAULT_PLAN_SET,
-            plan_files=files,
-            choices=parse_choice(args.alternative or [], tasks),
-            grid=grid,
-            methods=args.methods or list(DEFAULT_METHODS),
-            steps=args.steps,
-            steps_per_task=args.steps_per_task or (),
-            seeds=[0] if args.seeds is None else args.seeds,
-            eval_every=args.eval_every,
-            eval_episodes=20 if args.eval_episodes is None else args.eval_episodes,
-            final_eval_episodes=50
-            if args.final_eval_episodes is None
-            else args.final_eval_episodes,
-            num_envs=2 if args.num_envs is None else args.num_envs,
-            episode_steps=args.episode_steps or (),
-            backend=args.backend or "cpu",
-        )
+        plan_set = args.plan_set or DEFAULT_PLAN_SET
+        settings = run_settings(args) | {"methods": args.methods or list(DEFAULT_METHODS)}
+        base = build_spec(**settings, plan_sets=(plan_set,))
+        choices = parse_choice(args.alternative or [], tasks)
+        spec, plans = plan_error_spec(base, plan_set, files, choices, grid)
         if args.report_only:
             check_recorded(bench, spec)
         else:

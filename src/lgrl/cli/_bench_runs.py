@@ -5,7 +5,7 @@ from __future__ import annotations
 
 import argparse
 from pathlib import Path
-from typing import TYPE_CHECKING
+from typing import TYPE_CHECKING, Any
 
 from lgrl.bench.executor_options import add_executor_options
 from lgrl.cli._args import output_dir, positive_int, seed
@@ -15,6 +15,41 @@ if TYPE_CHECKING:
     from lgrl.bench.executors import LocalExecutor, RayExecutor
     from lgrl.bench.layout import BenchDir
     from lgrl.bench.spec import BenchSpec
+
+
+#: The options of :func:`add_run_options` that are a benchmark's settings (compared with
+#: DIR/bench.json; with none of them given, a benchmark goes on with its recorded ones).
+RUN_SETTINGS = (
+    "tasks",
+    "methods",
+    "steps",
+    "steps_per_task",
+    "seeds",
+    "eval_every",
+    "eval_episodes",
+    "final_eval_episodes",
+    "num_envs",
+    "episode_steps",
+    "backend",
+)
+
+
+def run_settings(args: argparse.Namespace) -> dict[str, Any]:
+    """The options of :func:`add_run_options` as :func:`lgrl.bench.spec.build_spec`'s keywords,
+    with their defaults filled in."""
+    return {
+        "tasks": args.tasks,
+        "methods": args.methods,
+        "steps": args.steps,
+        "steps_per_task": args.steps_per_task or (),
+        "seeds": [0] if args.seeds is None else args.seeds,
+        "eval_every": args.eval_every,
+        "eval_episodes": 20 if args.eval_episodes is None else args.eval_episodes,
+        "final_eval_episodes": 50 if args.final_eval_episodes is None else args.final_eval_episodes,
+        "num_envs": 2 if args.num_envs is None else args.num_envs,
+        "episode_steps": args.episode_steps or (),
+        "backend": args.backend or "cpu",
+    }
 
 
 def add_run_options(se: argparse.ArgumentParser, default_tasks: str, default_methods: str) -> None:

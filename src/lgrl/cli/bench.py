@@ -13,7 +13,7 @@ from lgrl.cli._args import (
     output_file_ending,
     positive_float_at_most,
 )
-from lgrl.cli._bench_runs import add_run_options, execute
+from lgrl.cli._bench_runs import RUN_SETTINGS, add_run_options, execute, run_settings
 from lgrl.cli.main import METHOD_NAMES
 from lgrl.planning.plan_sets import DEFAULT_PLAN_SET, PLAN_SETS
 from lgrl.train.bounds import MOST_RATIOS
@@ -23,21 +23,7 @@ if TYPE_CHECKING:
     from lgrl.bench.spec import BenchSpec
 
 #: The options that make up a benchmark's settings (compared with DIR/bench.json).
-SETTINGS = (
-    "tasks",
-    "methods",
-    "steps",
-    "steps_per_task",
-    "seeds",
-    "eval_every",
-    "eval_episodes",
-    "final_eval_episodes",
-    "utd",
-    "num_envs",
-    "plan_sets",
-    "episode_steps",
-    "backend",
-)
+SETTINGS = (*RUN_SETTINGS, "utd", "plan_sets")
 
 
 def register(
@@ -127,21 +113,9 @@ def run_sample_efficiency(args: argparse.Namespace) -> int:
             executor = make_executor(args, spec.backend == "gpu")
     else:
         spec = build_spec(
-            tasks=args.tasks,
-            methods=args.methods,
-            steps=args.steps,
-            steps_per_task=args.steps_per_task or (),
-            seeds=[0] if args.seeds is None else args.seeds,
-            eval_every=args.eval_every,
-            eval_episodes=20 if args.eval_episodes is None else args.eval_episodes,
-            final_eval_episodes=50
-            if args.final_eval_episodes is None
-            else args.final_eval_episodes,
+            **run_settings(args),
             rlpd_utd=args.utd,
-            num_envs=2 if args.num_envs is None else args.num_envs,
             plan_sets=args.plan_sets or [DEFAULT_PLAN_SET],
-            episode_steps=args.episode_steps or (),
-            backend=args.backend or "cpu",
         )
         if args.report_only:
             check_recorded(bench, spec)
