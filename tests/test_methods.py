@@ -115,7 +115,9 @@ def test_dry_run_prints_the_resolved_config_and_trains_nothing(
     assert main([*argv, "--normalize-obs", "--dry-run", "--json"]) == 0
     printed = json.loads(capsys.readouterr().out)
     expected = TrainConfig(task="PickCube-v1", method="dense", algo="td3", normalize_obs=True)
-    assert printed == json.loads(json.dumps(expected.resolved().to_dict()))
+    resolved = json.loads(json.dumps(expected.resolved().to_dict()))
+    del resolved["ppo"], resolved["sac"]  # only the learner that runs is shown
+    assert printed == resolved
     assert printed["td3"]["uniform_warmup"] and printed["td3"]["normalize_obs"]
     assert printed["td3"]["residual_penalty"] == 0.0
     assert not out.exists()
